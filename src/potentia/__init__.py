@@ -1,0 +1,56 @@
+"""potentia: particle systems from potential functions and their exact derivatives.
+
+The specification is Khungurn's note "Derivatives of Potential Functions for
+Physical Simulation" (2019); each term's docstring names the section it
+implements.
+"""
+
+from .assembly import JacobianAccumulator
+from .diagnostics import DerivativeReport, check_derivatives
+from .errors import SimulationError
+from .integrators import INTEGRATORS, Integrator
+from .simulator import Simulator, Trajectory
+from .system import ParticleSystem
+from .terms import (
+    BendSpring,
+    Constraint,
+    Distance,
+    DistanceSquared,
+    Drag,
+    Gravity,
+    Plane,
+    PowerLaw,
+    RadialPair,
+    Sphere,
+    Spring,
+    Term,
+    ZeroLengthSpring,
+)
+
+__version__ = "0.1.0"
+
+__all__ = [
+    "INTEGRATORS",
+    "BendSpring",
+    "Constraint",
+    "DerivativeReport",
+    "Distance",
+    "DistanceSquared",
+    "Drag",
+    "Gravity",
+    "Integrator",
+    "JacobianAccumulator",
+    "ParticleSystem",
+    "Plane",
+    "PowerLaw",
+    "RadialPair",
+    "SimulationError",
+    "Simulator",
+    "Sphere",
+    "Spring",
+    "Term",
+    "Trajectory",
+    "ZeroLengthSpring",
+    "__version__",
+    "check_derivatives",
+]

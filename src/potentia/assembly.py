@@ -1,0 +1,140 @@
+"""Assembly of per-element 3x3 blocks into the sparse Jacobians ∂f/∂x, ∂f/∂v.
+
+Terms never build sparse matrices. They hand dense per-element blocks to a
+:class:`JacobianAccumulator` (the Witkin–Baraff "accumulator" idea, applied
+to derivatives of forces), and the accumulator scatters them into CSR
+matrices with one vectorised ``np.bincount``, no Python loop over elements.
+
+The sparsity pattern (where each block entry lands in the CSR arrays) is
+computed once and cached: it depends only on the index arrays the terms
+pass, which are the same objects on every call for every built-in term.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.sparse as sp
+
+#: Sign pattern of a two-particle element whose force depends on d = p_k − p_l
+#: only: ∂f_k/∂p_k = B, ∂f_k/∂p_l = −B, ∂f_l/∂p_k = −B, ∂f_l/∂p_l = B.
+PAIR_SIGNS = np.array([[1.0, -1.0], [-1.0, 1.0]])
+
+
+@dataclass
+class _Part:
+    indices: np.ndarray  # (m, q) particle indices of each element
+    blocks: np.ndarray  # (m, q, q, 3, 3), or (m, 3, 3) when pair is True
+    pair: bool  # blocks hold B only; expand with PAIR_SIGNS
+
+
+@dataclass
+class _Pattern:
+    signature: tuple
+    keep_alive: list  # the index arrays, so that their ids stay unique
+    slots: np.ndarray  # (entries,) position of each block entry in the CSR data
+    indptr: np.ndarray
+    indices: np.ndarray
+
+
+class JacobianAccumulator:
+    """Collects the 3x3 blocks of ∂f/∂x and ∂f/∂v that terms contribute.
+
+    Parameters
+    ----------
+    n : int
+        Number of particles; the matrices are 3n x 3n, in the order of the
+        note's flat vector p = (p_1x, p_1y, p_1z, p_2x, ...).
+
+    Notes
+    -----
+    Block ``[e, a, b]`` of an element with particles ``indices[e]`` is the
+    3x3 matrix ∂f_{indices[e, a]} / ∂p_{indices[e, b]} (or ∂/∂v). Blocks of
+    several elements that land on the same particle pair are summed.
+    """
+
+    def __init__(self, n: int) -> None:
+        self.n = n
+        self._parts: dict[str, list[_Part]] = {"dfdx": [], "dfdv": []}
+
+    def add_blocks(self, indices: np.ndarray, dfdx=None, dfdv=None) -> None:
+        """Add element blocks of shape (m, q, q, 3, 3) for elements ``indices`` (m, q)."""
+        for key, blocks in (("dfdx", dfdx), ("dfdv", dfdv)):
+            if blocks is not None:
+                self._parts[key].append(_Part(indices, blocks, pair=False))
+
+    def add_pair_blocks(self, pairs: np.ndarray, dfdx=None, dfdv=None) -> None:
+        """Add the blocks B = ∂f_k/∂p_k (m, 3, 3) of pair elements whose forces depend on p_k − p_l.
+
+        The four blocks of pair (k, l) are B·PAIR_SIGNS: +B on (k, k) and
+        (l, l), −B on (k, l) and (l, k).
+        """
+        for key, blocks in (("dfdx", dfdx), ("dfdv", dfdv)):
+            if blocks is not None:
+                self._parts[key].append(_Part(pairs, blocks, pair=True))
+
+    def add_particle_blocks(self, particles: np.ndarray, dfdx=None, dfdv=None) -> None:
+        """Add single-particle blocks (m, 3, 3) on the diagonal, at ``particles`` (m,)."""
+        idx = particles.reshape(-1, 1)
+        self.add_blocks(
+            idx,
+            None if dfdx is None else dfdx[:, None, None],
+            None if dfdv is None else dfdv[:, None, None],
+        )
+
+    # -- assembly -----------------------------------------------------------
+    def assemble(self, cache: dict | None = None) -> tuple[sp.csr_array, sp.csr_array]:
+        """Return (∂f/∂x, ∂f/∂v) as CSR arrays of shape (3n, 3n).
+
+        ``cache`` is a dict owned by the caller (the system) in which the
+        sparsity pattern of each matrix is kept between calls.
+        """
+        cache = {} if cache is None else cache
+        return tuple(self._assemble(key, cache) for key in ("dfdx", "dfdv"))
+
+    def _assemble(self, key: str, cache: dict) -> sp.csr_array:
+        parts = self._parts[key]
+        N = 3 * self.n
+        if not parts:
+            return sp.csr_array((N, N))
+        signature = tuple((id(p.indices), p.indices.shape, p.pair) for p in parts)
+        pattern = cache.get(key)
+        if pattern is None or pattern.signature != signature:
+            pattern = _build_pattern(parts, N, signature)
+            cache[key] = pattern
+        values = np.concatenate([_entries(p) for p in parts])
+        data = np.bincount(pattern.slots, weights=values, minlength=len(pattern.indices))
+        return sp.csr_array((data, pattern.indices, pattern.indptr), shape=(N, N))
+
+
+def _entries(part: _Part) -> np.ndarray:
+    """Flattened block entries, in the order of :func:`_rows_cols`."""
+    if part.pair:
+        return (PAIR_SIGNS[None, :, :, None, None] * part.blocks[:, None, None]).ravel()
+    return np.ascontiguousarray(part.blocks).ravel()
+
+
+def _rows_cols(part: _Part) -> tuple[np.ndarray, np.ndarray]:
+    idx = part.indices
+    q = idx.shape[1]
+    comp = np.arange(3)
+    rows = 3 * idx[:, :, None, None, None] + comp[None, None, None, :, None]
+    cols = 3 * idx[:, None, :, None, None] + comp[None, None, None, None, :]
+    shape = (idx.shape[0], q, q, 3, 3)
+    return np.broadcast_to(rows, shape).ravel(), np.broadcast_to(cols, shape).ravel()
+
+
+def _build_pattern(parts: list[_Part], N: int, signature: tuple) -> _Pattern:
+    rows, cols = zip(*(_rows_cols(p) for p in parts), strict=True)
+    keys = np.concatenate(rows) * N + np.concatenate(cols)
+    unique, slots = np.unique(keys, return_inverse=True)
+    counts = np.bincount(unique // N, minlength=N)
+    indptr = np.concatenate([[0], np.cumsum(counts)])
+    return _Pattern(
+        signature,
+        [p.indices for p in parts],
+        slots.ravel(),
+        indptr.astype(np.int64),
+        (unique % N).astype(np.int64),
+    )

@@ -1,0 +1,147 @@
+"""Checking a system's derivatives against central differences."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .system import ParticleSystem
+
+#: Above this many degrees of freedom the Jacobians are checked along random
+#: directions instead of column by column (each column costs two force calls).
+FULL_CHECK_LIMIT = 600
+
+
+@dataclass
+class DerivativeRow:
+    """One term's errors: max relative error of each comparison (NaN where not applicable)."""
+
+    term: str
+    force: float  # f(v=0) vs −∇U
+    dfdx: float  # ∂f/∂x vs differences of f in x
+    dfdv: float  # ∂f/∂v vs differences of f in v
+    ok: bool
+
+
+@dataclass
+class DerivativeReport:
+    """Result of :func:`check_derivatives`; ``print`` it for a table."""
+
+    rows: list[DerivativeRow] = field(default_factory=list)
+    tolerance: float = 1e-6
+
+    @property
+    def ok(self) -> bool:
+        """True when every term passes."""
+        return all(r.ok for r in self.rows)
+
+    def __str__(self) -> str:
+        def fmt(e):
+            return "      —" if np.isnan(e) else f"{e:7.1e}"
+
+        width = max([len("term")] + [len(r.term) for r in self.rows])
+        head = f"{'term':<{width}}  f vs −∇U  ∂f/∂x    ∂f/∂v"
+        lines = [f"{head}    (max relative error, tolerance {self.tolerance:g})"]
+        for r in self.rows:
+            status = "ok" if r.ok else "FAIL"
+            lines.append(f"{r.term:<{width}}  {fmt(r.force)}   {fmt(r.dfdx)}  {fmt(r.dfdv)}  {status}")
+        return "\n".join(lines)
+
+
+def check_derivatives(
+    system: ParticleSystem,
+    x=None,
+    v=None,
+    *,
+    tolerance: float = 1e-6,
+    step: float | None = None,
+    velocity_step: float | None = None,
+    seed: int = 0,
+) -> DerivativeReport:
+    """Compare each term's forces and Jacobians with central differences.
+
+    For every term, at state (x, v) (default: the system's):
+
+    - forces at v = 0 against −∇U, with ∇U by central differences of the
+      term's energy (skipped for terms with ``has_potential = False``);
+    - ∂f/∂x and ∂f/∂v (exact, ``definite=False``) against central
+      differences of the term's forces in x and in v.
+
+    The error is max|analytic − numeric| / max(max|analytic|, max|numeric|)
+    over all entries (0 when both vanish). Up to ``FULL_CHECK_LIMIT`` degrees
+    of freedom every entry is compared; above it, the Jacobians are applied
+    to 4 random directions and ∇U is compared along them.
+
+    Parameters
+    ----------
+    step : float, optional
+        Position step; default 1e-6 times the extent of the positions.
+    velocity_step : float, optional
+        Velocity step; default 1e-4 times max(1, the largest speed component).
+        Forces are usually linear in v, where a larger step loses nothing to
+        truncation and much less to rounding.
+    """
+    x0, v0 = system._state(x, v)
+    x0, v0 = x0.copy(), v0.copy()
+    if step is None:
+        extent = float(np.ptp(x0, axis=0).max()) if system.n > 1 else 0.0
+        step = 1e-6 * (extent if extent > 0 else max(1.0, float(np.abs(x0).max())))
+    if velocity_step is None:
+        velocity_step = 1e-4 * max(1.0, float(np.abs(v0).max()))
+    rng = np.random.default_rng(seed)
+    N = 3 * system.n
+    directions = None if N <= FULL_CHECK_LIMIT else rng.standard_normal((4, N))
+    report = DerivativeReport(tolerance=tolerance)
+    report.rows = [_check_term(system, t, x0, v0, (step, velocity_step), directions, tolerance) for t in system.terms]
+    return report
+
+
+def _check_term(system, term, x0, v0, steps, directions, tolerance) -> DerivativeRow:
+    """The three comparisons of :func:`check_derivatives` for one term."""
+    step, velocity_step = steps
+    only = [term]
+    xf, vf = x0.ravel(), v0.ravel()
+
+    def energy(y):
+        return system.potential_energy(y.reshape(-1, 3), v0, terms=only)
+
+    def force(y, w):
+        return system.forces(y.reshape(-1, 3), w.reshape(-1, 3), terms=only).ravel()
+
+    e_force = np.nan
+    if term.has_potential:
+        f_at_rest = force(xf, np.zeros_like(vf))
+        grad = _differences(energy, xf, step, directions)
+        e_force = _relative(-f_at_rest if directions is None else -(directions @ f_at_rest), grad)
+    K, D = system.jacobians(x0, v0, terms=only)
+    e_x = _relative(_apply(K, directions), _differences(lambda y: force(y, vf), xf, step, directions))
+    e_v = _relative(_apply(D, directions), _differences(lambda w: force(xf, w), vf, velocity_step, directions))
+    errors = [e for e in (e_force, e_x, e_v) if not np.isnan(e)]
+    return DerivativeRow(term.label, e_force, e_x, e_v, all(e <= tolerance for e in errors))
+
+
+def _differences(fn, y0, h, directions):
+    """Central differences of fn at y0: per coordinate (columns), or along ``directions``."""
+    if directions is None:
+        cols = []
+        for i in range(len(y0)):
+            y = y0.copy()
+            y[i] += h
+            plus = fn(y)
+            y[i] -= 2 * h
+            cols.append((np.asarray(plus) - np.asarray(fn(y))) / (2 * h))
+        return np.stack(cols, axis=-1)
+    return np.stack([(np.asarray(fn(y0 + h * w)) - np.asarray(fn(y0 - h * w))) / (2 * h) for w in directions])
+
+
+def _apply(J, directions):
+    return J.toarray() if directions is None else np.stack([J @ w for w in directions])
+
+
+def _relative(a, b) -> float:
+    a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
+    scale = max(np.abs(a).max(initial=0.0), np.abs(b).max(initial=0.0))
+    if not np.isfinite(scale):
+        return np.inf
+    return float(np.abs(a - b).max(initial=0.0) / scale) if scale > 0 else 0.0

@@ -1,0 +1,139 @@
+"""Stepping a system in time, and the recorded trajectory."""
+
+from __future__ import annotations
+
+import numbers
+from dataclasses import dataclass
+
+import numpy as np
+
+from . import _validate as check
+from .errors import SimulationError
+from .integrators import Integrator, make_integrator
+from .system import ParticleSystem
+
+
+@dataclass
+class Trajectory:
+    """Frames recorded by :meth:`Simulator.run`; F frames, the initial state included.
+
+    Attributes
+    ----------
+    times : (F,) float64, simulated time of each frame (s)
+    steps : (F,) int64, step count of each frame
+    positions, velocities : (F, n, 3) float64
+    kinetic_energy, potential_energy : (F,) float64 (J)
+    """
+
+    times: np.ndarray
+    steps: np.ndarray
+    positions: np.ndarray
+    velocities: np.ndarray
+    kinetic_energy: np.ndarray
+    potential_energy: np.ndarray
+
+    @property
+    def total_energy(self) -> np.ndarray:
+        """Kinetic plus potential energy, (F,) (J)."""
+        return self.kinetic_energy + self.potential_energy
+
+    def __len__(self) -> int:
+        return len(self.times)
+
+
+class Simulator:
+    """Advances a :class:`ParticleSystem` with a fixed time step.
+
+    Parameters
+    ----------
+    system : ParticleSystem
+    dt : float
+        Time step h > 0 (s).
+    integrator : str or Integrator
+        One of ``"explicit_euler"``, ``"symplectic_euler"``, ``"verlet"``,
+        ``"rk4"``, ``"implicit_euler"`` (default), or an Integrator instance.
+    **options
+        Passed to the integrator's constructor, e.g. ``definite=False`` or
+        ``solver="cg"`` for ``implicit_euler``.
+
+    Attributes
+    ----------
+    time : float
+        Simulated time (s).
+    step_count : int
+        Steps taken.
+    """
+
+    def __init__(
+        self, system: ParticleSystem, dt: float, integrator: str | Integrator = "implicit_euler", **options
+    ) -> None:
+        if not isinstance(system, ParticleSystem):
+            raise ValueError(f"Simulator expects a potentia.ParticleSystem, got {type(system).__name__}")
+        self.system = system
+        self.dt = check.scalar(dt, "dt", positive=True)
+        self.integrator = make_integrator(integrator, **options)
+        self.time = 0.0
+        self.step_count = 0
+
+    def step(self, n: int = 1) -> None:
+        """Take ``n`` steps.
+
+        Raises
+        ------
+        SimulationError
+            If a step produces a non-finite state; the system keeps the last
+            finite one.
+        """
+        n = _count(n, "n")
+        s = self.system
+        for _ in range(n):
+            x1, v1 = self.integrator.advance(s, self.dt)
+            if not (np.all(np.isfinite(x1)) and np.all(np.isfinite(v1))):
+                k = self.step_count + 1
+                raise SimulationError(
+                    f"the state became non-finite at step {k} (t = {self.time:.6g} s) with "
+                    f"{self.integrator.name or type(self.integrator).__name__} at dt = {self.dt:g} s; "
+                    f"the system was left at step {k - 1}. Try a smaller dt, or "
+                    f"integrator='implicit_euler' for stiff systems.",
+                    step=k,
+                    time=self.time,
+                )
+            s.x, s.v = x1, v1
+            self.step_count += 1
+            self.time = self.step_count * self.dt
+
+    def run(self, steps: int, record_every: int = 1) -> Trajectory:
+        """Take ``steps`` steps, recording every ``record_every``-th state.
+
+        Frames are the current state and the states after record_every,
+        2·record_every, … steps: F = steps // record_every + 1.
+        """
+        steps = _count(steps, "steps")
+        record_every = _count(record_every, "record_every", minimum=1)
+        s = self.system
+        F = steps // record_every + 1
+        traj = Trajectory(
+            times=np.empty(F),
+            steps=np.empty(F, dtype=np.int64),
+            positions=np.empty((F, s.n, 3)),
+            velocities=np.empty((F, s.n, 3)),
+            kinetic_energy=np.empty(F),
+            potential_energy=np.empty(F),
+        )
+        for frame in range(F):
+            if frame:
+                self.step(record_every)
+            traj.times[frame] = self.time
+            traj.steps[frame] = self.step_count
+            traj.positions[frame] = s.x
+            traj.velocities[frame] = s.v
+            traj.kinetic_energy[frame] = s.kinetic_energy()
+            traj.potential_energy[frame] = s.potential_energy()
+        self.step(steps - (F - 1) * record_every)
+        return traj
+
+
+def _count(value, name: str, minimum: int = 0) -> int:
+    if isinstance(value, bool) or not isinstance(value, numbers.Integral) or value < minimum:
+        raise ValueError(f"{name} must be an integer >= {minimum}, got {value!r}")
+    return int(value)

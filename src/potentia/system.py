@@ -1,0 +1,186 @@
+"""The particle system: state, masses, and the registry of force terms."""
+
+from __future__ import annotations
+
+import numpy as np
+import scipy.sparse as sp
+
+from . import _validate as check
+from .assembly import JacobianAccumulator
+from .terms.base import Term
+
+
+class ParticleSystem:
+    """Particles, their state, and the terms acting on them.
+
+    The state is the note's flat vector p (§2) held as an (n, 3) array:
+    ``s.x.reshape(-1)`` is p itself, a view. Every evaluation method takes
+    optional ``x=`` and ``v=`` to evaluate at another state without
+    changing the system.
+
+    Parameters
+    ----------
+    positions : (n, 3) array of float (m)
+    velocities : (n, 3) array or None (zeros) (m/s)
+    masses : float or (n,) array (kg)
+        Must be > 0 for every particle that is not fixed.
+    fixed : None, (n,) bool mask, or array of indices
+        Fixed particles never move: their velocity is held at zero and the
+        integrators leave their positions unchanged.
+
+    Attributes
+    ----------
+    x, v : (n, 3) float64 arrays, the state.
+    masses : (n,) float64
+    fixed : (n,) bool
+    terms : list of :class:`~potentia.Term`
+    """
+
+    def __init__(self, positions, velocities=None, masses=1.0, fixed=None) -> None:
+        x = check.vectors(positions, "positions")
+        n = x.shape[0]
+        if n == 0:
+            raise ValueError("positions must hold at least one particle, got shape (0, 3)")
+        v = np.zeros_like(x) if velocities is None else check.vectors(velocities, "velocities", count=n)
+        self._x, self._v = x, v.copy()
+        self.masses = check.coefficient(masses, "masses", n)
+        self.fixed = _fixed_mask(fixed, n)
+        light = (self.masses <= 0) & ~self.fixed
+        if light.any():
+            i = int(np.argmax(light))
+            raise ValueError(f"masses[{i}] = {self.masses[i]:g} must be > 0 for a particle that is not fixed")
+        self._v[self.fixed] = 0.0
+        self.terms: list[Term] = []
+        self._pattern_cache: dict = {}
+
+    # -- state ---------------------------------------------------------------------
+    @property
+    def n(self) -> int:
+        """Number of particles."""
+        return self._x.shape[0]
+
+    @property
+    def x(self) -> np.ndarray:
+        """Positions (n, 3); assigning copies into the same buffer."""
+        return self._x
+
+    @x.setter
+    def x(self, value) -> None:
+        self._x[...] = check.vectors(value, "x", count=self.n)
+
+    @property
+    def v(self) -> np.ndarray:
+        """Velocities (n, 3); assigning copies into the same buffer (fixed rows stay 0)."""
+        return self._v
+
+    @v.setter
+    def v(self, value) -> None:
+        self._v[...] = check.vectors(value, "v", count=self.n)
+        self._v[self.fixed] = 0.0
+
+    def get_state(self) -> tuple[np.ndarray, np.ndarray]:
+        """Copies of (x, v)."""
+        return self._x.copy(), self._v.copy()
+
+    def set_state(self, x, v) -> None:
+        """Set positions and velocities (copied)."""
+        self.x, self.v = x, v
+
+    # -- terms -----------------------------------------------------------------------
+    def add(self, term: Term) -> Term:
+        """Add a term, validating it against this system, and return it."""
+        if not isinstance(term, Term):
+            raise ValueError(
+                f"ParticleSystem.add expects a potentia.Term, got {type(term).__name__}; "
+                "a term of your own derives from potentia.Term (see its docstring)"
+            )
+        term.bind(self)
+        self.terms.append(term)
+        return term
+
+    # -- evaluation ------------------------------------------------------------------
+    def _state(self, x, v):
+        x = self._x if x is None else np.ascontiguousarray(x, dtype=np.float64).reshape(self.n, 3)
+        v = self._v if v is None else np.ascontiguousarray(v, dtype=np.float64).reshape(self.n, 3)
+        return x, v
+
+    def potential_energy(self, x=None, v=None, *, terms=None) -> float:
+        """U = Σ over terms of their potentials (J)."""
+        x, v = self._state(x, v)
+        return float(sum(t.energy(x, v) for t in self._terms(terms)))
+
+    def kinetic_energy(self, x=None, v=None) -> float:
+        """T = ½ Σ m_i |v_i|² (J)."""
+        _, v = self._state(x, v)
+        return float(0.5 * np.dot(self.masses, np.einsum("ij,ij->i", v, v)))
+
+    def forces(self, x=None, v=None, *, terms=None) -> np.ndarray:
+        """f = −(∂U/∂p)ᵀ plus every dissipative force, shape (n, 3) (N).
+
+        Includes the forces on fixed particles (the integrators ignore them).
+        """
+        x, v = self._state(x, v)
+        f = np.zeros((self.n, 3))
+        for t in self._terms(terms):
+            t.add_forces(x, v, f)
+        return f
+
+    def jacobians(self, x=None, v=None, *, definite: bool = False, terms=None):
+        """(∂f/∂x, ∂f/∂v) as scipy.sparse CSR arrays of shape (3n, 3n).
+
+        Parameters
+        ----------
+        definite : bool
+            False (default): the exact derivatives. True: the negative
+            semi-definite approximations that implicit integrators want
+            (compressed springs clamped, non-symmetric damping blocks dropped,
+            see each term).
+        """
+        x, v = self._state(x, v)
+        jac = JacobianAccumulator(self.n)
+        for t in self._terms(terms):
+            t.add_jacobians(x, v, jac, definite)
+        cache = self._pattern_cache if terms is None else {}
+        return jac.assemble(cache)
+
+    def accelerations(self, x=None, v=None) -> np.ndarray:
+        """a = f / m, zero for fixed particles: the derivative evaluation integrators use."""
+        f = self.forces(x, v)
+        return f * self.inverse_masses[:, None]
+
+    @property
+    def inverse_masses(self) -> np.ndarray:
+        """1/m per particle, 0 for fixed particles, shape (n,)."""
+        inv = np.zeros(self.n)
+        free = ~self.fixed
+        inv[free] = 1.0 / self.masses[free]
+        return inv
+
+    def mass_matrix(self) -> sp.dia_array:
+        """M = diag(m_1, m_1, m_1, m_2, ...), shape (3n, 3n)."""
+        return sp.diags_array(np.repeat(self.masses, 3))
+
+    def _terms(self, terms):
+        return self.terms if terms is None else terms
+
+    def __repr__(self) -> str:
+        names = ", ".join(repr(t) for t in self.terms) or "no terms"
+        return f"ParticleSystem({self.n} particles, {int(self.fixed.sum())} fixed; {names})"
+
+
+def _fixed_mask(fixed, n: int) -> np.ndarray:
+    mask = np.zeros(n, dtype=bool)
+    if fixed is None:
+        return mask
+    arr = np.asarray(fixed)
+    if arr.dtype == bool:
+        if arr.shape != (n,):
+            raise ValueError(f"fixed as a mask must have shape ({n},), got {arr.shape}")
+        return arr.copy()
+    if arr.size == 0:
+        return mask
+    if arr.dtype.kind not in "iu" or arr.ndim != 1:
+        raise ValueError(f"fixed must be None, a bool mask of shape ({n},), or a 1-d index array")
+    check.indices_in_range(arr, "fixed", n)
+    mask[arr] = True
+    return mask

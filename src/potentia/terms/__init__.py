@@ -1,0 +1,40 @@
+"""Force terms: one module per family.
+
+=================  ============================================  ==========
+module             classes                                       note
+=================  ============================================  ==========
+``pair``           DistanceSquared, Distance, PowerLaw,          §4
+                   RadialPair (lift a φ(l) of your own)
+``springs``        ZeroLengthSpring, Spring                      §5
+``bend``           BendSpring                                    §6
+``constraint``     Constraint (a C(p) of your own)               §5
+``fields``         Gravity, Drag                                 —
+``colliders``      Plane, Sphere                                 §5 (one-sided)
+=================  ============================================  ==========
+"""
+
+from ._kernels import COINCIDENT
+from .base import Term
+from .bend import BendSpring
+from .colliders import Plane, Sphere
+from .constraint import Constraint
+from .fields import Drag, Gravity
+from .pair import Distance, DistanceSquared, PowerLaw, RadialPair
+from .springs import Spring, ZeroLengthSpring
+
+__all__ = [
+    "COINCIDENT",
+    "BendSpring",
+    "Constraint",
+    "Distance",
+    "DistanceSquared",
+    "Drag",
+    "Gravity",
+    "Plane",
+    "PowerLaw",
+    "RadialPair",
+    "Sphere",
+    "Spring",
+    "Term",
+    "ZeroLengthSpring",
+]

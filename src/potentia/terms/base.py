@@ -1,0 +1,111 @@
+"""The extension point of potentia: the :class:`Term` base class."""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+if TYPE_CHECKING:
+    from ..assembly import JacobianAccumulator
+    from ..system import ParticleSystem
+
+
+class Term:
+    """Base class of every force term (potentials, dampers, fields, colliders).
+
+    A term is one family of forces acting on a :class:`~potentia.ParticleSystem`.
+    It never owns the state: every method receives the positions ``x`` and
+    velocities ``v`` (both ``(n, 3)`` float64) and adds its contribution into
+    an accumulator, as the force objects of Witkin & Baraff's course notes do.
+    The system sums the terms; integrators see only the system.
+
+    **Writing a term of your own.** Derive from :class:`Term` and override:
+
+    ``energy(x, v) -> float``
+        The potential U of the term (0.0 for a purely dissipative term, in
+        which case also set the class attribute ``has_potential = False``).
+    ``add_forces(x, v, f) -> None``
+        Add f = −(∂U/∂p)ᵀ plus any dissipative force into ``f`` (n, 3), in place.
+    ``add_jacobians(x, v, jac, definite) -> None``
+        Add the 3x3 blocks of ∂f/∂x and ∂f/∂v through ``jac``
+        (:class:`~potentia.assembly.JacobianAccumulator`: ``add_blocks``,
+        ``add_pair_blocks``, ``add_particle_blocks``). With ``definite``
+        the term may give a negative semi-definite approximation of ∂f/∂x
+        (implicit integrators ask for it); otherwise it gives the exact one.
+        The default adds nothing, which is right only for forces that depend
+        on neither x nor v.
+    ``bind(system) -> None`` (optional)
+        Called by ``ParticleSystem.add``: validate indices against the system
+        and keep what the term needs of it (masses, say). Call ``super().bind``.
+
+    Pass the same index arrays to ``jac`` on every call: the sparsity pattern
+    is cached by their identity. Check a new term with
+    :func:`potentia.check_derivatives`, which compares all three methods
+    against central differences.
+
+    Examples
+    --------
+    A uniform wind pushing every particle (no potential, no derivatives):
+
+    >>> import numpy as np
+    >>> import potentia as pt
+    >>> class Wind(pt.Term):
+    ...     has_potential = False
+    ...     def __init__(self, force):
+    ...         self.force = np.asarray(force, dtype=float)
+    ...     def energy(self, x, v):
+    ...         return 0.0
+    ...     def add_forces(self, x, v, f):
+    ...         f += self.force
+    >>> s = pt.ParticleSystem(np.zeros((2, 3)))
+    >>> _ = s.add(Wind([1.0, 0.0, 0.0]))
+    >>> s.forces()[0]
+    array([1., 0., 0.])
+
+    An anchor spring U = k/2 |p_i − c|², with its exact Jacobian:
+
+    >>> class Anchor(pt.Term):
+    ...     def __init__(self, i, c, k):
+    ...         self.i, self.c, self.k = np.array([i]), np.asarray(c, float), k
+    ...     def energy(self, x, v):
+    ...         return 0.5 * self.k * np.sum((x[self.i] - self.c) ** 2)
+    ...     def add_forces(self, x, v, f):
+    ...         f[self.i] -= self.k * (x[self.i] - self.c)
+    ...     def add_jacobians(self, x, v, jac, definite):
+    ...         jac.add_particle_blocks(self.i, dfdx=-self.k * np.eye(3)[None])
+    >>> _ = s.add(Anchor(1, [0.0, 0.0, 1.0], 10.0))
+    >>> pt.check_derivatives(s).ok
+    True
+    """
+
+    #: False for terms with forces that are not −∇U (drag, wind): the
+    #: derivative check then skips the comparison of forces with −∇U.
+    has_potential: bool = True
+
+    def bind(self, system: ParticleSystem) -> None:
+        """Validate the term against ``system``; called by ``ParticleSystem.add``."""
+
+    def energy(self, x: np.ndarray, v: np.ndarray) -> float:
+        """Potential energy of the term at state (x, v)."""
+        raise NotImplementedError(
+            f"{type(self).__name__} must override energy(x, v) -> float (see potentia.Term)"
+        )
+
+    def add_forces(self, x: np.ndarray, v: np.ndarray, f: np.ndarray) -> None:
+        """Add the term's forces at (x, v) into ``f`` (n, 3), in place."""
+        raise NotImplementedError(
+            f"{type(self).__name__} must override add_forces(x, v, f) (see potentia.Term)"
+        )
+
+    def add_jacobians(self, x: np.ndarray, v: np.ndarray, jac: JacobianAccumulator, definite: bool) -> None:
+        """Add the term's blocks of ∂f/∂x and ∂f/∂v at (x, v) through ``jac``."""
+
+    @property
+    def label(self) -> str:
+        """Name of the term in reports: its class name."""
+        return type(self).__name__
+
+    def __repr__(self) -> str:
+        m = getattr(self, "size", None)
+        return f"{self.label}({m} elements)" if m is not None else f"{self.label}()"

@@ -1,0 +1,60 @@
+"""Forces that act on every particle alone: uniform gravity and linear drag."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .. import _validate as check
+from .base import Term
+
+
+class Gravity(Term):
+    """Uniform gravitational field, U = −Σ_i m_i g·p_i, f_i = m_i g.
+
+    Parameters
+    ----------
+    acceleration : (3,) array, g in m/s² (default (0, 0, −9.81): z is up).
+    """
+
+    def __init__(self, acceleration=(0.0, 0.0, -9.81)) -> None:
+        self.acceleration = check.vector3(acceleration, "Gravity: acceleration")
+
+    def bind(self, system) -> None:
+        self._masses = system.masses
+
+    def energy(self, x, v) -> float:
+        return -float(self._masses @ (x @ self.acceleration))
+
+    def add_forces(self, x, v, f) -> None:
+        f += self._masses[:, None] * self.acceleration
+
+
+class Drag(Term):
+    """Linear drag f_i = −c_i v_i (dissipative: no potential).
+
+    ∂f_i/∂v_i = −c_i I.
+
+    Parameters
+    ----------
+    coefficient : float or (n,) array, c >= 0 (kg/s)
+    """
+
+    has_potential = False
+
+    def __init__(self, coefficient) -> None:
+        self._value = coefficient
+        self.coefficient = None
+
+    def bind(self, system) -> None:
+        self.coefficient = check.coefficient(self._value, "Drag: coefficient", system.n)
+        self._all = np.arange(system.n)
+        self._D = -self.coefficient[:, None, None] * np.eye(3)
+
+    def energy(self, x, v) -> float:
+        return 0.0
+
+    def add_forces(self, x, v, f) -> None:
+        f -= self.coefficient[:, None] * v
+
+    def add_jacobians(self, x, v, jac, definite) -> None:
+        jac.add_particle_blocks(self._all, dfdv=self._D)

@@ -1,0 +1,74 @@
+"""Damped springs of the note's §5 (Witkin's constraint forces with closed-form J)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .pair import LinearPair, RadialPair
+
+
+class ZeroLengthSpring(LinearPair):
+    """Zero-rest-length damped spring, C = p_k − p_l (note §5).
+
+    U = ks/2 |p_k − p_l|², and the Witkin force f = −Jᵀ(ks C + kd dC/dt)::
+
+        f_i = −(δ_ki − δ_li)(ks (p_k − p_l) + kd (v_k − v_l))
+
+    Parameters
+    ----------
+    pairs : (m, 2) int array
+    stiffness : float or (m,) array, ks >= 0 (N/m)
+    damping : float or (m,) array, kd >= 0 (N s/m)
+    """
+
+    def __init__(self, pairs, stiffness, damping=0.0) -> None:
+        super().__init__(pairs)
+        self.stiffness = self._coefficient(stiffness, "stiffness")
+        self.damping = self._coefficient(damping, "damping")
+        self._setup(self.stiffness, self.damping)
+
+
+class Spring(RadialPair):
+    """Damped spring with rest length, C = |p_k − p_l| − L (note §5).
+
+    U = ks/2 (l − L)², and::
+
+        f_i = −(δ_ki − δ_li) u (ks (l − L) + kd uᵀ(v_k − v_l))
+
+    The elastic Jacobian is −ks [u uᵀ + (1 − L/l) P] (NOTES.md), indefinite
+    when compressed (l < L). ``ParticleSystem.jacobians(definite=True)``,
+    the default inside ``implicit_euler``, clamps (1 − L/l) at 0 and drops the
+    non-symmetric damping block; ``definite=False`` gives the exact blocks.
+
+    Parameters
+    ----------
+    pairs : (m, 2) int array
+    stiffness : float or (m,) array, ks >= 0 (N/m)
+    damping : float or (m,) array, kd >= 0 (N s/m)
+    rest_length : None, float or (m,) array, L >= 0 (m)
+        None: the lengths of the pairs when the spring is added to a system.
+    """
+
+    def __init__(self, pairs, stiffness, damping=0.0, rest_length=None) -> None:
+        super().__init__(pairs)
+        self.stiffness = self._coefficient(stiffness, "stiffness")
+        self.damping = self._coefficient(damping, "damping")
+        self.rest_length = None if rest_length is None else self._coefficient(rest_length, "rest_length")
+
+    def bind(self, system) -> None:
+        super().bind(system)
+        if self.rest_length is None:
+            self.rest_length = self.lengths(system.x)
+
+    def tension(self, x: np.ndarray) -> np.ndarray:
+        """Elastic tension ks (l − L) of every spring, shape (m,); positive when stretched."""
+        return self.stiffness * (self.lengths(x) - self.rest_length)
+
+    def phi(self, l):
+        return 0.5 * self.stiffness * (l - self.rest_length) ** 2
+
+    def dphi(self, l):
+        return self.stiffness * (l - self.rest_length)
+
+    def d2phi(self, l):
+        return self.stiffness
