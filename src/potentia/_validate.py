@@ -69,22 +69,24 @@ def coefficient(value, name: str, count: int, *, signed: bool = False, positive:
         arr = np.array(value, dtype=np.float64)
     except (TypeError, ValueError) as exc:
         raise ValueError(f"{name} must be a number or an array of numbers: {exc}") from None
-    if arr.ndim == 0:
-        arr = np.full(count, float(arr))
-        label = name
-    elif arr.shape != (count,):
+    given_scalar = arr.ndim == 0
+    if not given_scalar and arr.shape != (count,):
         raise ValueError(f"{name} must be a scalar or have shape ({count},), got {arr.shape}")
-    else:
-        label = name
-    _finite(arr, label)
+    arr = np.ascontiguousarray(np.broadcast_to(arr, (count,)), dtype=np.float64)
+
+    def where(i):
+        return name if given_scalar else f"{name}[{i}]"
+
+    bad = ~np.isfinite(arr)
+    if bad.any():
+        i = int(np.argmax(bad))
+        raise ValueError(f"{where(i)} = {arr[i]} is not finite")
     if not signed:
         bad = arr <= 0 if positive else arr < 0
         if bad.any():
             i = int(np.argmax(bad))
-            what = "must be > 0" if positive else "must be >= 0"
-            where = f"{label}[{i}]" if np.ndim(value) else label
-            raise ValueError(f"{where} = {arr[i]:g} {what}")
-    return np.ascontiguousarray(arr)
+            raise ValueError(f"{where(i)} = {arr[i]:g} must be {'> 0' if positive else '>= 0'}")
+    return arr
 
 
 def index_tuples(value, name: str, width: int) -> np.ndarray:

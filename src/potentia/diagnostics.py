@@ -68,8 +68,11 @@ def check_derivatives(
     - ∂f/∂x and ∂f/∂v (exact, ``definite=False``) against central
       differences of the term's forces in x and in v.
 
-    The error is max|analytic − numeric| / max(max|analytic|, max|numeric|)
-    over all entries (0 when both vanish). Up to ``FULL_CHECK_LIMIT`` degrees
+    The error is max|analytic − numeric| / max(max|analytic|, max|numeric|,
+    floor) over all entries. The floor is 1e-3 of the term's own scale
+    (max|∂f/∂x| · extent for forces, max|f| / extent for ∂f/∂x, max|f| /
+    speed for ∂f/∂v), so that a term at rest, whose forces vanish, is not
+    failed for the O(h²) differencing noise around zero. Up to ``FULL_CHECK_LIMIT`` degrees
     of freedom every entry is compared; above it, the Jacobians are applied
     to 4 random directions and ∇U is compared along them.
 
@@ -84,22 +87,33 @@ def check_derivatives(
     """
     x0, v0 = system._state(x, v)
     x0, v0 = x0.copy(), v0.copy()
-    if step is None:
-        extent = float(np.ptp(x0, axis=0).max()) if system.n > 1 else 0.0
-        step = 1e-6 * (extent if extent > 0 else max(1.0, float(np.abs(x0).max())))
-    if velocity_step is None:
-        velocity_step = 1e-4 * max(1.0, float(np.abs(v0).max()))
-    rng = np.random.default_rng(seed)
+    extent = float(np.ptp(x0, axis=0).max()) if system.n > 1 else 0.0
+    length = extent if extent > 0 else max(1.0, float(np.abs(x0).max()))
+    speed = max(1.0, float(np.abs(v0).max()))
+    scales = _Scales(
+        length=length,
+        speed=speed,
+        step=1e-6 * length if step is None else float(step),
+        velocity_step=1e-4 * speed if velocity_step is None else float(velocity_step),
+    )
     N = 3 * system.n
+    rng = np.random.default_rng(seed)
     directions = None if N <= FULL_CHECK_LIMIT else rng.standard_normal((4, N))
     report = DerivativeReport(tolerance=tolerance)
-    report.rows = [_check_term(system, t, x0, v0, (step, velocity_step), directions, tolerance) for t in system.terms]
+    report.rows = [_check_term(system, t, x0, v0, scales, directions, tolerance) for t in system.terms]
     return report
 
 
-def _check_term(system, term, x0, v0, steps, directions, tolerance) -> DerivativeRow:
+@dataclass
+class _Scales:
+    length: float  # extent of the positions
+    speed: float
+    step: float  # difference step in x
+    velocity_step: float  # difference step in v
+
+
+def _check_term(system, term, x0, v0, sc: _Scales, directions, tolerance) -> DerivativeRow:
     """The three comparisons of :func:`check_derivatives` for one term."""
-    step, velocity_step = steps
     only = [term]
     xf, vf = x0.ravel(), v0.ravel()
 
@@ -109,14 +123,18 @@ def _check_term(system, term, x0, v0, steps, directions, tolerance) -> Derivativ
     def force(y, w):
         return system.forces(y.reshape(-1, 3), w.reshape(-1, 3), terms=only).ravel()
 
+    K, D = system.jacobians(x0, v0, terms=only)
+    f_scale = np.abs(force(xf, vf)).max()
     e_force = np.nan
     if term.has_potential:
         f_at_rest = force(xf, np.zeros_like(vf))
-        grad = _differences(energy, xf, step, directions)
-        e_force = _relative(-f_at_rest if directions is None else -(directions @ f_at_rest), grad)
-    K, D = system.jacobians(x0, v0, terms=only)
-    e_x = _relative(_apply(K, directions), _differences(lambda y: force(y, vf), xf, step, directions))
-    e_v = _relative(_apply(D, directions), _differences(lambda w: force(xf, w), vf, velocity_step, directions))
+        grad = _differences(energy, xf, sc.step, directions)
+        floor = 1e-3 * np.abs(K.data).max(initial=0.0) * sc.length
+        e_force = _relative(-f_at_rest if directions is None else -(directions @ f_at_rest), grad, floor)
+    fd_x = _differences(lambda y: force(y, vf), xf, sc.step, directions)
+    fd_v = _differences(lambda w: force(xf, w), vf, sc.velocity_step, directions)
+    e_x = _relative(_apply(K, directions), fd_x, 1e-3 * f_scale / sc.length)
+    e_v = _relative(_apply(D, directions), fd_v, 1e-3 * f_scale / sc.speed)
     errors = [e for e in (e_force, e_x, e_v) if not np.isnan(e)]
     return DerivativeRow(term.label, e_force, e_x, e_v, all(e <= tolerance for e in errors))
 
@@ -139,9 +157,9 @@ def _apply(J, directions):
     return J.toarray() if directions is None else np.stack([J @ w for w in directions])
 
 
-def _relative(a, b) -> float:
+def _relative(a, b, floor: float = 0.0) -> float:
     a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
-    scale = max(np.abs(a).max(initial=0.0), np.abs(b).max(initial=0.0))
+    scale = max(np.abs(a).max(initial=0.0), np.abs(b).max(initial=0.0), floor)
     if not np.isfinite(scale):
         return np.inf
     return float(np.abs(a - b).max(initial=0.0) / scale) if scale > 0 else 0.0

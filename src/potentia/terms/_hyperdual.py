@@ -187,6 +187,19 @@ class HyperDual:
     def __pos__(self):
         return self
 
+    # comparisons act on the values (for np.where and masks)
+    def __lt__(self, o):
+        return np.less(self, o)
+
+    def __le__(self, o):
+        return np.less_equal(self, o)
+
+    def __gt__(self, o):
+        return np.greater(self, o)
+
+    def __ge__(self, o):
+        return np.greater_equal(self, o)
+
     def __matmul__(self, o):
         raise TypeError(_unsupported("the @ operator"))
 
