@@ -8,6 +8,8 @@ matrices with one vectorised ``np.bincount``, no Python loop over elements.
 The sparsity pattern (where each block entry lands in the CSR arrays) is
 computed once and cached: it depends only on the index arrays the terms
 pass, which are the same objects on every call for every built-in term.
+The values are then added into the CSR data by compiled serial loops, in a
+fixed order, so the result is the same to the bit on every run.
 """
 
 from __future__ import annotations
@@ -16,6 +18,7 @@ from dataclasses import dataclass
 
 import numpy as np
 import scipy.sparse as sp
+from numba import njit
 
 #: Sign pattern of a two-particle element whose force depends on d = p_k − p_l
 #: only: ∂f_k/∂p_k = B, ∂f_k/∂p_l = −B, ∂f_l/∂p_k = −B, ∂f_l/∂p_l = B.
@@ -33,7 +36,7 @@ class _Part:
 class _Pattern:
     signature: tuple
     keep_alive: list  # the index arrays, so that their ids stay unique
-    slots: np.ndarray  # (entries,) position of each block entry in the CSR data
+    slots: list  # per part: (m, q, q, 3, 3) position of each block entry in the CSR data
     indptr: np.ndarray
     indices: np.ndarray
 
@@ -87,32 +90,52 @@ class JacobianAccumulator:
     def assemble(self, cache: dict | None = None) -> tuple[sp.csr_array, sp.csr_array]:
         """Return (∂f/∂x, ∂f/∂v) as CSR arrays of shape (3n, 3n).
 
-        ``cache`` is a dict owned by the caller (the system) in which the
-        sparsity pattern of each matrix is kept between calls.
+        Both matrices share one sparsity pattern, the union of all blocks
+        and the diagonal, so that combinations such as M − h D − h² K are
+        plain operations on their ``data`` arrays. ``cache`` is a dict owned by
+        the caller (the system) in which that pattern is kept between calls.
         """
         cache = {} if cache is None else cache
-        return tuple(self._assemble(key, cache) for key in ("dfdx", "dfdv"))
-
-    def _assemble(self, key: str, cache: dict) -> sp.csr_array:
-        parts = self._parts[key]
         N = 3 * self.n
-        if not parts:
-            return sp.csr_array((N, N))
-        signature = tuple((id(p.indices), p.indices.shape, p.pair) for p in parts)
-        pattern = cache.get(key)
+        parts = [(key, p) for key in ("dfdx", "dfdv") for p in self._parts[key]]
+        signature = (N,) + tuple((key, id(p.indices), p.indices.shape, p.pair) for key, p in parts)
+        pattern = cache.get("pattern")
         if pattern is None or pattern.signature != signature:
-            pattern = _build_pattern(parts, N, signature)
-            cache[key] = pattern
-        values = np.concatenate([_entries(p) for p in parts])
-        data = np.bincount(pattern.slots, weights=values, minlength=len(pattern.indices))
-        return sp.csr_array((data, pattern.indices, pattern.indptr), shape=(N, N))
+            pattern = _build_pattern([p for _, p in parts], N, signature)
+            cache["pattern"] = pattern
+        data = {"dfdx": np.zeros(len(pattern.indices)), "dfdv": np.zeros(len(pattern.indices))}
+        for (key, part), slots in zip(parts, pattern.slots, strict=True):
+            blocks = np.ascontiguousarray(part.blocks, dtype=np.float64)
+            if part.pair:
+                _scatter_pair(blocks, slots, data[key])
+            else:
+                _scatter(blocks.reshape(-1), slots.reshape(-1), data[key])
+        return tuple(_csr(data[key], pattern, N) for key in ("dfdx", "dfdv"))
 
 
-def _entries(part: _Part) -> np.ndarray:
-    """Flattened block entries, in the order of :func:`_rows_cols`."""
-    if part.pair:
-        return (PAIR_SIGNS[None, :, :, None, None] * part.blocks[:, None, None]).ravel()
-    return np.ascontiguousarray(part.blocks).ravel()
+def _csr(data: np.ndarray, pattern: _Pattern, N: int) -> sp.csr_array:
+    A = sp.csr_array((data, pattern.indices, pattern.indptr), shape=(N, N))
+    A.has_canonical_format = True  # sorted, no duplicates: np.unique built it
+    return A
+
+
+@njit(cache=True)
+def _scatter(values, slots, data):
+    """data[slots[i]] += values[i]."""
+    for i in range(values.shape[0]):
+        data[slots[i]] += values[i]
+
+
+@njit(cache=True)
+def _scatter_pair(B, slots, data):
+    """The four blocks of each pair: data[slots[e, a, b]] += PAIR_SIGNS[a, b] B[e]."""
+    for e in range(B.shape[0]):
+        for a in range(2):
+            for b in range(2):
+                sign = 1.0 if a == b else -1.0
+                for i in range(3):
+                    for j in range(3):
+                        data[slots[e, a, b, i, j]] += sign * B[e, i, j]
 
 
 def _rows_cols(part: _Part) -> tuple[np.ndarray, np.ndarray]:
@@ -126,15 +149,15 @@ def _rows_cols(part: _Part) -> tuple[np.ndarray, np.ndarray]:
 
 
 def _build_pattern(parts: list[_Part], N: int, signature: tuple) -> _Pattern:
-    rows, cols = zip(*(_rows_cols(p) for p in parts), strict=True)
-    keys = np.concatenate(rows) * N + np.concatenate(cols)
+    pieces = [_rows_cols(p) for p in parts]
+    diagonal = np.arange(N, dtype=np.int64)
+    keys = np.concatenate([r * N + c for r, c in pieces] + [diagonal * N + diagonal])
     unique, slots = np.unique(keys, return_inverse=True)
     counts = np.bincount(unique // N, minlength=N)
-    indptr = np.concatenate([[0], np.cumsum(counts)])
-    return _Pattern(
-        signature,
-        [p.indices for p in parts],
-        slots.ravel(),
-        indptr.astype(np.int64),
-        (unique % N).astype(np.int64),
-    )
+    indptr = np.concatenate([[0], np.cumsum(counts)]).astype(np.int64)
+    sizes = np.cumsum([0] + [r.size for r, _ in pieces])
+    per_part = [
+        slots.ravel()[a:b].reshape(len(p.indices), p.indices.shape[1], p.indices.shape[1], 3, 3)
+        for a, b, p in zip(sizes[:-1], sizes[1:], parts, strict=True)
+    ]
+    return _Pattern(signature, [p.indices for p in parts], per_part, indptr, (unique % N).astype(np.int64))

@@ -130,9 +130,16 @@ class ImplicitEuler(Integrator):
 
 
 def _is_symmetric(A: sp.csr_array) -> bool:
-    diff = A - A.T
-    scale = np.abs(A.data).max() if A.nnz else 0.0
-    return diff.nnz == 0 or np.abs(diff.data).max() <= 1e-12 * scale
+    """Whether A = Aᵀ, tested as zᵀ(A w) = wᵀ(A z) for two fixed random vectors.
+
+    Two products instead of forming Aᵀ: a non-symmetric A passes only if
+    A − Aᵀ happens to be orthogonal to these vectors, which has probability 0.
+    """
+    rng = np.random.default_rng(12345)
+    w, z = rng.standard_normal((2, A.shape[0]))
+    Aw, Az = A @ w, A @ z
+    scale = np.linalg.norm(Aw) * np.linalg.norm(z) + np.linalg.norm(Az) * np.linalg.norm(w)
+    return abs(z @ Aw - w @ Az) <= 1e-12 * scale
 
 
 def _half_bandwidth(A: sp.csr_array) -> int:

@@ -251,3 +251,51 @@ def bend_blocks(x, i0, i1, i2, k, K):
                             + sb[al] * sa[be] * Hab[t, r]
                             + sb[al] * sb[be] * Hbb[r, t]
                         )
+
+
+@njit(cache=True)
+def bend_blocks_gauss_newton(x, i0, i1, i2, k, K):
+    """Negative semi-definite blocks of the bend spring: its Gauss–Newton part.
+
+    Since |â − b̂|² = 2 (1 − â·b̂), the bend energy is a sum of squares,
+    U = k/4 |C|² with C = â − b̂. Its Jacobian, by ∂â/∂a = P_a/|a| (note §4), is
+    G_0 = −P_a/|a|, G_2 = −P_b/|b|, G_1 = −G_0 − G_2 (∂C/∂p_α), and the
+    Gauss–Newton approximation of ∂f/∂p drops the term in C::
+
+        K[α, β] = −(k/2) G_αᵀ G_β
+
+    negative semi-definite, and exact at a straight triple (C = 0).
+    """
+    G = np.empty((3, 3, 3))
+    ah = np.empty(3)
+    bh = np.empty(3)
+    for e in range(i0.shape[0]):
+        p, q, s = i0[e], i1[e], i2[e]
+        la = lb = 0.0
+        for r in range(3):
+            ah[r] = x[q, r] - x[p, r]
+            bh[r] = x[s, r] - x[q, r]
+            la += ah[r] * ah[r]
+            lb += bh[r] * bh[r]
+        la, lb = math.sqrt(la), math.sqrt(lb)
+        if la <= COINCIDENT or lb <= COINCIDENT:
+            K[e] = 0.0
+            continue
+        for r in range(3):
+            ah[r] /= la
+            bh[r] /= lb
+        for r in range(3):
+            for t in range(3):
+                delta = 1.0 if r == t else 0.0
+                G[0, r, t] = -(delta - ah[r] * ah[t]) / la
+                G[2, r, t] = -(delta - bh[r] * bh[t]) / lb
+                G[1, r, t] = -G[0, r, t] - G[2, r, t]
+        h = -0.5 * k[e]
+        for al in range(3):
+            for be in range(3):
+                for r in range(3):
+                    for t in range(3):
+                        acc = 0.0
+                        for j in range(3):
+                            acc += G[al, j, r] * G[be, j, t]
+                        K[e, al, be, r, t] = h * acc

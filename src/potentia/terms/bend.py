@@ -18,9 +18,10 @@ class BendSpring(Term):
         f0 = −k/(2|a|) (b̂ − (â·b̂) â),   f2 = k/(2|b|) (â − (â·b̂) b̂),   f1 = −f0 − f2
 
     The Jacobian is the exact Hessian (see ``_kernels.bend_blocks``). It is
-    indefinite for a bent triple; with ``definite=True`` each element's 9x9
-    block is projected onto the negative semi-definite cone (its positive
-    eigenvalues set to 0). A triple with a zero-length segment exerts no force.
+    indefinite for any bent triple; with ``definite=True`` it is replaced by
+    the Gauss–Newton part of U = k/4 |â − b̂|² (``_kernels.bend_blocks_gauss_newton``),
+    negative semi-definite and exact at a straight triple. A triple with a
+    zero-length segment exerts no force.
 
     Parameters
     ----------
@@ -56,21 +57,6 @@ class BendSpring(Term):
 
     def add_jacobians(self, x, v, jac, definite) -> None:
         K = np.empty((self.size, 3, 3, 3, 3))
-        kern.bend_blocks(x, *self._i, self.stiffness, K)
-        if definite:
-            K = negative_semidefinite_part(K)
+        blocks = kern.bend_blocks_gauss_newton if definite else kern.bend_blocks
+        blocks(x, *self._i, self.stiffness, K)
         jac.add_blocks(self.triples, dfdx=K)
-
-
-def negative_semidefinite_part(blocks: np.ndarray) -> np.ndarray:
-    """Project element blocks (m, q, q, 3, 3) onto the negative semi-definite cone.
-
-    Each element's 3q x 3q matrix (symmetric) is diagonalised and its positive
-    eigenvalues are set to zero: the nearest negative semi-definite matrix in
-    the Frobenius norm.
-    """
-    m, q = blocks.shape[:2]
-    A = blocks.transpose(0, 1, 3, 2, 4).reshape(m, 3 * q, 3 * q)
-    w, V = np.linalg.eigh(A)
-    A = np.einsum("eij,ej,ekj->eik", V, np.minimum(w, 0.0), V)
-    return A.reshape(m, q, 3, q, 3).transpose(0, 1, 3, 2, 4)
