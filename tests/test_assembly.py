@@ -43,3 +43,29 @@ def test_cached_pattern_gives_the_same_matrix_as_a_fresh_assembly():
     cached = s.jacobians(y)[0].toarray()
     fresh = s.jacobians(y, terms=s.terms)[0].toarray()  # terms= bypasses the cache
     assert np.array_equal(cached, fresh)
+
+
+def test_every_built_in_term_keeps_the_cached_pattern_between_calls():
+    """A term that passed new index arrays each call would rebuild the pattern every step."""
+    rng = np.random.default_rng(2)
+    s = pt.ParticleSystem(rng.random((6, 3)), rng.normal(size=(6, 3)))
+    pairs = [[0, 1], [2, 3]]
+    for term in (
+        pt.Spring(pairs, 2.0, 0.1),
+        pt.ZeroLengthSpring(pairs, 1.0, 0.2),
+        pt.DistanceSquared(pairs),
+        pt.Distance(pairs),
+        pt.PowerLaw(pairs, -1.0),
+        pt.BendSpring([[0, 1, 2]], 1.0),
+        pt.Constraint([[3, 4]], lambda p: np.sum((p[:, 0] - p[:, 1]) ** 2, axis=-1) - 1.0, 1.0, 0.1),
+        pt.Gravity(),
+        pt.Drag(0.1),
+        pt.Plane([0, 0, 0.5], [0, 0, 1], 10.0, 0.1),
+        pt.Sphere([0.5, 0.5, 0.5], 0.3, 10.0, 0.1),
+    ):
+        s.add(term)
+    for definite in (False, True):
+        s.jacobians(definite=definite)
+        first = s._pattern_cache["pattern"]
+        s.jacobians(s.x + 0.01, definite=definite)
+        assert s._pattern_cache["pattern"] is first

@@ -27,9 +27,14 @@ PAIR_SIGNS = np.array([[1.0, -1.0], [-1.0, 1.0]])
 
 @dataclass
 class _Part:
-    indices: np.ndarray  # (m, q) particle indices of each element
-    blocks: np.ndarray  # (m, q, q, 3, 3), or (m, 3, 3) when pair is True
+    indices: np.ndarray  # (m, q) particle indices of each element; (m,) for single particles
+    blocks: np.ndarray  # (m, q, q, 3, 3); (m, 3, 3) when pair is True or indices is (m,)
     pair: bool  # blocks hold B only; expand with PAIR_SIGNS
+
+    @property
+    def elements(self) -> np.ndarray:
+        """Indices as (m, q)."""
+        return self.indices.reshape(len(self.indices), -1)
 
 
 @dataclass
@@ -79,12 +84,9 @@ class JacobianAccumulator:
 
     def add_particle_blocks(self, particles: np.ndarray, dfdx=None, dfdv=None) -> None:
         """Add single-particle blocks (m, 3, 3) on the diagonal, at ``particles`` (m,)."""
-        idx = particles.reshape(-1, 1)
-        self.add_blocks(
-            idx,
-            None if dfdx is None else dfdx[:, None, None],
-            None if dfdv is None else dfdv[:, None, None],
-        )
+        for key, blocks in (("dfdx", dfdx), ("dfdv", dfdv)):
+            if blocks is not None:
+                self._parts[key].append(_Part(particles, blocks, pair=False))
 
     # -- assembly -----------------------------------------------------------
     def assemble(self, cache: dict | None = None) -> tuple[sp.csr_array, sp.csr_array]:
@@ -139,7 +141,7 @@ def _scatter_pair(B, slots, data):
 
 
 def _rows_cols(part: _Part) -> tuple[np.ndarray, np.ndarray]:
-    idx = part.indices
+    idx = part.elements
     q = idx.shape[1]
     comp = np.arange(3)
     rows = 3 * idx[:, :, None, None, None] + comp[None, None, None, :, None]
@@ -157,7 +159,7 @@ def _build_pattern(parts: list[_Part], N: int, signature: tuple) -> _Pattern:
     indptr = np.concatenate([[0], np.cumsum(counts)]).astype(np.int64)
     sizes = np.cumsum([0] + [r.size for r, _ in pieces])
     per_part = [
-        slots.ravel()[a:b].reshape(len(p.indices), p.indices.shape[1], p.indices.shape[1], 3, 3)
+        slots.ravel()[a:b].reshape(len(p.indices), p.elements.shape[1], p.elements.shape[1], 3, 3)
         for a, b, p in zip(sizes[:-1], sizes[1:], parts, strict=True)
     ]
     return _Pattern(signature, [p.indices for p in parts], per_part, indptr, (unique % N).astype(np.int64))
