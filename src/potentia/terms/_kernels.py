@@ -139,19 +139,35 @@ def linear_pair_forces(x, v, ik, il, ks, kd, f):
 
 
 @njit(cache=True)
+def _bend_frame(x, p, q, s, ah, bh):
+    """Unit vectors â, b̂ (into ah, bh) of a = p_q − p_p, b = p_s − p_q; returns (|a|, |b|, â·b̂).
+
+    Returns (0, 0, 1) when a segment is degenerate (length <= COINCIDENT).
+    """
+    la = lb = 0.0
+    for r in range(3):
+        ah[r] = x[q, r] - x[p, r]
+        bh[r] = x[s, r] - x[q, r]
+        la += ah[r] * ah[r]
+        lb += bh[r] * bh[r]
+    la, lb = math.sqrt(la), math.sqrt(lb)
+    if la <= COINCIDENT or lb <= COINCIDENT:
+        return 0.0, 0.0, 1.0
+    c = 0.0
+    for r in range(3):
+        ah[r] /= la
+        bh[r] /= lb
+        c += ah[r] * bh[r]
+    return la, lb, c
+
+
+@njit(cache=True)
 def bend_cosines(x, i0, i1, i2, out):
     """out[e] = cos θ = â·b̂ with a = p1 − p0, b = p2 − p1 (note §6); 1 when degenerate."""
+    ah = np.empty(3)
+    bh = np.empty(3)
     for e in range(i0.shape[0]):
-        p, q, s = i0[e], i1[e], i2[e]
-        aa = bb = ab = 0.0
-        for r in range(3):
-            ar = x[q, r] - x[p, r]
-            br = x[s, r] - x[q, r]
-            aa += ar * ar
-            bb += br * br
-            ab += ar * br
-        la, lb = math.sqrt(aa), math.sqrt(bb)
-        out[e] = 1.0 if (la <= COINCIDENT or lb <= COINCIDENT) else ab / (la * lb)
+        out[e] = _bend_frame(x, i0[e], i1[e], i2[e], ah, bh)[2]
 
 
 @njit(cache=True)
@@ -168,20 +184,9 @@ def bend_forces(x, i0, i1, i2, k, f):
     bh = np.empty(3)
     for e in range(i0.shape[0]):
         p, q, s = i0[e], i1[e], i2[e]
-        la = lb = 0.0
-        for r in range(3):
-            ah[r] = x[q, r] - x[p, r]
-            bh[r] = x[s, r] - x[q, r]
-            la += ah[r] * ah[r]
-            lb += bh[r] * bh[r]
-        la, lb = math.sqrt(la), math.sqrt(lb)
-        if la <= COINCIDENT or lb <= COINCIDENT:
+        la, lb, c = _bend_frame(x, p, q, s, ah, bh)
+        if la == 0.0:
             continue
-        c = 0.0
-        for r in range(3):
-            ah[r] /= la
-            bh[r] /= lb
-            c += ah[r] * bh[r]
         for r in range(3):
             f0 = -k[e] / (2.0 * la) * (bh[r] - c * ah[r])
             f2 = k[e] / (2.0 * lb) * (ah[r] - c * bh[r])
@@ -215,22 +220,10 @@ def bend_blocks(x, i0, i1, i2, k, K):
     Hbb = np.empty((3, 3))
     Hab = np.empty((3, 3))
     for e in range(i0.shape[0]):
-        p, q, s = i0[e], i1[e], i2[e]
-        la = lb = 0.0
-        for r in range(3):
-            ah[r] = x[q, r] - x[p, r]
-            bh[r] = x[s, r] - x[q, r]
-            la += ah[r] * ah[r]
-            lb += bh[r] * bh[r]
-        la, lb = math.sqrt(la), math.sqrt(lb)
-        if la <= COINCIDENT or lb <= COINCIDENT:
+        la, lb, c = _bend_frame(x, i0[e], i1[e], i2[e], ah, bh)
+        if la == 0.0:
             K[e] = 0.0
             continue
-        c = 0.0
-        for r in range(3):
-            ah[r] /= la
-            bh[r] /= lb
-            c += ah[r] * bh[r]
         for r in range(3):
             ga[r] = (bh[r] - c * ah[r]) / la
             gb[r] = (ah[r] - c * bh[r]) / lb
@@ -270,20 +263,10 @@ def bend_blocks_gauss_newton(x, i0, i1, i2, k, K):
     ah = np.empty(3)
     bh = np.empty(3)
     for e in range(i0.shape[0]):
-        p, q, s = i0[e], i1[e], i2[e]
-        la = lb = 0.0
-        for r in range(3):
-            ah[r] = x[q, r] - x[p, r]
-            bh[r] = x[s, r] - x[q, r]
-            la += ah[r] * ah[r]
-            lb += bh[r] * bh[r]
-        la, lb = math.sqrt(la), math.sqrt(lb)
-        if la <= COINCIDENT or lb <= COINCIDENT:
+        la, lb, _ = _bend_frame(x, i0[e], i1[e], i2[e], ah, bh)
+        if la == 0.0:
             K[e] = 0.0
             continue
-        for r in range(3):
-            ah[r] /= la
-            bh[r] /= lb
         for r in range(3):
             for t in range(3):
                 delta = 1.0 if r == t else 0.0
