@@ -45,8 +45,12 @@ def sheet(n=316, spacing=0.01):
     structural = np.concatenate([link(idx[:-1], idx[1:]), link(idx[:, :-1], idx[:, 1:])])
     shear = np.concatenate([link(idx[:-1, :-1], idx[1:, 1:]), link(idx[1:, :-1], idx[:-1, 1:])])
     bend = np.concatenate([link(idx[:-2], idx[2:]), link(idx[:, :-2], idx[:, 2:])])
+    rng = np.random.default_rng(1)
+    rest = x.copy()
+    x = x + 0.1 * spacing * rng.standard_normal(x.shape)  # crumpled: full 3x3 blocks, as in a real drape
+    springs = np.concatenate([structural, shear, bend])
     s = pt.ParticleSystem(x, masses=1e-4, fixed=idx[0])
-    s.add(pt.Spring(np.concatenate([structural, shear, bend]), 20.0, 0.01))
+    s.add(pt.Spring(springs, 20.0, 0.01, rest_length=np.linalg.norm(rest[springs[:, 0]] - rest[springs[:, 1]], axis=1)))
     s.add(pt.Gravity())
     return s
 

@@ -61,7 +61,7 @@ def test_linear_solvers_agree(build):
     results = {}
     for solver in ("banded", "direct", "cg"):
         s = build()
-        integrator = ImplicitEuler(solver=solver)
+        integrator = ImplicitEuler(solver=solver, rtol=1e-12)
         pt.Simulator(s, 1e-2, integrator=integrator).step(3)
         results[solver] = s.x.copy()
         assert integrator.last_solver in (solver, "direct")

@@ -51,12 +51,13 @@ class ImplicitEuler(Integrator):
         falls back to direct when Cholesky finds the matrix indefinite or CG
         does not converge.
     rtol : float
-        Relative residual of the CG solve.
+        Relative residual ‖b − A Δv‖ / ‖b‖ at which CG stops (default 1e-6:
+        the step's own error is O(h), and Baraff & Witkin also stop early).
     """
 
     name = "implicit_euler"
 
-    def __init__(self, definite: bool = True, solver: str = "auto", rtol: float = 1e-10) -> None:
+    def __init__(self, definite: bool = True, solver: str = "auto", rtol: float = 1e-6) -> None:
         if solver not in SOLVERS:
             raise ValueError(f"unknown solver {solver!r}; valid solvers: {', '.join(SOLVERS)}")
         self.definite = bool(definite)
@@ -66,33 +67,61 @@ class ImplicitEuler(Integrator):
         self.last_solver: str | None = None
         self.last_iterations: int = 0
         self._guess: np.ndarray | None = None
+        self._pattern: tuple | None = None  # (indptr it belongs to, diagonal positions, half-bandwidth)
 
     def advance(self, system, dt):
         x0, v0 = system.x, system.v
         f0 = system.forces(x0, v0).ravel()
         K, D = system.jacobians(x0, v0, definite=self.definite)
-        m3 = np.repeat(system.masses, 3)
-        A = (sp.diags_array(m3) - dt * D - (dt * dt) * K).tocsr()
+        A, diagonal, bandwidth = self._matrix(np.repeat(system.masses, 3), K, D, dt)
         b = dt * (f0 + dt * (K @ v0.ravel()))
         free = np.flatnonzero(np.repeat(~system.fixed, 3))
         if len(free) < A.shape[0]:
-            A = A[free][:, free]
-            b = b[free]
+            A, b, diagonal = A[free][:, free], b[free], diagonal[free]
         dv = np.zeros(3 * system.n)
-        dv[free] = self.solve(A, b)
+        # eliminating rows and columns never widens the band: the bound still holds
+        dv[free] = self.solve(A, b, diagonal=diagonal, half_bandwidth=bandwidth)
         v1 = v0 + dv.reshape(-1, 3)
         return x0 + dt * v1, v1
 
+    def _matrix(self, m3, K, D, dt) -> tuple[sp.csr_array, np.ndarray, int | None]:
+        """M − h D − h² K, its diagonal, and its half-bandwidth (None if unknown).
+
+        ``ParticleSystem.jacobians`` returns K and D on one pattern that holds
+        the diagonal, so this is a sum of their data arrays. The positions of
+        the diagonal in that pattern and its bandwidth are found once and kept
+        with the pattern.
+        """
+        if K.indptr is D.indptr and K.has_canonical_format and D.has_canonical_format:
+            if self._pattern is None or self._pattern[0] is not K.indptr:
+                rows = np.repeat(np.arange(K.shape[0]), np.diff(K.indptr))
+                band = int(np.abs(rows - K.indices).max(initial=0))
+                self._pattern = (K.indptr, np.flatnonzero(K.indices == rows), band)
+            _, diagonal, band = self._pattern
+            if len(diagonal) == K.shape[0]:
+                data = -(dt * dt) * K.data - dt * D.data
+                data[diagonal] += m3
+                return sp.csr_array((data, K.indices, K.indptr), shape=K.shape), data[diagonal], band
+        A = (sp.diags_array(m3) - dt * D - (dt * dt) * K).tocsr()
+        return A, A.diagonal(), None
+
     # -- linear solve ---------------------------------------------------------------
-    def solve(self, A: sp.csr_array, b: np.ndarray) -> np.ndarray:
-        """Solve A y = b with the configured solver (see the class docstring)."""
+    def solve(
+        self, A: sp.csr_array, b: np.ndarray, *, diagonal=None, half_bandwidth: int | None = None
+    ) -> np.ndarray:
+        """Solve A y = b with the configured solver (see the class docstring).
+
+        ``diagonal`` (A's diagonal) and ``half_bandwidth`` (an upper bound) save
+        recomputing them when the caller knows them.
+        """
         if A.shape[0] == 0:
             return np.zeros(0)
         choice = self.solver
         if choice in ("auto", "banded", "cg"):
             symmetric = _is_symmetric(A)
             if choice == "auto":
-                if symmetric and _half_bandwidth(A) <= BANDED_LIMIT:
+                band = _half_bandwidth(A) if half_bandwidth is None else half_bandwidth
+                if symmetric and band <= BANDED_LIMIT:
                     choice = "banded"
                 elif A.shape[0] <= DIRECT_LIMIT or not symmetric:
                     choice = "direct"
@@ -104,16 +133,16 @@ class ImplicitEuler(Integrator):
         if choice == "banded":
             y = _banded_cholesky(A, b)
         elif choice == "cg":
-            y = self._cg(A, b)
+            y = self._cg(A, b, A.diagonal() if diagonal is None else diagonal)
         if y is None:
             choice = "direct"
             y = spla.splu(A.tocsc(), permc_spec="MMD_AT_PLUS_A").solve(b)
         self.last_solver = choice
         return y
 
-    def _cg(self, A, b):
+    def _cg(self, A, b, diagonal):
         guess = self._guess if self._guess is not None and len(self._guess) == len(b) else None
-        inv_diag = 1.0 / A.diagonal()
+        inv_diag = 1.0 / diagonal
         iterations = 0
 
         def count(_):
@@ -143,8 +172,8 @@ def _is_symmetric(A: sp.csr_array) -> bool:
 
 
 def _half_bandwidth(A: sp.csr_array) -> int:
-    coo = A.tocoo()
-    return int(np.abs(coo.row - coo.col).max()) if coo.nnz else 0
+    rows = np.repeat(np.arange(A.shape[0]), np.diff(A.indptr))
+    return int(np.abs(rows - A.indices).max(initial=0))
 
 
 def _banded_cholesky(A: sp.csr_array, b: np.ndarray) -> np.ndarray | None:
