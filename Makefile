@@ -17,7 +17,7 @@ test: $(STAMP)
 	$(BIN)/python -m pytest
 
 demo: $(STAMP)
-	$(BIN)/python -m potentia.demo --out out
+	$(BIN)/potentia run hair --out out --force
 
 lint: $(STAMP)
 	$(BIN)/ruff check src tests

@@ -44,14 +44,13 @@ def test_trajectory_records_the_initial_state_and_every_kth_step():
     x0 = s.x.copy()
     sim = pt.Simulator(s, 2e-3, integrator="symplectic_euler")
     traj = sim.run(25, record_every=10)
-    assert len(traj) == 3 and traj.positions.shape == (3, s.n, 3)
-    assert traj.steps.tolist() == [0, 10, 20]
-    np.testing.assert_allclose(traj.times, [0.0, 0.02, 0.04], rtol=1e-15)
+    assert len(traj) == 4 and traj.positions.shape == (4, s.n, 3)
+    assert traj.steps.tolist() == [0, 10, 20, 25]  # the final state is always recorded
+    np.testing.assert_allclose(traj.times, [0.0, 0.02, 0.04, 0.05], rtol=1e-15)
     assert np.array_equal(traj.positions[0], x0)
-    assert sim.step_count == 25  # the steps after the last record are still taken
-    assert traj.kinetic_energy[1] == pytest.approx(
-        0.5 * np.sum(s.masses[:, None] * traj.velocities[1] ** 2), rel=1e-14
-    )
+    assert np.array_equal(traj.positions[-1], s.x)
+    assert sim.step_count == 25
+    assert traj.kinetic_energy[1] == pytest.approx(0.5 * np.sum(s.masses[:, None] * traj.velocities[1] ** 2), rel=1e-14)
 
 
 def test_step_and_run_continue_the_same_simulation_bit_for_bit():
@@ -68,9 +67,7 @@ def test_blow_up_raises_simulation_error_naming_the_step_and_keeps_the_last_fini
     s = pt.ParticleSystem([[0.0, 0.0, 0.0], [1.5, 0.0, 0.0]])
     s.add(pt.Spring([[0, 1]], 1e4, rest_length=1.0))
     sim = pt.Simulator(s, 0.5, integrator="explicit_euler")
-    with pytest.raises(
-        pt.SimulationError, match=r"non-finite at step \d+ .*smaller dt.*implicit_euler"
-    ) as err:
+    with pytest.raises(pt.SimulationError, match=r"non-finite at step \d+ .*smaller dt.*implicit_euler") as err:
         sim.step(2000)
     assert err.value.step == sim.step_count + 1
     assert np.all(np.isfinite(s.x)) and np.all(np.isfinite(s.v))

@@ -103,15 +103,15 @@ class Simulator:
             self.time = self.step_count * self.dt
 
     def run(self, steps: int, record_every: int = 1) -> Trajectory:
-        """Take ``steps`` steps, recording every ``record_every``-th state.
+        """Take ``steps`` steps, recording every ``record_every``-th state and the last.
 
-        Frames are the current state and the states after record_every,
-        2·record_every, … steps: F = steps // record_every + 1.
+        Frames are the current state, the states after record_every,
+        2·record_every, … steps, and the final state: F = ⌈steps / record_every⌉ + 1.
         """
         steps = _count(steps, "steps")
         record_every = _count(record_every, "record_every", minimum=1)
         s = self.system
-        F = steps // record_every + 1
+        F = -(-steps // record_every) + 1
         traj = Trajectory(
             times=np.empty(F),
             steps=np.empty(F, dtype=np.int64),
@@ -120,16 +120,16 @@ class Simulator:
             kinetic_energy=np.empty(F),
             potential_energy=np.empty(F),
         )
+        start = self.step_count
         for frame in range(F):
             if frame:
-                self.step(record_every)
+                self.step(min(record_every, start + steps - self.step_count))
             traj.times[frame] = self.time
             traj.steps[frame] = self.step_count
             traj.positions[frame] = s.x
             traj.velocities[frame] = s.v
             traj.kinetic_energy[frame] = s.kinetic_energy()
             traj.potential_energy[frame] = s.potential_energy()
-        self.step(steps - (F - 1) * record_every)
         return traj
 
 

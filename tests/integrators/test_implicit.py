@@ -80,9 +80,7 @@ def test_auto_solver_picks_banded_for_a_chain_and_direct_for_a_small_sheet():
 
 def test_exact_and_clamped_jacobians_differ_only_for_compressed_springs():
     def step(definite, rest):
-        s = pt.ParticleSystem(
-            [[0.0, 0.0, 0.0], [1.0, 0.0, 0.0]], [[0.0, 0.0, 0.0], [0.0, 1.0, 0.0]], fixed=[0]
-        )
+        s = pt.ParticleSystem([[0.0, 0.0, 0.0], [1.0, 0.0, 0.0]], [[0.0, 0.0, 0.0], [0.0, 1.0, 0.0]], fixed=[0])
         s.add(pt.Spring([[0, 1]], 100.0, rest_length=rest))
         pt.Simulator(s, 0.05, integrator="implicit_euler", definite=definite).step()
         return s.x[1].copy()

@@ -27,9 +27,7 @@ def _signed(rng, m):
 def _area(p):
     """Triangle area minus 0.1, and the squared length of one side minus 0.2."""
     a, b = p[:, 1] - p[:, 0], p[:, 2] - p[:, 0]
-    return np.stack(
-        [0.5 * np.linalg.norm(np.cross(a, b), axis=-1) - 0.1, np.sum(a * a, axis=-1) - 0.2], axis=-1
-    )
+    return np.stack([0.5 * np.linalg.norm(np.cross(a, b), axis=-1) - 0.1, np.sum(a * a, axis=-1) - 0.2], axis=-1)
 
 
 def _angle(p):
@@ -52,9 +50,7 @@ FACTORIES = {
     "DistanceSquared": lambda rng, x: pt.DistanceSquared(PAIRS, k=_signed(rng, 4)),
     "Distance": lambda rng, x: pt.Distance(PAIRS, k=_signed(rng, 4)),
     "PowerLaw": lambda rng, x: pt.PowerLaw(PAIRS, rng.uniform(-2.0, 3.0, 4), k=_signed(rng, 4)),
-    "ZeroLengthSpring": lambda rng, x: pt.ZeroLengthSpring(
-        PAIRS, rng.uniform(1, 10, 4), rng.uniform(0, 2, 4)
-    ),
+    "ZeroLengthSpring": lambda rng, x: pt.ZeroLengthSpring(PAIRS, rng.uniform(1, 10, 4), rng.uniform(0, 2, 4)),
     "Spring": lambda rng, x: pt.Spring(
         PAIRS,
         rng.uniform(1, 10, 4),
@@ -62,18 +58,14 @@ FACTORIES = {
         rest_length=np.linalg.norm(x[PAIRS[:, 0]] - x[PAIRS[:, 1]], axis=1) * rng.uniform(0.5, 1.5, 4),
     ),
     "BendSpring": lambda rng, x: pt.BendSpring(TRIPLES, rng.uniform(0.5, 5.0, 3)),
-    "Constraint": lambda rng, x: pt.Constraint(
-        [[0, 1, 2], [3, 4, 5]], _area, rng.uniform(1, 10), rng.uniform(0, 2)
-    ),
+    "Constraint": lambda rng, x: pt.Constraint([[0, 1, 2], [3, 4, 5]], _area, rng.uniform(1, 10), rng.uniform(0, 2)),
     "Constraint-angle": lambda rng, x: pt.Constraint([[0, 1, 2], [5, 3, 4]], _angle, 3.0, 0.5),
     "Constraint-jacobian": lambda rng, x: pt.Constraint(
         PAIRS, _unit_distance, 4.0, 0.7, jacobian=_unit_distance_jacobian
     ),
     "Gravity": lambda rng, x: pt.Gravity(rng.normal(size=3)),
     "Drag": lambda rng, x: pt.Drag(rng.uniform(0, 2, N)),
-    "Plane": lambda rng, x: pt.Plane(
-        [0.5, 0.5, 0.5], rng.normal(size=3), rng.uniform(1, 100), rng.uniform(0, 2)
-    ),
+    "Plane": lambda rng, x: pt.Plane([0.5, 0.5, 0.5], rng.normal(size=3), rng.uniform(1, 100), rng.uniform(0, 2)),
     "Sphere": lambda rng, x: pt.Sphere([0.5, 0.5, 0.5], 0.5, rng.uniform(1, 100), rng.uniform(0, 2)),
 }
 

@@ -24,9 +24,7 @@ def make_integrator(spec: str | Integrator, **options) -> Integrator:
     try:
         return cls(**options)
     except TypeError as exc:
-        raise ValueError(
-            f"integrator {spec!r} does not accept the options {sorted(options)}: {exc}"
-        ) from None
+        raise ValueError(f"integrator {spec!r} does not accept the options {sorted(options)}: {exc}") from None
 
 
 __all__ = [

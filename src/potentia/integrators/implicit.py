@@ -106,9 +106,7 @@ class ImplicitEuler(Integrator):
         return A, A.diagonal(), None
 
     # -- linear solve ---------------------------------------------------------------
-    def solve(
-        self, A: sp.csr_array, b: np.ndarray, *, diagonal=None, half_bandwidth: int | None = None
-    ) -> np.ndarray:
+    def solve(self, A: sp.csr_array, b: np.ndarray, *, diagonal=None, half_bandwidth: int | None = None) -> np.ndarray:
         """Solve A y = b with the configured solver (see the class docstring).
 
         ``diagonal`` (A's diagonal) and ``half_bandwidth`` (an upper bound) save

@@ -1,5 +1,20 @@
-"""Builders of common structures (hair for now; rope, cloth and orbits to come)."""
+"""Scenes: TOML descriptions of simulations, their generators, and the built-in ones."""
 
-from .hair import HairScene, hair
+from .generators import GENERATORS, Structure, cloth, hair, orbit, rope
+from .scene import Scene, SceneError, builtin_names, builtin_text, load_scene, reference, scene_from_text
 
-__all__ = ["HairScene", "hair"]
+__all__ = [
+    "GENERATORS",
+    "Scene",
+    "SceneError",
+    "Structure",
+    "builtin_names",
+    "builtin_text",
+    "cloth",
+    "hair",
+    "load_scene",
+    "orbit",
+    "reference",
+    "rope",
+    "scene_from_text",
+]

@@ -372,9 +372,7 @@ def _sum(x, axis=None, keepdims=False):
 def _transpose(x, axes=None):
     nd = x.a.ndim
     axes = tuple(reversed(range(nd))) if axes is None else tuple(a % nd for a in axes)
-    return _map_parts(
-        x, lambda a: a.transpose(axes), lambda p, nd: p.transpose((0, 1) + tuple(a + 2 for a in axes))
-    )
+    return _map_parts(x, lambda a: a.transpose(axes), lambda p, nd: p.transpose((0, 1) + tuple(a + 2 for a in axes)))
 
 
 def _moveaxis(x, source, destination):

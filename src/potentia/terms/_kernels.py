@@ -60,9 +60,7 @@ def axial_forces(xa, va, ia, xb, vb, ib, dphi, kd, fa, fb):
         u0, u1, u2 = d0 / l, d1 / l, d2 / l
         s = dphi[e]
         if kd[e] != 0.0:
-            s += kd[e] * (
-                u0 * (va[i, 0] - vb[j, 0]) + u1 * (va[i, 1] - vb[j, 1]) + u2 * (va[i, 2] - vb[j, 2])
-            )
+            s += kd[e] * (u0 * (va[i, 0] - vb[j, 0]) + u1 * (va[i, 1] - vb[j, 1]) + u2 * (va[i, 2] - vb[j, 2]))
         fa[i, 0] -= s * u0
         fa[i, 1] -= s * u1
         fa[i, 2] -= s * u2

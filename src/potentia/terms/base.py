@@ -88,15 +88,11 @@ class Term:
 
     def energy(self, x: np.ndarray, v: np.ndarray) -> float:
         """Potential energy of the term at state (x, v)."""
-        raise NotImplementedError(
-            f"{type(self).__name__} must override energy(x, v) -> float (see potentia.Term)"
-        )
+        raise NotImplementedError(f"{type(self).__name__} must override energy(x, v) -> float (see potentia.Term)")
 
     def add_forces(self, x: np.ndarray, v: np.ndarray, f: np.ndarray) -> None:
         """Add the term's forces at (x, v) into ``f`` (n, 3), in place."""
-        raise NotImplementedError(
-            f"{type(self).__name__} must override add_forces(x, v, f) (see potentia.Term)"
-        )
+        raise NotImplementedError(f"{type(self).__name__} must override add_forces(x, v, f) (see potentia.Term)")
 
     def add_jacobians(self, x: np.ndarray, v: np.ndarray, jac: JacobianAccumulator, definite: bool) -> None:
         """Add the term's blocks of ∂f/∂x and ∂f/∂v at (x, v) through ``jac``."""

@@ -1,0 +1,343 @@
+"""The ``potentia`` command: run scenes, resume, render, inspect and check them."""
+
+from __future__ import annotations
+
+import argparse
+import signal
+import sys
+import time
+import tomllib
+import traceback
+from pathlib import Path
+
+import numpy as np
+
+from .. import __version__
+from ..diagnostics import check_derivatives
+from ..errors import SimulationError
+from ..integrators import INTEGRATORS
+from ..io import TrajectoryFile, TrajectoryFileError, TrajectoryWriter
+from ..scenes import Scene, SceneError, builtin_names, builtin_text, load_scene, reference, scene_from_text
+from ..simulator import Simulator
+from .progress import Progress
+
+
+class UsageError(ValueError):
+    """A mistake on the command line (reported in one line, exit code 2)."""
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message):  # one line, no usage dump
+        raise UsageError(f"{self.prog}: {message} (see {self.prog} --help)")
+
+
+def _formatter(prog):
+    return argparse.RawDescriptionHelpFormatter(prog, max_help_position=32)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = _Parser(
+        prog="potentia",
+        formatter_class=_formatter,
+        description="Particle systems from potential functions and their exact derivatives.",
+        epilog="examples:\n  potentia run                 # the default hair scene into out/\n"
+        "  potentia scenes\n  potentia scene rope > my_rope.toml\n  potentia run my_rope.toml --duration 5\n"
+        "  potentia info out/rope.h5\n\n'potentia COMMAND --help' describes each command.",
+    )
+    parser.add_argument("--version", action="version", version=f"potentia {__version__}")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
+
+    def command(name, help, epilog):
+        return sub.add_parser(
+            name, help=help, description=help, epilog="examples:\n" + epilog, formatter_class=_formatter
+        )
+
+    p = command(
+        "run",
+        "run a scene and write its trajectory, a preview and an energy plot",
+        "  potentia run                          # the built-in hair scene\n"
+        "  potentia run cloth --duration 1 --out results\n"
+        "  potentia run my_scene.toml --dt 0.001 --integrator rk4 --quiet\n"
+        "  potentia run rope --pause-at 100 && potentia resume out/rope.h5   # in two halves\n",
+    )
+    p.add_argument("scene", nargs="?", default="hair", help="a built-in scene name or a .toml file (default: hair)")
+    p.add_argument("--out", type=Path, default=Path("out"), help="output folder (default: out)")
+    length = p.add_mutually_exclusive_group()
+    length.add_argument("--steps", type=int, help="number of steps (replaces the scene's)")
+    length.add_argument("--duration", type=float, help="simulated seconds (replaces the scene's)")
+    p.add_argument("--dt", type=float, help="time step in seconds")
+    p.add_argument("--integrator", choices=list(INTEGRATORS), help="time integrator")
+    p.add_argument("--record-every", type=int, help="record a frame every N steps")
+    p.add_argument("--seed", type=int, help="seed of the scene's random parts and of checks")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.add_argument("--no-preview", action="store_true", help="write no animation and no energy plot")
+    p.add_argument("--force", action="store_true", help="overwrite an existing trajectory file")
+    p.add_argument("--pause-at", type=int, metavar="STEP", help="stop after STEP steps as if interrupted; "
+                   "'potentia resume' continues")  # fmt: skip
+
+    p = command(
+        "resume",
+        "continue a run that stopped early, from its last recorded frame",
+        "  potentia resume out/hair.h5\n",
+    )
+    p.add_argument("file", type=Path, help="a trajectory written by 'potentia run'")
+    p.add_argument("--pause-at", type=int, metavar="STEP", help="stop again after STEP steps")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.add_argument("--no-preview", action="store_true", help="write no animation and no energy plot")
+
+    p = command(
+        "render",
+        "draw the animated preview of a trajectory",
+        "  potentia render out/cloth.h5                 # out/cloth.gif\n"
+        "  potentia render out/cloth.h5 -o cloth.mp4    # needs ffmpeg\n",
+    )
+    p.add_argument("file", type=Path, help="a trajectory file")
+    p.add_argument("-o", "--output", type=Path, help="the .gif or .mp4 to write (default: beside the file)")
+    p.add_argument("--frames", type=int, default=120, help="at most this many frames (default: 120)")
+
+    p = command("info", "describe a trajectory file", "  potentia info out/hair.h5\n")
+    p.add_argument("file", type=Path, help="a trajectory file")
+
+    p = command(
+        "check",
+        "check every term's derivatives against central differences (exit 1 on a failure)",
+        "  potentia check hair\n  potentia check my_scene.toml --seed 3\n",
+    )
+    p.add_argument("scene", help="a built-in scene name or a .toml file")
+    p.add_argument("--seed", type=int, default=0, help="seed of the random perturbation (default: 0)")
+
+    command("scenes", "list the built-in scenes", "  potentia scenes\n")
+    p = command(
+        "scene",
+        "print a built-in scene as TOML, a starting point for your own",
+        "  potentia scene rope > my_rope.toml\n  potentia scene --reference   # every key, default and unit\n",
+    )
+    p.add_argument("name", nargs="?", help="a built-in scene name")
+    p.add_argument("--reference", action="store_true", help="list every table and key of the format")
+    return parser
+
+
+# -- commands -----------------------------------------------------------------------------
+def cmd_run(args) -> int:
+    overrides = {
+        "steps": args.steps, "duration": args.duration, "dt": args.dt, "integrator": args.integrator,
+        "record_every": args.record_every, "seed": args.seed,
+    }  # fmt: skip
+    scene = load_scene(args.scene, overrides)  # validates everything before any output exists
+    path = args.out / f"{scene.name}.h5"
+    if path.exists() and not args.force:
+        raise UsageError(f"{path} exists; pass --force to overwrite it, or choose another --out")
+    args.out.mkdir(parents=True, exist_ok=True)
+    s = scene.system
+    parameters = {
+        "scene": scene.text, "scene_name": scene.name, "scene_label": scene.label,
+        "scene_dir": str(scene.base_dir), "dt": scene.dt, "steps": scene.steps,
+        "integrator": scene.integrator, "record_every": scene.record_every, "seed": scene.seed,
+        "potentia_version": __version__,
+    }  # fmt: skip
+    writer = TrajectoryWriter(path, s.masses, s.fixed, parameters, scene.connectivity())
+    sim = Simulator(s, scene.dt, scene.integrator)
+    writer.append(0, 0.0, s.x, s.v, s.kinetic_energy(), s.potential_energy())
+    return _record(scene, sim, writer, args)
+
+
+def cmd_resume(args) -> int:
+    with TrajectoryFile(args.file) as f:
+        p = f.parameters
+        missing = [k for k in ("dt", "steps", "integrator", "record_every", "seed", "scene_dir") if k not in p]
+        if missing or not f.scene:
+            raise TrajectoryFileError(f"{args.file}: has no run settings to resume from (missing {missing or 'scene'})")
+        if f.n_frames == 0:
+            raise TrajectoryFileError(f"{args.file}: holds no frame to resume from")
+        x, v = f.frame(-1)
+        step = int(f.steps[-1])
+        n = f.n_particles
+    overrides = {k: p[k] for k in ("dt", "steps", "integrator", "record_every", "seed")}
+    scene = scene_from_text(f.scene, label=p.get("scene_label", str(args.file)), base_dir=Path(p["scene_dir"]),
+                            overrides=overrides)  # fmt: skip
+    if scene.system.n != n:
+        raise TrajectoryFileError(f"{args.file}: the scene now builds {scene.system.n} particles, the file holds {n}")
+    if step >= scene.steps:
+        print(f"{args.file}: already complete ({step} of {scene.steps} steps); nothing to resume")
+        return 0
+    scene.system.set_state(x, v)
+    sim = Simulator(scene.system, scene.dt, scene.integrator)
+    sim.step_count, sim.time = step, step * scene.dt
+    writer = TrajectoryWriter.reopen(args.file)
+    print(f"resuming {args.file} at step {step} of {scene.steps} (t = {sim.time:.6g} s)")
+    args.out = args.file.parent
+    return _record(scene, sim, writer, args)
+
+
+def _record(scene: Scene, sim: Simulator, writer: TrajectoryWriter, args) -> int:
+    """Step to the end, appending a frame every record_every steps and at the last step."""
+    s, total, every = scene.system, scene.steps, scene.record_every
+    stop = {"signal": None}
+    pause = getattr(args, "pause_at", None)
+    if pause is not None and pause < 0:
+        raise UsageError(f"--pause-at must be >= 0, got {pause}")
+
+    def request_stop(signum, _frame):
+        stop["signal"] = signum
+
+    handlers = {sig: signal.signal(sig, request_stop) for sig in (signal.SIGINT, signal.SIGTERM)}
+    progress = Progress(total, sim.step_count, scene.dt, enabled=not args.quiet and sys.stderr.isatty())
+    start_step, t0 = sim.step_count, time.perf_counter()
+    E0 = None
+    try:
+        while sim.step_count < total and stop["signal"] is None:
+            target = min((sim.step_count // every + 1) * every, total)
+            while sim.step_count < target and stop["signal"] is None:
+                sim.step()
+                progress.update(sim.step_count)
+                if pause is not None and sim.step_count >= pause:
+                    stop["signal"] = "pause"
+            if sim.step_count == target:
+                writer.append(sim.step_count, sim.time, s.x, s.v, s.kinetic_energy(), s.potential_energy())
+    except SimulationError as exc:
+        progress.close()
+        writer.close()
+        raise UsageError(f"{exc} The frames recorded so far are in {writer.path}.") from None
+    finally:
+        for sig, handler in handlers.items():
+            signal.signal(sig, handler)
+    progress.close()
+    frames = writer.frames
+    writer.close()
+    wall = time.perf_counter() - t0
+    if stop["signal"] is not None:
+        paused = stop["signal"] == "pause"
+        name = "paused" if paused else signal.Signals(stop["signal"]).name
+        print(f"{name}: stopped at step {sim.step_count} of {total} (t = {sim.time:.6g} s); {writer.path} holds "
+              f"{frames} frames, the last at step {writer.last_step}. Continue with: potentia resume {writer.path}",
+              file=sys.stderr)  # fmt: skip
+        return 0 if paused else 128 + stop["signal"]
+    with TrajectoryFile(writer.path) as f:
+        E = f.kinetic_energy + f.potential_energy
+        E0 = E[0]
+    written = [writer.path]
+    if not args.no_preview:
+        from ..viz import plot_energy, render_animation
+
+        written.append(render_animation(writer.path, writer.path.with_suffix(".gif")))
+        written.append(plot_energy(writer.path, writer.path.with_name(writer.path.stem + "_energy.png")))
+    steps = sim.step_count - start_step
+    drift = (E[-1] - E0) / abs(E0) if E0 != 0 else float("nan")
+    print(f"{scene.name}: {s.n} particles ({int(s.fixed.sum())} fixed), {len(s.terms)} terms: "
+          + ", ".join(t.label for t in s.terms))  # fmt: skip
+    print(f"  {steps} steps of {scene.dt:.4g} s with {scene.integrator} in {wall:.2f} s wall time "
+          f"({steps / max(wall, 1e-9):,.0f} steps/s), t = {sim.time:.6g} s")  # fmt: skip
+    print(f"  energy {E0:.6g} J -> {E[-1]:.6g} J (relative drift {drift:+.3g})")
+    print("  wrote " + ", ".join(str(p) for p in written) + f" ({frames} frames)")
+    return 0
+
+
+def cmd_render(args) -> int:
+    from ..viz import render_animation
+
+    out = args.output or args.file.with_suffix(".gif")
+    if args.frames < 1:
+        raise UsageError("potentia render: --frames must be >= 1")
+    TrajectoryFile(args.file).close()  # a clear error for a bad file before drawing
+    try:
+        render_animation(args.file, out, max_frames=args.frames)
+    except ValueError as exc:
+        if isinstance(exc, TrajectoryFileError):
+            raise
+        raise UsageError(str(exc)) from None
+    print(f"wrote {out}")
+    return 0
+
+
+def cmd_info(args) -> int:
+    with TrajectoryFile(args.file) as f:
+        p = f.parameters
+        total = p.get("steps")
+        last = int(f.steps[-1]) if f.n_frames else 0
+        print(f"{args.file}: potentia trajectory (H5MD), written by potentia {p.get('potentia_version', '?')}")
+        print(f"  scene       {p.get('scene_name', '?')} ({p.get('scene_label', '?')})")
+        print(f"  particles   {f.n_particles} ({int(f.fixed.sum())} fixed), total mass {f.masses.sum():.6g} kg")
+        print(f"  integrator  {p.get('integrator', '?')}, dt = {p.get('dt', float('nan')):.6g} s, "
+              f"a frame every {p.get('record_every', '?')} steps")  # fmt: skip
+        if f.n_frames:
+            E = f.kinetic_energy + f.potential_energy
+            print(
+                f"  frames      {f.n_frames}: steps {int(f.steps[0])}..{last}, t = {f.times[0]:.6g}..{f.times[-1]:.6g} s"
+            )
+            print(f"  energy      {E[0]:.6g} J -> {E[-1]:.6g} J")
+        print(f"  connectivity {', '.join(f'{k} {v.shape}' for k, v in f.connectivity.items()) or 'none'}")
+        if total is not None and last < total:
+            print(f"  incomplete: {last} of {total} steps; continue with: potentia resume {args.file}")
+        else:
+            print(f"  complete: {last} steps")
+    return 0
+
+
+def cmd_check(args) -> int:
+    scene = load_scene(args.scene, {"seed": args.seed})
+    s = scene.system
+    rng = np.random.default_rng(args.seed)
+    extent = float(np.ptp(s.x, axis=0).max()) or 1.0
+    perturbed = s.x + 1e-3 * extent * rng.standard_normal(s.x.shape)
+    velocities = 0.1 * rng.standard_normal(s.x.shape)
+    velocities[s.fixed] = 0.0
+    ok = True
+    for title, x, v in (("initial state", None, None), ("perturbed state", perturbed, velocities)):
+        report = check_derivatives(s, x=x, v=v, seed=args.seed)
+        print(f"{scene.name}, {title}:")
+        print("  " + str(report).replace("\n", "\n  "))
+        ok &= report.ok
+    print("all terms pass" if ok else "some terms FAIL")
+    return 0 if ok else 1
+
+
+def cmd_scenes(args) -> int:
+    for name in builtin_names():
+        description = tomllib.loads(builtin_text(name)).get("scene", {}).get("description", "")
+        print(f"{name:<12} {description}")
+    return 0
+
+
+def cmd_scene(args) -> int:
+    if args.reference:
+        print(reference())
+        return 0
+    if not args.name:
+        raise UsageError("potentia scene: name a built-in scene (see potentia scenes), or pass --reference")
+    sys.stdout.write(builtin_text(args.name))
+    return 0
+
+
+COMMANDS = {
+    "run": cmd_run, "resume": cmd_resume, "render": cmd_render, "info": cmd_info,
+    "check": cmd_check, "scenes": cmd_scenes, "scene": cmd_scene,
+}  # fmt: skip
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point of the ``potentia`` console script; returns the exit code."""
+    parser = build_parser()
+    try:
+        args = parser.parse_args(argv)
+        if args.command is None:
+            parser.print_help()
+            return 0
+        return COMMANDS[args.command](args)
+    except (UsageError, SceneError, TrajectoryFileError) as exc:
+        print(f"potentia: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("potentia: interrupted", file=sys.stderr)
+        return 130
+    except Exception:
+        traceback.print_exc()
+        print(
+            "potentia: this is a bug in potentia, not a mistake in your input. Please report it with the "
+            "command you ran and the traceback above.",
+            file=sys.stderr,
+        )
+        return 70
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,60 @@
+"""A progress bar for long runs, drawn on a terminal only."""
+
+from __future__ import annotations
+
+import sys
+import time
+
+
+def _clock(seconds: float) -> str:
+    seconds = max(0, int(round(seconds)))
+    h, rest = divmod(seconds, 3600)
+    m, s = divmod(rest, 60)
+    return f"{h}:{m:02d}:{s:02d}" if h else f"{m}:{s:02d}"
+
+
+class Progress:
+    """Steps, simulated time, steps per second and ETA, redrawn at most 10 times a second.
+
+    Parameters
+    ----------
+    total : int
+        The step count at the end of the run.
+    start : int
+        The step count now (non-zero when resuming).
+    enabled : bool
+        Draw at all (the caller passes False for ``--quiet`` or a non-terminal).
+    """
+
+    def __init__(self, total: int, start: int, dt: float, enabled: bool, stream=None) -> None:
+        self.total, self.start, self.dt = total, start, dt
+        self.stream = stream or sys.stderr
+        self.enabled = enabled
+        self._t0 = time.perf_counter()
+        self._last = 0.0
+        self._step = start
+
+    def update(self, step: int, force: bool = False) -> None:
+        self._step = step
+        if not self.enabled:
+            return
+        now = time.perf_counter()
+        if not force and now - self._last < 0.1:
+            return
+        self._last = now
+        done = step - self.start
+        rate = done / max(now - self._t0, 1e-9)
+        eta = (self.total - step) / rate if rate > 0 else float("inf")
+        frac = step / self.total if self.total else 1.0
+        bar = "#" * int(24 * frac)
+        eta_s = _clock(eta) if eta != float("inf") else "?"
+        self.stream.write(
+            f"\r[{bar:<24}] {step}/{self.total} steps  t = {step * self.dt:.4g} s  {rate:,.0f} steps/s  ETA {eta_s}  "
+        )
+        self.stream.flush()
+
+    def close(self) -> None:
+        if self.enabled:
+            self.update(self._step, force=True)
+            self.stream.write("\n")
+            self.stream.flush()

@@ -1,0 +1,201 @@
+"""Generators of common structures: hair, rope, cloth, orbits.
+
+Each returns a :class:`Structure`: particles, the terms acting on them, and the
+connectivity a viewer draws. Units are SI throughout: m, kg, s; stiffness in
+N/m (springs, colliders) or J (:class:`~potentia.BendSpring`), damping in N s/m.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..system import ParticleSystem
+from ..terms import BendSpring, PowerLaw, Sphere, Spring, Term
+
+
+@dataclass
+class Structure:
+    """Particles and terms that a scene is made of.
+
+    Attributes
+    ----------
+    positions, velocities : (n, 3) arrays
+    masses : (n,) array
+    fixed : (n,) bool array
+    terms : list of Term
+    drawing : dict of name -> int array, the connectivity to draw: ``strands``
+        (S, P) polylines, ``grid`` (rows, cols) of a sheet, ``springs`` (m, 2).
+    """
+
+    positions: np.ndarray
+    velocities: np.ndarray
+    masses: np.ndarray
+    fixed: np.ndarray
+    terms: list[Term] = field(default_factory=list)
+    drawing: dict[str, np.ndarray] = field(default_factory=dict)
+
+    def system(self) -> ParticleSystem:
+        """A ParticleSystem with these particles and terms."""
+        s = ParticleSystem(self.positions, self.velocities, self.masses, self.fixed)
+        for term in self.terms:
+            s.add(term)
+        return s
+
+
+def _chain_terms(idx: np.ndarray, stiffness, damping, bend_stiffness, rest_length=None) -> list[Term]:
+    """Stretch springs along each row of idx (S, P), and bend springs on its triples."""
+    pairs = np.stack([idx[:, :-1].ravel(), idx[:, 1:].ravel()], 1)
+    terms: list[Term] = [Spring(pairs, stiffness, damping, rest_length=rest_length)]
+    if bend_stiffness > 0 and idx.shape[1] >= 3:
+        terms.append(BendSpring(np.stack([idx[:, :-2].ravel(), idx[:, 1:-1].ravel(), idx[:, 2:].ravel()], 1),
+                                bend_stiffness))  # fmt: skip
+    return terms
+
+
+def hair(
+    strands: int = 300,
+    points: int = 16,
+    length: float = 0.25,
+    head_radius: float = 0.1,
+    curl: float = 0.0,
+    curl_turns: float = 3.0,
+    mass: float = 1e-4,
+    stretch_stiffness: float = 50.0,
+    stretch_damping: float = 0.01,
+    bend_stiffness: float = 2e-4,
+    head_stiffness: float = 200.0,
+    head_damping: float = 0.02,
+    seed: int = 0,
+) -> Structure:
+    """Strands rooted on the upper part of a spherical head (centre at the origin).
+
+    Roots are spread evenly (a Fibonacci lattice) above 20° of latitude and each
+    strand grows along the head's normal, optionally as a helix of radius
+    ``curl`` (m) with ``curl_turns`` turns (the curl of a strand's initial
+    shape; the bend springs' rest state is straight). The root and the next
+    point of each strand are fixed, which holds the root direction. Terms:
+    stretch :class:`Spring` (rest length: the initial segments), note §6
+    :class:`BendSpring`, and the head as a :class:`Sphere` collider. ``mass``
+    is per particle (kg).
+    """
+    rng = np.random.default_rng(seed)
+    i = np.arange(strands) + 0.5
+    z = 1.0 - (1.0 - np.sin(np.radians(20.0))) * i / strands
+    phi = i * np.pi * (3.0 - np.sqrt(5.0)) + 0.05 * rng.standard_normal(strands)
+    r = np.sqrt(1.0 - z * z)
+    normal = np.stack([r * np.cos(phi), r * np.sin(phi), z], axis=1)
+    # two unit vectors perpendicular to each normal, for the curl
+    helper = np.where(np.abs(normal[:, 2:3]) < 0.9, [[0.0, 0.0, 1.0]], [[1.0, 0.0, 0.0]])
+    e1 = np.cross(normal, helper)
+    e1 /= np.linalg.norm(e1, axis=1, keepdims=True)
+    e2 = np.cross(normal, e1)
+    s = np.linspace(0.0, length, points)
+    angle = 2 * np.pi * curl_turns * s / length + rng.uniform(0, 2 * np.pi, (strands, 1))
+    ramp = np.minimum(1.0, s / (0.2 * length))  # no curl at the root
+    offset = (
+        curl * ramp[None, :, None] * (np.cos(angle)[..., None] * e1[:, None] + np.sin(angle)[..., None] * e2[:, None])
+    )
+    x = (normal[:, None, :] * (head_radius + s[None, :, None]) + offset).reshape(-1, 3)
+    idx = np.arange(strands * points).reshape(strands, points)
+    fixed = np.zeros(len(x), dtype=bool)
+    fixed[idx[:, :2].ravel()] = True
+    terms = _chain_terms(idx, stretch_stiffness, stretch_damping, bend_stiffness)
+    terms.append(Sphere((0.0, 0.0, 0.0), head_radius, head_stiffness, head_damping))
+    return Structure(x, np.zeros_like(x), np.full(len(x), float(mass)), fixed, terms, {"strands": idx})
+
+
+def rope(
+    start=(0.0, 0.0, 0.0),
+    end=(1.0, 0.0, 0.0),
+    points: int = 40,
+    length: float | None = None,
+    mass: float = 0.005,
+    stiffness: float = 2000.0,
+    damping: float = 0.05,
+    bend_stiffness: float = 0.0,
+    fixed: str = "both",
+) -> Structure:
+    """A chain of ``points`` particles on the segment from ``start`` to ``end``.
+
+    ``length`` (m) is the rope's rest length, by default the distance between
+    the ends; a longer rope between fixed ends starts compressed and sags.
+    ``fixed`` is "both", "start", "end" or "none". ``mass`` is per particle (kg).
+    """
+    start, end = np.asarray(start, float), np.asarray(end, float)
+    t = np.linspace(0.0, 1.0, points)[:, None]
+    x = start + t * (end - start)
+    distance = float(np.linalg.norm(end - start))
+    rest = (distance if length is None else length) / (points - 1)
+    idx = np.arange(points)[None]
+    mask = np.zeros(points, dtype=bool)
+    mask[[0] if fixed == "start" else [-1] if fixed == "end" else [0, -1] if fixed == "both" else []] = True
+    terms = _chain_terms(idx, stiffness, damping, bend_stiffness, rest_length=rest)
+    return Structure(x, np.zeros_like(x), np.full(points, float(mass)), mask, terms, {"strands": idx})
+
+
+CLOTH_FIXED = ("top-corners", "top-edge", "left-edge", "corners", "none")
+
+
+def cloth(
+    width: float = 1.0,
+    height: float = 1.0,
+    nx: int = 30,
+    ny: int = 30,
+    origin=(0.0, 0.0, 0.0),
+    mass: float = 0.001,
+    stiffness: float = 500.0,
+    shear_stiffness: float = 100.0,
+    bend_stiffness: float = 20.0,
+    damping: float = 0.02,
+    fixed: str = "top-corners",
+) -> Structure:
+    """A vertical rectangular sheet in the x–z plane, hanging down from ``origin``.
+
+    Row 0 is the top edge at z = origin z; columns run along +x. Springs:
+    structural (grid neighbours), shear (diagonals), bend (skip-one
+    neighbours), all at their initial lengths, with ``damping`` (N s/m).
+    ``fixed``: "top-corners", "top-edge", "left-edge", "corners" or "none".
+    ``mass`` is per particle (kg).
+    """
+    i, j = np.meshgrid(np.arange(ny), np.arange(nx), indexing="ij")
+    dx, dz = width / (nx - 1), height / (ny - 1)
+    x = np.asarray(origin, float) + np.stack([j.ravel() * dx, np.zeros(i.size), -i.ravel() * dz], axis=1)
+    idx = np.arange(nx * ny).reshape(ny, nx)
+
+    def link(a, b):
+        return np.stack([a.ravel(), b.ravel()], 1)
+
+    structural = np.concatenate([link(idx[:-1], idx[1:]), link(idx[:, :-1], idx[:, 1:])])
+    shear = np.concatenate([link(idx[:-1, :-1], idx[1:, 1:]), link(idx[1:, :-1], idx[:-1, 1:])])
+    bend = np.concatenate([link(idx[:-2], idx[2:]), link(idx[:, :-2], idx[:, 2:])])
+    chosen = {
+        "top-corners": [idx[0, 0], idx[0, -1]],
+        "top-edge": idx[0],
+        "left-edge": idx[:, 0],
+        "corners": [idx[0, 0], idx[0, -1], idx[-1, 0], idx[-1, -1]],
+        "none": [],
+    }[fixed]
+    mask = np.zeros(nx * ny, dtype=bool)
+    mask[np.asarray(chosen, dtype=int)] = True
+    terms: list[Term] = [Spring(structural, stiffness, damping), Spring(shear, shear_stiffness, damping)]
+    if bend_stiffness > 0 and min(nx, ny) >= 3:
+        terms.append(Spring(bend, bend_stiffness, damping))
+    return Structure(x, np.zeros_like(x), np.full(nx * ny, float(mass)), mask, terms, {"grid": idx})
+
+
+def orbit(bodies: list[dict], G: float = 6.674e-11) -> Structure:
+    """Bodies under mutual Newtonian gravity: PowerLaw(α = −1, k = −G m_i m_j) on all pairs.
+
+    Each body is a dict with ``mass`` (kg), ``position`` (m), ``velocity`` (m/s).
+    """
+    m = np.array([b["mass"] for b in bodies], dtype=float)
+    x = np.array([b["position"] for b in bodies], dtype=float)
+    v = np.array([b.get("velocity", (0.0, 0.0, 0.0)) for b in bodies], dtype=float)
+    i, j = np.triu_indices(len(bodies), k=1)
+    terms: list[Term] = [PowerLaw(np.stack([i, j], 1), -1.0, k=-G * m[i] * m[j])] if len(i) else []
+    return Structure(x, v, m, np.zeros(len(m), dtype=bool), terms, {})
+
+
+GENERATORS = {"hair": hair, "rope": rope, "cloth": cloth, "orbit": orbit}

@@ -1,0 +1,447 @@
+"""Scene files: a simulation described in TOML, validated with errors that say where.
+
+A scene has one source of particles, either a ``[particles]`` table (arrays
+inline, or loaded from ``.npy`` / ``.npz`` files beside the scene) or one
+generator table (``[hair]``, ``[rope]``, ``[cloth]``, ``[orbit]``), plus any
+number of ``[[terms]]`` and a ``[simulation]`` table. ``potentia scene
+--reference`` prints every key with its default and unit.
+"""
+
+from __future__ import annotations
+
+import difflib
+import inspect
+import numbers
+import tomllib
+from dataclasses import dataclass, field
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .. import terms as term_classes
+from ..integrators import INTEGRATORS
+from ..system import ParticleSystem
+from ..terms import Spring, ZeroLengthSpring
+from .generators import CLOTH_FIXED, GENERATORS, Structure
+
+
+class SceneError(ValueError):
+    """A scene that cannot be built; the message names the file, the table and the key."""
+
+
+@dataclass(frozen=True)
+class Field:
+    """One key of a scene table: its kind, default, unit and documentation."""
+
+    kind: str  # "float", "int", "str", "vec3", "array", "choice", "tables"
+    default: Any = None
+    unit: str = ""
+    doc: str = ""
+    minimum: float | None = None  # inclusive
+    positive: bool = False
+    choices: tuple = ()
+    required: bool = False
+
+
+def _f(default, unit, doc, **kw):
+    return Field("float", default, unit, doc, **kw)
+
+
+def _i(default, doc, **kw):
+    return Field("int", default, "", doc, **kw)
+
+
+SCHEMA: dict[str, dict[str, Field]] = {
+    "scene": {
+        "name": Field("str", "", "", "name shown in summaries and file names"),
+        "description": Field("str", "", "", "one line about the scene"),
+    },
+    "simulation": {
+        "dt": _f(1 / 240, "s", "time step", positive=True),
+        "duration": _f(1.0, "s", "simulated time (ignored when steps is given)", positive=True),
+        "steps": _i(None, "number of steps (overrides duration)", minimum=0),
+        "integrator": Field("choice", "implicit_euler", "", "time integrator", choices=tuple(INTEGRATORS)),
+        "record_every": _i(1, "record a frame every this many steps", minimum=1),
+        "gravity": Field("vec3", (0.0, 0.0, -9.81), "m/s²", "uniform gravitational acceleration ([0, 0, 0]: none)"),
+        "drag": _f(0.0, "kg/s", "linear air drag on every particle", minimum=0.0),
+        "seed": _i(0, "seed of the random parts of generators"),
+    },
+    "particles": {
+        "positions": Field("array", None, "m", "(n, 3) positions", required=True),
+        "velocities": Field("array", None, "m/s", "(n, 3) velocities (default zeros)"),
+        "masses": Field("array", 1.0, "kg", "mass of each particle, or one for all"),
+        "fixed": Field("array", None, "", "indices (or a bool mask) of particles that never move"),
+    },
+    "hair": {
+        "strands": _i(300, "number of strands", minimum=1),
+        "points": _i(16, "points per strand", minimum=3),
+        "length": _f(0.25, "m", "strand length", positive=True),
+        "head_radius": _f(0.1, "m", "radius of the spherical head at the origin", positive=True),
+        "curl": _f(0.0, "m", "radius of the helical curl of the initial strands", minimum=0.0),
+        "curl_turns": _f(3.0, "", "turns of the curl along a strand", minimum=0.0),
+        "mass": _f(1e-4, "kg", "mass of each particle", positive=True),
+        "stretch_stiffness": _f(50.0, "N/m", "stiffness of the stretch springs", minimum=0.0),
+        "stretch_damping": _f(0.01, "N s/m", "damping of the stretch springs", minimum=0.0),
+        "bend_stiffness": _f(2e-4, "J", "BendSpring stiffness k (k/2 per rad² near straight)", minimum=0.0),
+        "head_stiffness": _f(200.0, "N/m", "penalty stiffness of the head collider", minimum=0.0),
+        "head_damping": _f(0.02, "N s/m", "damping of the head collider", minimum=0.0),
+    },
+    "rope": {
+        "start": Field("vec3", (0.0, 0.0, 0.0), "m", "first end"),
+        "end": Field("vec3", (1.0, 0.0, 0.0), "m", "second end"),
+        "points": _i(40, "number of particles", minimum=2),
+        "length": _f(None, "m", "rest length (default: the distance between the ends)", positive=True),
+        "mass": _f(0.005, "kg", "mass of each particle", positive=True),
+        "stiffness": _f(2000.0, "N/m", "stiffness of each segment", minimum=0.0),
+        "damping": _f(0.05, "N s/m", "damping of each segment", minimum=0.0),
+        "bend_stiffness": _f(0.0, "J", "BendSpring stiffness (0: none)", minimum=0.0),
+        "fixed": Field("choice", "both", "", "which ends are fixed", choices=("both", "start", "end", "none")),
+    },
+    "cloth": {
+        "width": _f(1.0, "m", "extent along x", positive=True),
+        "height": _f(1.0, "m", "extent along −z", positive=True),
+        "nx": _i(30, "particles along x", minimum=2),
+        "ny": _i(30, "particles along z", minimum=2),
+        "origin": Field("vec3", (0.0, 0.0, 0.0), "m", "position of the top-left corner"),
+        "mass": _f(0.001, "kg", "mass of each particle", positive=True),
+        "stiffness": _f(500.0, "N/m", "structural springs", minimum=0.0),
+        "shear_stiffness": _f(100.0, "N/m", "diagonal springs", minimum=0.0),
+        "bend_stiffness": _f(20.0, "N/m", "skip-one springs (0: none)", minimum=0.0),
+        "damping": _f(0.02, "N s/m", "damping of every spring", minimum=0.0),
+        "fixed": Field("choice", "top-corners", "", "which particles are fixed", choices=CLOTH_FIXED),
+    },
+    "orbit": {
+        "G": _f(6.674e-11, "m³/(kg s²)", "gravitational constant", positive=True),
+        "bodies": Field(
+            "tables", None, "", "[[orbit.bodies]] with mass (kg), position (m), velocity (m/s)", required=True
+        ),  # fmt: skip
+    },
+}
+BODY = {
+    "mass": _f(None, "kg", "mass", positive=True, required=True),
+    "position": Field("vec3", None, "m", "position", required=True),
+    "velocity": Field("vec3", (0.0, 0.0, 0.0), "m/s", "velocity"),
+}
+TERM_TYPES = ("Spring", "ZeroLengthSpring", "DistanceSquared", "Distance", "PowerLaw", "BendSpring",
+              "Plane", "Sphere", "Gravity", "Drag")  # fmt: skip
+TOP_LEVEL = (*SCHEMA, "terms")
+
+
+@dataclass
+class Scene:
+    """A validated scene, ready to simulate."""
+
+    name: str
+    description: str
+    system: ParticleSystem
+    dt: float
+    steps: int
+    integrator: str
+    record_every: int
+    seed: int
+    drawing: dict[str, np.ndarray] = field(default_factory=dict)
+    text: str = ""  # the TOML source
+    base_dir: Path = field(default_factory=Path.cwd)  # where relative array files are found
+    label: str = ""  # the file, or "built-in scene NAME", for messages
+
+    def connectivity(self) -> dict[str, np.ndarray]:
+        """Index arrays to store with a trajectory: springs, bends, and the drawing."""
+        out = dict(self.drawing)
+        springs = [t.pairs for t in self.system.terms if isinstance(t, Spring | ZeroLengthSpring)]
+        bends = [t.triples for t in self.system.terms if isinstance(t, term_classes.BendSpring)]
+        if springs:
+            out["springs"] = np.concatenate(springs)
+        if bends:
+            out["bends"] = np.concatenate(bends)
+        return out
+
+
+# -- built-in scenes -------------------------------------------------------------------
+def builtin_names() -> list[str]:
+    """Names of the scenes that ship with potentia."""
+    files = resources.files("potentia.scenes") / "builtin"
+    return sorted(p.name[:-5] for p in files.iterdir() if p.name.endswith(".toml"))
+
+
+def builtin_text(name: str) -> str:
+    """The TOML text of a built-in scene."""
+    if name not in builtin_names():
+        raise SceneError(f"no built-in scene {name!r}; built-in scenes: {', '.join(builtin_names())}")
+    return (resources.files("potentia.scenes") / "builtin" / f"{name}.toml").read_text()
+
+
+def load_scene(source: str | Path, overrides: dict | None = None) -> Scene:
+    """Load a scene from a file path or a built-in scene name, and build it.
+
+    ``overrides`` replace keys of ``[simulation]`` (``dt``, ``steps``,
+    ``duration``, ``integrator``, ``record_every``, ``seed``), as the command
+    line's options do.
+    """
+    path = Path(source)
+    if path.suffix == ".toml" or path.exists():
+        if not path.is_file():
+            raise SceneError(f"{path}: no such scene file")
+        try:
+            text = path.read_text()
+        except (OSError, UnicodeDecodeError) as exc:
+            raise SceneError(f"{path}: cannot be read ({exc})") from None
+        return scene_from_text(text, label=str(path), base_dir=path.resolve().parent, overrides=overrides)
+    text = builtin_text(str(source))
+    return scene_from_text(text, label=f"built-in scene {source}", base_dir=Path.cwd(), overrides=overrides)
+
+
+def scene_from_text(text: str, label: str, base_dir: Path, overrides: dict | None = None) -> Scene:
+    """Parse, validate and build a scene from TOML text (see :func:`load_scene`)."""
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise SceneError(f"{label}: not valid TOML: {exc}") from None
+    ctx = _Context(label, base_dir)
+    _unknown_keys(ctx, data, TOP_LEVEL, "the top level")
+    info = ctx.table(data, "scene")
+    sim = ctx.table(data, "simulation")
+    for key, value in (overrides or {}).items():
+        if value is not None:
+            sim[key] = value
+    sources = [k for k in ("particles", *GENERATORS) if k in data]
+    if len(sources) != 1:
+        found = ", ".join(f"[{k}]" for k in sources) or "none"
+        raise SceneError(
+            f"{label}: a scene needs exactly one source of particles: [particles], [hair], [rope], "
+            f"[cloth] or [orbit] (found {found})"
+        )
+    source = sources[0]
+    seed = ctx.value(sim, "simulation", "seed")
+    structure = _particles(ctx, data) if source == "particles" else _generate(ctx, data, source, seed)
+    system = _build(ctx, structure, source)
+    specs = data.get("terms", [])
+    if not isinstance(specs, list):
+        raise ctx.error("terms", "must be an array of tables: write [[terms]]")
+    for i, spec in enumerate(specs):
+        term = _term(ctx, spec, i)
+        try:
+            system.add(term)
+        except ValueError as exc:
+            raise ctx.error(f"[[terms]] #{i + 1} ({spec['type']})", str(exc)) from None
+    g = np.asarray(ctx.value(sim, "simulation", "gravity"))
+    if np.any(g != 0):
+        system.add(term_classes.Gravity(g))
+    drag = ctx.value(sim, "simulation", "drag")
+    if drag > 0:
+        system.add(term_classes.Drag(drag))
+    dt = ctx.value(sim, "simulation", "dt")
+    steps = ctx.value(sim, "simulation", "steps")
+    if steps is None:
+        steps = int(round(ctx.value(sim, "simulation", "duration") / dt))
+    name = ctx.value(info, "scene", "name") or (Path(label).stem if label.endswith(".toml") else label.split()[-1])
+    return Scene(
+        name=name,
+        description=ctx.value(info, "scene", "description"),
+        system=system,
+        dt=dt,
+        steps=steps,
+        integrator=ctx.value(sim, "simulation", "integrator"),
+        record_every=ctx.value(sim, "simulation", "record_every"),
+        seed=seed,
+        drawing=structure.drawing,
+        text=text,
+        base_dir=base_dir,
+        label=label,
+    )
+
+
+def reference() -> str:
+    """Every table and key of the scene format, with default and unit."""
+    lines = []
+    for table, fields in [*SCHEMA.items(), ("orbit.bodies", BODY)]:
+        lines.append(f"[{table}]")
+        for key, fld in fields.items():
+            default = "required" if fld.required else ("none" if fld.default is None else repr(fld.default))
+            choices = f" one of {', '.join(fld.choices)};" if fld.choices else ""
+            unit = f" [{fld.unit}]" if fld.unit else ""
+            lines.append(f"  {key:<18} {fld.doc}{unit};{choices} default {default}")
+        lines.append("")
+    lines.append("[[terms]]  type = one of " + ", ".join(TERM_TYPES) + "; the other keys are the class's")
+    lines.append("           arguments (see help(potentia.NAME)); arrays may be inline or files")
+    return "\n".join(lines)
+
+
+# -- validation machinery -----------------------------------------------------------------
+class _Context:
+    def __init__(self, label: str, base_dir: Path) -> None:
+        self.label, self.base_dir = label, base_dir
+
+    def error(self, where: str, message: str) -> SceneError:
+        return SceneError(f"{self.label}: {where}: {message}")
+
+    def table(self, data: dict, name: str, fields: dict | None = None) -> dict:
+        value = data.get(name, {})
+        if not isinstance(value, dict):
+            raise self.error(f"[{name}]", f"must be a table, got {type(value).__name__}")
+        _unknown_keys(self, value, tuple(fields or SCHEMA[name]), f"[{name}]")
+        return dict(value)
+
+    def value(self, table: dict, name: str, key: str, fields: dict | None = None, where: str | None = None):
+        fld = (fields or SCHEMA[name])[key]
+        place = where or f"[{name}]"
+        where = f"{place} {key}"
+        if key not in table or table[key] is None:
+            if fld.required:
+                raise self.error(place, f"missing required key {key!r} ({fld.doc})")
+            return fld.default
+        return self.check(fld, table[key], where)
+
+    def check(self, fld: Field, value, where: str):
+        kind = fld.kind
+        if kind in ("float", "int"):
+            ok = isinstance(value, numbers.Real) and not isinstance(value, bool)
+            if kind == "int":
+                ok = ok and isinstance(value, numbers.Integral)
+            if not ok:
+                raise self.error(where, f"must be {'an integer' if kind == 'int' else 'a number'}, got {value!r}")
+            if not np.isfinite(value):
+                raise self.error(where, f"must be finite, got {value!r}")
+            if fld.positive and value <= 0:
+                raise self.error(where, f"must be > 0, got {value!r}")
+            if fld.minimum is not None and value < fld.minimum:
+                raise self.error(where, f"must be >= {fld.minimum:g}, got {value!r}")
+            return float(value) if kind == "float" else int(value)
+        if kind == "str":
+            if not isinstance(value, str):
+                raise self.error(where, f"must be a string, got {value!r}")
+            return value
+        if kind == "choice":
+            if value not in fld.choices:
+                hint = _suggest(str(value), fld.choices)
+                raise self.error(where, f"{value!r} is not one of {', '.join(fld.choices)}{hint}")
+            return value
+        if kind == "vec3":
+            arr = self.array(value, where)
+            if arr.shape != (3,) or not np.all(np.isfinite(arr)):
+                raise self.error(where, f"must be three finite numbers, got {value!r}")
+            return arr
+        if kind == "array":
+            return self.array(value, where)
+        if kind == "tables":
+            if not (isinstance(value, list) and all(isinstance(v, dict) for v in value)):
+                raise self.error(where, "must be an array of tables ([[...]])")
+            return value
+        raise AssertionError(kind)
+
+    def array(self, value, where: str) -> np.ndarray:
+        """An inline array, a file name, or {file = ..., key = ...}, relative to the scene."""
+        if isinstance(value, dict):
+            _unknown_keys(self, value, ("file", "key"), where)
+            if "file" not in value:
+                raise self.error(where, "an array table needs file = '...' (and key = '...' for .npz)")
+            return self.load_file(value["file"], value.get("key"), where)
+        if isinstance(value, str):
+            return self.load_file(value, None, where)
+        try:
+            arr = np.array(value, dtype=np.float64)
+        except (TypeError, ValueError):
+            raise self.error(where, f"must be numbers or a nested list of numbers, got {value!r}") from None
+        return arr
+
+    def load_file(self, name: str, key: str | None, where: str) -> np.ndarray:
+        path = self.base_dir / name
+        if not path.is_file():
+            raise self.error(where, f"array file {name!r} not found in {self.base_dir}")
+        try:
+            loaded = np.load(path, allow_pickle=False)
+        except (OSError, ValueError) as exc:
+            raise self.error(where, f"cannot read {name!r} as .npy/.npz: {exc}") from None
+        if isinstance(loaded, np.lib.npyio.NpzFile):
+            with loaded:
+                keys = list(loaded.keys())
+                if key is None and len(keys) == 1:
+                    key = keys[0]
+                if key not in keys:
+                    raise self.error(where, f"{name!r} holds {keys}; choose one with key = '...'")
+                return loaded[key]
+        return loaded
+
+
+def _suggest(key: str, allowed) -> str:
+    close = difflib.get_close_matches(key, list(allowed), n=1, cutoff=0.6)
+    return f"; did you mean {close[0]!r}?" if close else ""
+
+
+def _unknown_keys(ctx: _Context, table: dict, allowed: tuple, where: str) -> None:
+    for key in table:
+        if key not in allowed:
+            what = "table" if where == "the top level" else "key"
+            raise ctx.error(where, f"unknown {what} {key!r}{_suggest(key, allowed)} (valid: {', '.join(allowed)})")
+
+
+def _particles(ctx: _Context, data: dict) -> Structure:
+    t = ctx.table(data, "particles")
+    x = ctx.value(t, "particles", "positions")
+    if x.ndim != 2 or x.shape[1:] != (3,):
+        raise ctx.error("[particles] positions", f"must have shape (n, 3), got {x.shape}")
+    v = ctx.value(t, "particles", "velocities")
+    v = np.zeros_like(x) if v is None else v
+    m = ctx.value(t, "particles", "masses")
+    fixed = ctx.value(t, "particles", "fixed")
+    if fixed is not None:
+        fixed = np.asarray(fixed)
+        fixed = fixed.astype(bool) if fixed.dtype == bool else fixed.astype(np.int64)
+    return Structure(x, v, m, fixed, [], {})
+
+
+def _generate(ctx: _Context, data: dict, name: str, seed: int) -> Structure:
+    t = ctx.table(data, name)
+    kwargs = {key: ctx.value(t, name, key) for key in SCHEMA[name] if key in t}
+    if name == "orbit":
+        bodies = kwargs.get("bodies") or ctx.value(t, name, "bodies")
+        kwargs["bodies"] = []
+        for i, body in enumerate(bodies):
+            where = f"[[orbit.bodies]] #{i + 1}"
+            _unknown_keys(ctx, body, tuple(BODY), where)
+            kwargs["bodies"].append({k: ctx.value(body, "orbit.bodies", k, BODY, where) for k in BODY})
+        if not kwargs["bodies"]:
+            raise ctx.error("[orbit]", "needs at least one [[orbit.bodies]]")
+    if "seed" in inspect.signature(GENERATORS[name]).parameters:
+        kwargs["seed"] = seed
+    try:
+        return GENERATORS[name](**kwargs)
+    except ValueError as exc:
+        raise ctx.error(f"[{name}]", str(exc)) from None
+
+
+def _build(ctx: _Context, structure: Structure, source: str) -> ParticleSystem:
+    try:
+        s = ParticleSystem(structure.positions, structure.velocities, structure.masses, structure.fixed)
+        for term in structure.terms:
+            s.add(term)
+    except ValueError as exc:
+        raise ctx.error(f"[{source}]", str(exc)) from None
+    return s
+
+
+def _term(ctx: _Context, spec, i: int):
+    where = f"[[terms]] #{i + 1}"
+    if not isinstance(spec, dict):
+        raise ctx.error(where, "must be a table")
+    kind = spec.get("type")
+    if kind not in TERM_TYPES:
+        hint = _suggest(str(kind), TERM_TYPES) if kind is not None else ""
+        raise ctx.error(where, f"type = {kind!r} is not one of {', '.join(TERM_TYPES)}{hint}")
+    where = f"[[terms]] #{i + 1} ({kind})"
+    cls = getattr(term_classes, kind)
+    params = inspect.signature(cls).parameters
+    _unknown_keys(ctx, spec, ("type", *params), where)
+    missing = [p for p, par in params.items() if par.default is inspect.Parameter.empty and p not in spec]
+    if missing:
+        raise ctx.error(where, f"missing required key {missing[0]!r}")
+    kwargs = {}
+    for key, value in spec.items():
+        if key == "type":
+            continue
+        kwargs[key] = ctx.array(value, f"{where} {key}") if isinstance(value, (str, dict, list)) else value
+    try:
+        return cls(**kwargs)
+    except ValueError as exc:
+        raise ctx.error(where, str(exc)) from None

@@ -1,0 +1,126 @@
+"""Previews of trajectory files, drawn with matplotlib (Agg, no display needed).
+
+Strands and chains are drawn as polylines, cloth as the lines of its grid, other
+springs as segments, and anything else as points with trails. Frames are read
+one at a time from the file, so a large trajectory is never loaded whole.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+from matplotlib import animation  # noqa: E402
+from mpl_toolkits.mplot3d.art3d import Line3DCollection  # noqa: E402
+
+from ..io import TrajectoryFile  # noqa: E402
+
+#: At most this many frames go into an animation (evenly spaced).
+MAX_FRAMES = 120
+
+
+def _polylines(conn: dict) -> list[np.ndarray] | None:
+    """Index arrays of the polylines to draw, from a file's connectivity."""
+    if "strands" in conn:
+        return list(conn["strands"])
+    if "grid" in conn:
+        g = conn["grid"]
+        return list(g) + list(g.T)
+    if "springs" in conn:
+        return list(conn["springs"])
+    return None
+
+
+def _frame_indices(n_frames: int, limit: int) -> np.ndarray:
+    return np.unique(np.linspace(0, n_frames - 1, min(n_frames, limit)).round().astype(int))
+
+
+def render_animation(path, out, *, max_frames: int = MAX_FRAMES, fps: int | None = None) -> Path:
+    """Write an animation of the trajectory file ``path`` to ``out`` (.gif or .mp4).
+
+    The camera looks at the bounding box of all drawn frames from 20° above,
+    with equal scales on the three axes (labelled in metres).
+    """
+    out = Path(out)
+    if out.suffix not in (".gif", ".mp4"):
+        raise ValueError(f"{out}: the preview must be a .gif or .mp4 file")
+    if out.suffix == ".mp4" and not animation.writers.is_available("ffmpeg"):
+        raise ValueError(f"{out}: writing MP4 needs ffmpeg on the PATH; write a .gif instead")
+    with TrajectoryFile(path) as f:
+        frames = _frame_indices(f.n_frames, max_frames)
+        lines = _polylines(f.connectivity)
+        name = f.parameters.get("scene_name", Path(path).stem)
+        lo, hi = np.full(3, np.inf), np.full(3, -np.inf)
+        for i in frames:
+            x, _ = f.frame(int(i))
+            lo, hi = np.minimum(lo, x.min(axis=0)), np.maximum(hi, x.max(axis=0))
+        centre, half = (lo + hi) / 2, max((hi - lo).max() / 2, 1e-9) * 1.05
+        fig = plt.figure(figsize=(6, 6), dpi=80)
+        ax = fig.add_subplot(projection="3d")
+        ax.set_xlim(centre[0] - half, centre[0] + half)
+        ax.set_ylim(centre[1] - half, centre[1] + half)
+        ax.set_zlim(centre[2] - half, centre[2] + half)
+        ax.set_box_aspect((1, 1, 1))
+        ax.set_xlabel("x [m]")
+        ax.set_ylabel("y [m]")
+        ax.set_zlabel("z [m]")
+        ax.view_init(elev=20, azim=-60)
+        ax.set_title(f"{name}: {f.n_particles} particles")
+        color = "tab:brown" if "strands" in f.connectivity else "tab:blue"
+        collection = Line3DCollection([np.zeros((2, 3))], linewidths=0.8, colors=color)
+        ax.add_collection3d(collection, autolim=False)
+        dots = ax.plot([], [], [], "o", ms=3, color="tab:blue")[0]
+        pinned = ax.plot([], [], [], "s", ms=3, color="black", label="fixed")[0]
+        trails = (
+            []
+            if lines is not None
+            else [ax.plot([], [], [], lw=0.6, alpha=0.5)[0] for _ in range(min(f.n_particles, 50))]
+        )
+        clock = ax.text2D(0.02, 0.95, "", transform=ax.transAxes, family="monospace")
+        history = []
+        fps = (
+            fps or max(1, min(30, round(len(frames) / max(f.times[-1] - f.times[0], 1e-12)))) if len(frames) > 1 else 10
+        )
+        writer = animation.PillowWriter(fps=fps) if out.suffix == ".gif" else animation.FFMpegWriter(fps=fps)
+        with writer.saving(fig, str(out), dpi=80):
+            for i in frames:
+                x, _ = f.frame(int(i))
+                if lines is not None:
+                    collection.set_segments([x[idx] for idx in lines])
+                else:
+                    dots.set_data_3d(x[:, 0], x[:, 1], x[:, 2])
+                    history.append(x[: len(trails)])
+                    h = np.array(history)
+                    for k, trail in enumerate(trails):
+                        trail.set_data_3d(h[:, k, 0], h[:, k, 1], h[:, k, 2])
+                fx = x[f.fixed]
+                pinned.set_data_3d(fx[:, 0], fx[:, 1], fx[:, 2])
+                clock.set_text(f"t = {f.times[i]:.4g} s")
+                writer.grab_frame()
+        plt.close(fig)
+    return out
+
+
+def plot_energy(path, out) -> Path:
+    """Write a PNG plot of kinetic, potential and total energy against time."""
+    out = Path(out)
+    with TrajectoryFile(path) as f:
+        t, T, U = f.times, f.kinetic_energy, f.potential_energy
+        name = f.parameters.get("scene_name", Path(path).stem)
+    fig, ax = plt.subplots(figsize=(7, 4), dpi=100)
+    ax.plot(t, T, label="kinetic")
+    ax.plot(t, U, label="potential")
+    ax.plot(t, T + U, label="total", color="black", lw=1.5)
+    ax.set_xlabel("time [s]")
+    ax.set_ylabel("energy [J]")
+    ax.set_title(f"{name}: energy")
+    ax.grid(alpha=0.3)
+    ax.legend()
+    fig.tight_layout()
+    fig.savefig(out)
+    plt.close(fig)
+    return out
