@@ -9,6 +9,7 @@ from .assembly import JacobianAccumulator
 from .diagnostics import DerivativeReport, check_derivatives
 from .errors import SimulationError
 from .integrators import INTEGRATORS, Integrator
+from .io import load
 from .simulator import Simulator, Trajectory
 from .system import ParticleSystem
 from .terms import (
@@ -53,4 +54,5 @@ __all__ = [
     "ZeroLengthSpring",
     "__version__",
     "check_derivatives",
+    "load",
 ]

@@ -69,13 +69,15 @@ def test_linear_solvers_agree(build):
         np.testing.assert_allclose(results[solver], results["direct"], rtol=0, atol=1e-9)
 
 
-def test_auto_solver_picks_banded_for_a_chain_and_direct_for_a_small_sheet():
-    chain = ImplicitEuler()
-    pt.Simulator(hanging_chain(20)[0], 1e-2, integrator=chain).step()
-    assert chain.last_solver == "banded"
-    sheet = ImplicitEuler()
-    pt.Simulator(_sheet(20), 1e-2, integrator=sheet).step()  # half-bandwidth 3·21 + 2 > 48
-    assert sheet.last_solver == "direct"
+def test_auto_solver_picks_banded_for_chains_and_small_sheets_and_direct_for_wider_ones():
+    for system, expected in (
+        (hanging_chain(20)[0], "banded"),
+        (_sheet(20), "banded"),  # N b² = 1200 · 65² < BANDED_WORK_LIMIT
+        (_sheet(60), "direct"),  # N b² = 10800 · 185² above it, and N <= DIRECT_LIMIT
+    ):
+        integrator = ImplicitEuler()
+        pt.Simulator(system, 1e-2, integrator=integrator).step()
+        assert integrator.last_solver == expected
 
 
 def test_exact_and_clamped_jacobians_differ_only_for_compressed_springs():

@@ -261,9 +261,8 @@ def cmd_info(args) -> int:
               f"a frame every {p.get('record_every', '?')} steps")  # fmt: skip
         if f.n_frames:
             E = f.kinetic_energy + f.potential_energy
-            print(
-                f"  frames      {f.n_frames}: steps {int(f.steps[0])}..{last}, t = {f.times[0]:.6g}..{f.times[-1]:.6g} s"
-            )
+            span = f"steps {int(f.steps[0])}..{last}, t = {f.times[0]:.6g}..{f.times[-1]:.6g} s"
+            print(f"  frames      {f.n_frames}: {span}")
             print(f"  energy      {E[0]:.6g} J -> {E[-1]:.6g} J")
         print(f"  connectivity {', '.join(f'{k} {v.shape}' for k, v in f.connectivity.items()) or 'none'}")
         if total is not None and last < total:

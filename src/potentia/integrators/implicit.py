@@ -11,10 +11,12 @@ from .base import Integrator
 
 SOLVERS = ("auto", "banded", "direct", "cg")
 
-#: "auto" uses the banded Cholesky solver up to this half-bandwidth (in
-#: degrees of freedom): chains and hair strands numbered along the strand have
-#: half-bandwidth 3·2 + 2 = 8 with bend springs.
-BANDED_LIMIT = 48
+#: "auto" uses the banded Cholesky solver while N b², its operation count for
+#: N unknowns and half-bandwidth b, stays below this (about 0.05 s here).
+#: Chains and hair strands numbered along the strand have b = 3·2 + 2 = 8 with
+#: bend springs, so any number of them qualifies; a sheet of c columns has
+#: b ≈ 3c, so small sheets do.
+BANDED_WORK_LIMIT = 2e8
 #: "auto" uses the sparse LU factorisation up to this many free degrees of
 #: freedom when the matrix is not banded (sheets); conjugate gradients above.
 DIRECT_LIMIT = 60_000
@@ -45,8 +47,8 @@ class ImplicitEuler(Integrator):
         Jacobi-preconditioned conjugate gradients, warm-started from the
         previous step, to a relative residual of ``rtol``. "direct" is
         SuperLU with a minimum-degree ordering, for anything else (also
-        non-symmetric matrices). "auto" picks banded when the half-bandwidth
-        is at most ``BANDED_LIMIT`` and the matrix is symmetric, else direct up
+        non-symmetric matrices). "auto" picks banded when the matrix is
+        symmetric and N b² is at most ``BANDED_WORK_LIMIT``, else direct up
         to ``DIRECT_LIMIT`` unknowns, else cg (direct if not symmetric), and
         falls back to direct when Cholesky finds the matrix indefinite or CG
         does not converge.
@@ -119,7 +121,7 @@ class ImplicitEuler(Integrator):
             symmetric = _is_symmetric(A)
             if choice == "auto":
                 band = _half_bandwidth(A) if half_bandwidth is None else half_bandwidth
-                if symmetric and band <= BANDED_LIMIT:
+                if symmetric and A.shape[0] * band**2 <= BANDED_WORK_LIMIT:
                     choice = "banded"
                 elif A.shape[0] <= DIRECT_LIMIT or not symmetric:
                     choice = "direct"

@@ -25,6 +25,7 @@ Frames are counted by the ``step`` datasets, which are extended last.
 from __future__ import annotations
 
 import os
+import stat
 import tempfile
 from collections.abc import Iterator
 from pathlib import Path
@@ -269,13 +270,18 @@ def _open_for_reading(path: Path) -> h5py.File:
             f"{path}: not an HDF5 file (a potentia trajectory is H5MD, written by 'potentia run')"
         )
     try:
-        return h5py.File(path, "r")
-    except OSError:
-        pass
-    try:  # a writer is running, or was killed: SWMR readers still see every flushed frame
-        return h5py.File(path, "r", swmr=True, libver="latest")
+        f = h5py.File(path, "r")
     except OSError as exc:
-        raise TrajectoryFileError(f"{path}: cannot be read, the file is damaged or truncated ({exc})") from None
+        if "already open for write" not in str(exc):
+            raise TrajectoryFileError(f"{path}: cannot be read, the file is damaged or truncated ({exc})") from None
+        try:  # a writer is running, or was killed: SWMR readers still see every flushed frame
+            f = h5py.File(path, "r", swmr=True, libver="latest")
+        except OSError as exc:
+            raise TrajectoryFileError(f"{path}: cannot be read, the file is damaged ({exc})") from None
+    if f.id.get_filesize() > path.stat().st_size:  # HDF5's own end of file lies past the real one
+        f.close()
+        raise TrajectoryFileError(f"{path}: the file is truncated (shorter than HDF5 says it is)")
+    return f
 
 
 def _check_layout(f: h5py.File, path: Path) -> None:
@@ -334,6 +340,7 @@ def _rewrite_cleanly(path: Path) -> None:
                     if ds.shape[0] > frames:
                         ds.resize(frames, axis=0)
         src.close()
+        os.chmod(tmp, stat.S_IMODE(path.stat().st_mode))
         os.replace(tmp, path)
     except BaseException:
         src.close()

@@ -145,9 +145,9 @@ def cloth(
     ny: int = 30,
     origin=(0.0, 0.0, 0.0),
     mass: float = 0.001,
-    stiffness: float = 500.0,
-    shear_stiffness: float = 100.0,
-    bend_stiffness: float = 20.0,
+    stiffness: float = 60.0,
+    shear_stiffness: float = 10.0,
+    bend_stiffness: float = 0.5,
     damping: float = 0.02,
     fixed: str = "top-corners",
 ) -> Structure:

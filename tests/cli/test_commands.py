@@ -1,0 +1,152 @@
+"""The potentia command, in process: every built-in scene, round trip, resume, inspection."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import potentia as pt
+from potentia.cli import main
+from potentia.io import TrajectoryFile, load
+from potentia.scenes import builtin_names, load_scene
+
+
+@pytest.mark.parametrize("name", builtin_names())
+def test_every_built_in_scene_runs_from_the_command_line(name, tmp_path, capsys):
+    assert main(["run", name, "--steps", "6", "--record-every", "2", "--out", str(tmp_path), "--no-preview"]) == 0
+    out = capsys.readouterr().out
+    assert f"{name}:" in out and "6 steps of" in out and "energy" in out and f"{name}.h5" in out
+    traj = load(tmp_path / f"{name}.h5")
+    assert traj.steps.tolist() == [0, 2, 4, 6]
+    assert np.all(np.isfinite(traj.positions))
+
+
+def test_run_writes_a_preview_and_an_energy_plot(tmp_path, capsys):
+    assert main(["run", "rope", "--steps", "8", "--record-every", "1", "--out", str(tmp_path)]) == 0
+    from PIL import Image
+
+    with Image.open(tmp_path / "rope.gif") as gif:
+        assert gif.n_frames == 9
+    with Image.open(tmp_path / "rope_energy.png") as png:
+        assert png.size[0] > 300
+    assert "rope.gif" in capsys.readouterr().out
+
+
+def test_round_trip_equals_the_in_memory_run(tmp_path):
+    assert main(["run", "oscillator", "--steps", "300", "--record-every", "10", "--out", str(tmp_path),
+                 "--no-preview", "--quiet"]) == 0  # fmt: skip
+    scene = load_scene("oscillator", {"steps": 300, "record_every": 10})
+    expected = pt.Simulator(scene.system, scene.dt, scene.integrator).run(300, record_every=10)
+    got = pt.load(tmp_path / "oscillator.h5")
+    for field in ("times", "steps", "positions", "velocities", "kinetic_energy", "potential_energy"):
+        assert np.array_equal(getattr(got, field), getattr(expected, field)), field
+
+
+def test_resume_after_a_pause_is_bit_identical_to_one_run(tmp_path, capsys):
+    one, two = tmp_path / "one", tmp_path / "two"
+    common = ["--steps", "90", "--record-every", "4", "--no-preview", "--quiet"]
+    assert main(["run", "hair", "--out", str(one), *common]) == 0
+    assert main(["run", "hair", "--out", str(two), "--pause-at", "45", *common]) == 0
+    err = capsys.readouterr().err
+    assert "stopped at step 45 of 90" in err and f"potentia resume {two / 'hair.h5'}" in err
+    with TrajectoryFile(two / "hair.h5") as f:
+        assert f.steps[-1] == 44  # resume restarts from the last recorded frame
+    assert main(["info", str(two / "hair.h5")]) == 0
+    assert "incomplete: 44 of 90 steps" in capsys.readouterr().out
+    assert main(["resume", str(two / "hair.h5"), "--quiet", "--no-preview"]) == 0
+    a, b = load(one / "hair.h5"), load(two / "hair.h5")
+    assert a.steps.tolist() == b.steps.tolist() == [*range(0, 90, 4), 90]
+    for field in ("times", "positions", "velocities", "kinetic_energy", "potential_energy"):
+        assert np.array_equal(getattr(a, field), getattr(b, field)), field
+    assert main(["resume", str(two / "hair.h5")]) == 0
+    assert "already complete" in capsys.readouterr().out
+
+
+def test_trajectory_file_layout_is_h5md(tmp_path):
+    import h5py
+
+    main(["run", "cloth", "--steps", "2", "--record-every", "1", "--out", str(tmp_path), "--no-preview", "--quiet"])
+    with h5py.File(tmp_path / "cloth.h5", "r") as f:
+        assert tuple(f["h5md"].attrs["version"]) == (1, 1)
+        assert f["h5md/creator"].attrs["name"] == "potentia"
+        assert f["particles/all/position/value"].shape == (3, 900, 3)
+        assert f["particles/all/velocity/step"][:].tolist() == [0, 1, 2]
+        assert f["observables/kinetic_energy/value"].shape == (3,)
+        assert f["particles/all/position/step"] == f["observables/potential_energy/step"]  # shared (hard link)
+        assert f["connectivity/grid"].shape == (30, 30)
+        assert f["connectivity/springs"].shape[1] == 2
+        assert "[cloth]" in f["parameters/potentia/scene"][()].decode()
+        assert f["parameters/potentia"].attrs["potentia_version"] == pt.__version__
+
+
+def test_frames_are_read_one_at_a_time(tmp_path):
+    main(["run", "rope", "--steps", "12", "--record-every", "3", "--out", str(tmp_path), "--no-preview"])
+    whole = load(tmp_path / "rope.h5")
+    with TrajectoryFile(tmp_path / "rope.h5") as f:
+        seen = list(f.frames(1, None, 2))
+        assert [t for t, _, _ in seen] == list(whole.times[1::2])
+        assert all(np.array_equal(x, whole.positions[i]) for (_, x, _), i in zip(seen, range(1, 5, 2), strict=True))
+        x, v = f.frame(-1)
+        assert np.array_equal(v, whole.velocities[-1])
+        with pytest.raises(IndexError, match="frame 5 out of range"):
+            f.frame(5)
+
+
+def test_scenes_scene_and_reference(capsys):
+    assert main(["scenes"]) == 0
+    out = capsys.readouterr().out
+    for name in builtin_names():
+        assert name in out
+    assert main(["scene", "rope"]) == 0
+    text = capsys.readouterr().out
+    assert "[rope]" in text and "stiffness" in text
+    assert main(["scene", "--reference"]) == 0
+    ref = capsys.readouterr().out
+    assert "[simulation]" in ref and "dt" in ref and "[s]" in ref and "N/m" in ref
+
+
+def test_a_printed_scene_runs_as_a_file(tmp_path, capsys):
+    main(["scene", "cloth"])
+    path = tmp_path / "my_cloth.toml"
+    path.write_text(capsys.readouterr().out.replace("nx = 30", "nx = 10"))
+    assert main(["run", str(path), "--steps", "3", "--out", str(tmp_path), "--no-preview"]) == 0
+    assert load(tmp_path / "cloth.h5").positions.shape[1] == 300
+
+
+def test_check_passes_built_in_scenes(capsys):
+    assert main(["check", "rope"]) == 0
+    out = capsys.readouterr().out
+    assert "initial state" in out and "perturbed state" in out and "all terms pass" in out
+
+
+def test_check_exits_1_when_a_term_fails(tmp_path, capsys, monkeypatch):
+    from potentia.terms import _kernels
+
+    original = _kernels.bend_blocks
+
+    def wrong(x, i0, i1, i2, k, K):  # a deliberately broken Jacobian
+        original(x, i0, i1, i2, k, K)
+        K *= 1.5
+
+    monkeypatch.setattr(_kernels, "bend_blocks", wrong)
+    assert main(["check", "rope"]) == 1
+    out = capsys.readouterr().out
+    assert "FAIL" in out and "BendSpring" in out
+
+
+def test_every_command_has_help_with_examples(capsys):
+    for command in ("run", "resume", "render", "info", "check", "scenes", "scene"):
+        with pytest.raises(SystemExit) as exit_:
+            main([command, "--help"])
+        assert exit_.value.code == 0
+        assert "examples:" in capsys.readouterr().out
+
+
+def test_render_from_a_file(tmp_path, capsys):
+    main(["run", "orbit", "--steps", "40", "--out", str(tmp_path), "--no-preview"])
+    out = tmp_path / "preview.gif"
+    assert main(["render", str(tmp_path / "orbit.h5"), "-o", str(out), "--frames", "5"]) == 0
+    from PIL import Image
+
+    with Image.open(out) as gif:
+        assert gif.n_frames == 3  # 40 steps / 20 per record + 1 frames, fewer than asked
