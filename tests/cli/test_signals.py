@@ -86,3 +86,30 @@ def test_console_script_reports_bad_input_in_one_line_with_exit_code_2(tmp_path)
     lines = result.stderr.strip().splitlines()
     assert len(lines) == 1 and "did you mean 'stiffness'" in lines[0]
     assert not (tmp_path / "o").exists()
+
+
+def test_progress_bar_on_a_terminal_and_not_otherwise(tmp_path):
+    import os
+    import pty
+
+    master, slave = pty.openpty()
+    proc = subprocess.Popen([sys.executable, "-m", "potentia", "run", "rope", "--steps", "400", "--out", "o1",
+                             "--no-preview"], cwd=tmp_path, stdout=subprocess.PIPE, stderr=slave)  # fmt: skip
+    os.close(slave)
+    chunks = []
+    while True:
+        try:
+            data = os.read(master, 4096)
+        except OSError:
+            break
+        if not data:
+            break
+        chunks.append(data)
+    proc.wait(timeout=60)
+    os.close(master)
+    bar = b"".join(chunks).decode()
+    assert proc.returncode == 0
+    assert "400/400 steps" in bar and "steps/s" in bar and "ETA" in bar and "t = 2 s" in bar
+    quiet = subprocess.run([sys.executable, "-m", "potentia", "run", "rope", "--steps", "40", "--out", "o2",
+                            "--no-preview"], cwd=tmp_path, capture_output=True, text=True)  # fmt: skip
+    assert quiet.returncode == 0 and quiet.stderr == ""  # stderr is not a terminal: no bar

@@ -217,9 +217,11 @@ def _record(scene: Scene, sim: Simulator, writer: TrajectoryWriter, args) -> int
         E0 = E[0]
     written = [writer.path]
     if not args.no_preview:
-        from ..viz import plot_energy, render_animation
+        from ..viz import mp4_available, plot_energy, render_animation
 
         written.append(render_animation(writer.path, writer.path.with_suffix(".gif")))
+        if mp4_available():
+            written.append(render_animation(writer.path, writer.path.with_suffix(".mp4")))
         written.append(plot_energy(writer.path, writer.path.with_name(writer.path.stem + "_energy.png")))
     steps = sim.step_count - start_step
     drift = (E[-1] - E0) / abs(E0) if E0 != 0 else float("nan")

@@ -23,6 +23,11 @@ from ..io import TrajectoryFile  # noqa: E402
 MAX_FRAMES = 120
 
 
+def mp4_available() -> bool:
+    """Whether an MP4 writer (ffmpeg on the PATH) is available to matplotlib."""
+    return animation.writers.is_available("ffmpeg")
+
+
 def _polylines(conn: dict) -> list[np.ndarray] | None:
     """Index arrays of the polylines to draw, from a file's connectivity."""
     if "strands" in conn:
@@ -48,7 +53,7 @@ def render_animation(path, out, *, max_frames: int = MAX_FRAMES, fps: int | None
     out = Path(out)
     if out.suffix not in (".gif", ".mp4"):
         raise ValueError(f"{out}: the preview must be a .gif or .mp4 file")
-    if out.suffix == ".mp4" and not animation.writers.is_available("ffmpeg"):
+    if out.suffix == ".mp4" and not mp4_available():
         raise ValueError(f"{out}: writing MP4 needs ffmpeg on the PATH; write a .gif instead")
     with TrajectoryFile(path) as f:
         frames = _frame_indices(f.n_frames, max_frames)
