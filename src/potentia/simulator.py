@@ -11,6 +11,7 @@ from . import _validate as check
 from .errors import SimulationError
 from .integrators import Integrator, make_integrator
 from .system import ParticleSystem
+from .terms._kernels import all_finite
 
 
 @dataclass
@@ -88,7 +89,7 @@ class Simulator:
         s = self.system
         for _ in range(n):
             x1, v1 = self.integrator.advance(s, self.dt)
-            if not (np.all(np.isfinite(x1)) and np.all(np.isfinite(v1))):
+            if not all_finite(x1, v1):
                 k = self.step_count + 1
                 raise SimulationError(
                     f"the state became non-finite at step {k} (t = {self.time:.6g} s) with "
@@ -98,7 +99,7 @@ class Simulator:
                     step=k,
                     time=self.time,
                 )
-            s.x, s.v = x1, v1
+            s._commit(x1, v1)
             self.step_count += 1
             self.time = self.step_count * self.dt
 

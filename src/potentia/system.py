@@ -7,6 +7,7 @@ import scipy.sparse as sp
 
 from . import _validate as check
 from .assembly import JacobianAccumulator
+from .terms import _kernels as kern
 from .terms.base import Term
 
 
@@ -50,6 +51,11 @@ class ParticleSystem:
             i = int(np.argmax(light))
             raise ValueError(f"masses[{i}] = {self.masses[i]:g} must be > 0 for a particle that is not fixed")
         self._v[self.fixed] = 0.0
+        self.masses.flags.writeable = False  # terms and integrators keep what they derive from it
+        self.fixed.flags.writeable = False
+        self._inverse_masses = np.zeros(n)
+        self._inverse_masses[~self.fixed] = 1.0 / self.masses[~self.fixed]
+        self._inverse_masses.flags.writeable = False
         self.terms: list[Term] = []
         self._pattern_cache: dict = {}
 
@@ -86,6 +92,10 @@ class ParticleSystem:
         """Set positions and velocities (copied)."""
         self.x, self.v = x, v
 
+    def _commit(self, x: np.ndarray, v: np.ndarray) -> None:
+        """Copy an integrator's (n, 3) float64 result into the state, unchecked (no allocation)."""
+        kern.copy_state(self._x, self._v, x, v)
+
     # -- terms -----------------------------------------------------------------------
     def add(self, term: Term) -> Term:
         """Add a term, validating it against this system, and return it."""
@@ -100,8 +110,14 @@ class ParticleSystem:
 
     # -- evaluation ------------------------------------------------------------------
     def _state(self, x, v):
-        x = self._x if x is None else np.ascontiguousarray(x, dtype=np.float64).reshape(self.n, 3)
-        v = self._v if v is None else np.ascontiguousarray(v, dtype=np.float64).reshape(self.n, 3)
+        if x is None:
+            x = self._x
+        elif not _is_state_array(x, self.n):
+            x = np.ascontiguousarray(x, dtype=np.float64).reshape(self.n, 3)
+        if v is None:
+            v = self._v
+        elif not _is_state_array(v, self.n):
+            v = np.ascontiguousarray(v, dtype=np.float64).reshape(self.n, 3)
         return x, v
 
     def potential_energy(self, x=None, v=None, *, terms=None) -> float:
@@ -114,13 +130,18 @@ class ParticleSystem:
         _, v = self._state(x, v)
         return float(0.5 * np.dot(self.masses, np.einsum("ij,ij->i", v, v)))
 
-    def forces(self, x=None, v=None, *, terms=None) -> np.ndarray:
+    def forces(self, x=None, v=None, *, terms=None, out: np.ndarray | None = None) -> np.ndarray:
         """f = −(∂U/∂p)ᵀ plus every dissipative force, shape (n, 3) (N).
 
         Includes the forces on fixed particles (the integrators ignore them).
+        ``out``, an (n, 3) float64 array, receives the result without allocating.
         """
         x, v = self._state(x, v)
-        f = np.zeros((self.n, 3))
+        if out is None:
+            f = np.zeros((self.n, 3))
+        else:
+            f = out
+            f.fill(0.0)
         for t in self._terms(terms):
             t.add_forces(x, v, f)
         return f
@@ -143,18 +164,19 @@ class ParticleSystem:
         cache = self._pattern_cache if terms is None else {}
         return jac.assemble(cache)
 
-    def accelerations(self, x=None, v=None) -> np.ndarray:
-        """a = f / m, zero for fixed particles: the derivative evaluation integrators use."""
-        f = self.forces(x, v)
-        return f * self.inverse_masses[:, None]
+    def accelerations(self, x=None, v=None, *, out: np.ndarray | None = None) -> np.ndarray:
+        """a = f / m, zero for fixed particles: the derivative evaluation integrators use.
+
+        ``out``, an (n, 3) float64 array, receives the result without allocating.
+        """
+        f = self.forces(x, v, out=out)
+        kern.scale_rows(f, self._inverse_masses)
+        return f
 
     @property
     def inverse_masses(self) -> np.ndarray:
-        """1/m per particle, 0 for fixed particles, shape (n,)."""
-        inv = np.zeros(self.n)
-        free = ~self.fixed
-        inv[free] = 1.0 / self.masses[free]
-        return inv
+        """1/m per particle, 0 for fixed particles, shape (n,) (read-only)."""
+        return self._inverse_masses
 
     def mass_matrix(self) -> sp.dia_array:
         """M = diag(m_1, m_1, m_1, m_2, ...), shape (3n, 3n)."""
@@ -166,6 +188,11 @@ class ParticleSystem:
     def __repr__(self) -> str:
         names = ", ".join(repr(t) for t in self.terms) or "no terms"
         return f"ParticleSystem({self.n} particles, {int(self.fixed.sum())} fixed; {names})"
+
+
+def _is_state_array(a, n: int) -> bool:
+    """Whether ``a`` can be used as an (n, 3) state as it is, without a copy."""
+    return isinstance(a, np.ndarray) and a.dtype == np.float64 and a.shape == (n, 3) and a.flags.c_contiguous
 
 
 def _fixed_mask(fixed, n: int) -> np.ndarray:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+from numba import njit, prange
 
 from ..system import ParticleSystem
 
@@ -17,14 +18,36 @@ class Integrator:
     the :class:`~potentia.Simulator` checks it and commits it. Fixed particles
     have zero acceleration (``ParticleSystem.accelerations``), so their
     positions never change.
+
+    The explicit integrators work in buffers kept between steps
+    (:meth:`buffer`), so a step allocates nothing proportional to the system.
     """
 
     #: The name by which ``Simulator(..., integrator=name)`` finds the class.
     name: str = ""
 
     def advance(self, system: ParticleSystem, dt: float) -> tuple[np.ndarray, np.ndarray]:
-        """Return (x1, v1), the state one step of ``dt`` after the system's state."""
+        """Return (x1, v1), the state one step of ``dt`` after the system's state.
+
+        The arrays may be the integrator's own buffers, overwritten by the next step.
+        """
         raise NotImplementedError(f"{type(self).__name__} must override advance(system, dt)")
+
+    def buffer(self, name: str, n: int) -> np.ndarray:
+        """An (n, 3) float64 work array kept between steps under ``name``."""
+        store = self.__dict__.setdefault("_buffers", {})
+        buf = store.get(name)
+        if buf is None or buf.shape[0] != n:
+            buf = store[name] = np.zeros((n, 3))
+        return buf
 
     def __repr__(self) -> str:
         return f"{type(self).__name__}()"
+
+
+@njit(cache=True, parallel=True)
+def axpy(out, y, a, c):
+    """out = y + c a, over (n, 3) arrays (out may be y)."""
+    for i in prange(out.shape[0]):
+        for r in range(3):
+            out[i, r] = y[i, r] + c * a[i, r]

@@ -1,11 +1,12 @@
 """Explicit integrators: Euler, symplectic Euler, velocity Verlet, RK4.
 
-All are written for ẋ = v, v̇ = a(x, v) = f(x, v) / m.
+All are written for ẋ = v, v̇ = a(x, v) = f(x, v) / m, in buffers kept
+between steps (``out = y + c a`` is :func:`~potentia.integrators.base.axpy`).
 """
 
 from __future__ import annotations
 
-from .base import Integrator
+from .base import Integrator, axpy
 
 
 class ExplicitEuler(Integrator):
@@ -17,9 +18,12 @@ class ExplicitEuler(Integrator):
     name = "explicit_euler"
 
     def advance(self, system, dt):
-        x, v = system.x, system.v
-        a = system.accelerations(x, v)
-        return x + dt * v, v + dt * a
+        x, v, n = system.x, system.v, system.n
+        a = system.accelerations(x, v, out=self.buffer("a", n))
+        x1, v1 = self.buffer("x1", n), self.buffer("v1", n)
+        axpy(x1, x, v, dt)
+        axpy(v1, v, a, dt)
+        return x1, v1
 
 
 class SymplecticEuler(Integrator):
@@ -31,9 +35,12 @@ class SymplecticEuler(Integrator):
     name = "symplectic_euler"
 
     def advance(self, system, dt):
-        x, v = system.x, system.v
-        v1 = v + dt * system.accelerations(x, v)
-        return x + dt * v1, v1
+        x, v, n = system.x, system.v, system.n
+        a = system.accelerations(x, v, out=self.buffer("a", n))
+        x1, v1 = self.buffer("x1", n), self.buffer("v1", n)
+        axpy(v1, v, a, dt)
+        axpy(x1, x, v1, dt)
+        return x1, v1
 
 
 class VelocityVerlet(Integrator):
@@ -47,28 +54,49 @@ class VelocityVerlet(Integrator):
     name = "verlet"
 
     def advance(self, system, dt):
-        x, v = system.x, system.v
-        half = v + 0.5 * dt * system.accelerations(x, v)
-        x1 = x + dt * half
-        return x1, half + 0.5 * dt * system.accelerations(x1, half)
+        x, v, n = system.x, system.v, system.n
+        a = self.buffer("a", n)
+        x1, v1 = self.buffer("x1", n), self.buffer("v1", n)
+        axpy(v1, v, system.accelerations(x, v, out=a), 0.5 * dt)  # v½, in v1
+        axpy(x1, x, v1, dt)
+        axpy(v1, v1, system.accelerations(x1, v1, out=a), 0.5 * dt)
+        return x1, v1
 
 
 class RK4(Integrator):
-    """The classical fourth-order Runge–Kutta method on (x, v)."""
+    """The classical fourth-order Runge–Kutta method on (x, v)::
+
+    k1 = (v, a(x, v)),  k2 = F(y + h/2 k1),  k3 = F(y + h/2 k2),  k4 = F(y + h k3)
+    y1 = y + h/6 (k1 + 2 k2 + 2 k3 + k4)
+    """
 
     name = "rk4"
 
     def advance(self, system, dt):
+        x, v, n = system.x, system.v, system.n
         acc = system.accelerations
-        x, v = system.x, system.v
-        k1x, k1v = v, acc(x, v)
-        k2x = v + 0.5 * dt * k1v
-        k2v = acc(x + 0.5 * dt * k1x, k2x)
-        k3x = v + 0.5 * dt * k2v
-        k3v = acc(x + 0.5 * dt * k2x, k3x)
-        k4x = v + dt * k3v
-        k4v = acc(x + dt * k3x, k4x)
-        return (
-            x + dt / 6.0 * (k1x + 2.0 * k2x + 2.0 * k3x + k4x),
-            v + dt / 6.0 * (k1v + 2.0 * k2v + 2.0 * k3v + k4v),
-        )
+        xs, vs, a = self.buffer("xs", n), self.buffer("vs", n), self.buffer("a", n)
+        x1, v1 = self.buffer("x1", n), self.buffer("v1", n)
+        # stage 1: k1 = (v, a(x, v)); accumulate y1 = y + h/6 k1 as we go
+        acc(x, v, out=a)
+        axpy(x1, x, v, dt / 6.0)
+        axpy(v1, v, a, dt / 6.0)
+        # stage 2: y + h/2 k1
+        axpy(xs, x, v, 0.5 * dt)
+        axpy(vs, v, a, 0.5 * dt)
+        acc(xs, vs, out=a)
+        axpy(x1, x1, vs, dt / 3.0)
+        axpy(v1, v1, a, dt / 3.0)
+        # stage 3: y + h/2 k2, with k2 = (vs, a)
+        axpy(xs, x, vs, 0.5 * dt)
+        axpy(vs, v, a, 0.5 * dt)
+        acc(xs, vs, out=a)
+        axpy(x1, x1, vs, dt / 3.0)
+        axpy(v1, v1, a, dt / 3.0)
+        # stage 4: y + h k3
+        axpy(xs, x, vs, dt)
+        axpy(vs, v, a, dt)
+        acc(xs, vs, out=a)
+        axpy(x1, x1, vs, dt / 6.0)
+        axpy(v1, v1, a, dt / 6.0)
+        return x1, v1

@@ -179,9 +179,13 @@ def cloth(
     }[fixed]
     mask = np.zeros(nx * ny, dtype=bool)
     mask[np.asarray(chosen, dtype=int)] = True
-    terms: list[Term] = [Spring(structural, stiffness, damping), Spring(shear, shear_stiffness, damping)]
+    # one Spring term for all three kinds (per-spring stiffness): one kernel call per evaluation
+    kinds = [(structural, stiffness), (shear, shear_stiffness)]
     if bend_stiffness > 0 and min(nx, ny) >= 3:
-        terms.append(Spring(bend, bend_stiffness, damping))
+        kinds.append((bend, bend_stiffness))
+    pairs = np.concatenate([p for p, _ in kinds])
+    ks = np.concatenate([np.full(len(p), float(k)) for p, k in kinds])
+    terms: list[Term] = [Spring(pairs, ks, damping)]
     return Structure(x, np.zeros_like(x), np.full(nx * ny, float(mass)), mask, terms, {"grid": idx})
 
 

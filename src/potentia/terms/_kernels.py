@@ -5,11 +5,21 @@ joining a point ``k`` and a point ``l``::
 
     d = p_k − p_l,   l = |d|,   u = d / l,   P = I3 − u uᵀ,   Δv = v_k − v_l
 
-Every kernel loops over elements and gathers / scatters by index, so no
-per-element temporary arrays are allocated. Kernels take the two end points
-from separate arrays (``xa[ia]`` and ``xb[ib]``) so that the same formula
-serves particle pairs (xa is xb) and particles against a fixed point (the
-sphere collider, where xb holds the centre).
+**Parallel and deterministic.** The particles are cut into B contiguous
+index blocks (B = the number of threads) and :func:`partition` sorts the
+elements into those lying inside one block and the rest, the boundary. Force
+kernels add the forces of each block's interior elements in parallel, one
+thread per block, and those of the boundary elements afterwards, serially. No
+two threads ever add into the same particle, so there is no race, and every
+particle receives its contributions in a fixed order: the same bits on every
+run with the same thread count. Meshes numbered along strands or rows (every
+generator) have few boundary elements. Block kernels write each element's
+own blocks, in parallel.
+
+Kernels take the two end points from separate arrays (``xa[ia]`` and
+``xb[ib]``) so that the same formula serves particle pairs (xa is xb) and
+particles against a fixed point (the sphere collider, where xb holds the
+centre).
 
 Degenerate geometry (NOTES.md, "Degenerate cases"): when ``l <=
 COINCIDENT`` the direction u is undefined. The element then exerts no force
@@ -22,16 +32,58 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
+from numba import njit, prange
 
 #: Separation (length units) at or below which two points count as coincident.
 COINCIDENT = 1e-30
 
+# Radial profiles φ(l) of :func:`radial_profile`, selected per kernel call.
+SPRING = 0  # φ = p0/2 (l − p1)²: a spring of stiffness p0 and rest length p1
+POWER = 1  # φ = p0 l^p1: the power law of note §4
+CONTACT = 2  # φ = p0/2 min(l − p1, 0)²: pushes out to distance p1 (sphere collider)
+TABLE = 3  # φ' = p0[e], φ'' = p1[e] given per element (a RadialPair written in NumPy)
+
 
 @njit(cache=True)
+def partition(elements, n, blocks):
+    """Order elements (m, q) by block: (order (m,), starts (blocks + 2,)).
+
+    Particle i belongs to block i·blocks // n. Elements order[starts[b]:starts[b + 1]]
+    have all their particles in block b; order[starts[blocks]:] are the rest.
+    Negative indices (no particle: a fixed point) are ignored.
+    """
+    m, q = elements.shape
+    cls = np.empty(m, dtype=np.int64)
+    counts = np.zeros(blocks + 2, dtype=np.int64)
+    for e in range(m):
+        b = -1
+        for a in range(q):
+            i = elements[e, a]
+            if i < 0:
+                continue
+            bi = i * blocks // n
+            if b == -1:
+                b = bi
+            elif bi != b:
+                b = blocks
+                break
+        if b == -1:
+            b = blocks
+        cls[e] = b
+        counts[b + 1] += 1
+    starts = np.cumsum(counts)
+    fill = starts[:-1].copy()
+    order = np.empty(m, dtype=np.int64)
+    for e in range(m):
+        order[fill[cls[e]]] = e
+        fill[cls[e]] += 1
+    return order, starts
+
+
+@njit(cache=True, parallel=True)
 def element_lengths(xa, ia, xb, ib, out):
     """out[e] = l = |xa[ia[e]] − xb[ib[e]]|."""
-    for e in range(ia.shape[0]):
+    for e in prange(ia.shape[0]):
         i, j = ia[e], ib[e]
         d0 = xa[i, 0] - xb[j, 0]
         d1 = xa[i, 1] - xb[j, 1]
@@ -39,38 +91,91 @@ def element_lengths(xa, ia, xb, ib, out):
         out[e] = math.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
 
 
+@njit(cache=True, inline="always")
+def radial_profile(kind, l, p0, p1):
+    """(φ'(l), φ''(l), damping on?) of the radial profile ``kind`` (SPRING, POWER, CONTACT, TABLE)."""
+    if kind == SPRING:
+        return p0 * (l - p1), p0, 1.0
+    if kind == POWER:
+        return p0 * p1 * l ** (p1 - 1.0), p0 * p1 * (p1 - 1.0) * l ** (p1 - 2.0), 1.0
+    if kind == CONTACT:
+        if l < p1:
+            return p0 * (l - p1), p0, 1.0
+        return 0.0, 0.0, 0.0
+    return p0, p1, 1.0
+
+
 @njit(cache=True)
-def axial_forces(xa, va, ia, xb, vb, ib, dphi, kd, fa, fb):
-    """Forces of a radial potential φ(l) plus axial damping (note §4, §5).
-
-    f_k = −(φ'(l) + kd (u·Δv)) u,   f_l = −f_k
-
-    For the rest-length spring φ = ks/2 (l − L)², this is the note's §5
-    result f_i = −(δ_ki − δ_li) u (ks (l − L) + kd uᵀ(v_k − v_l)); for a
-    power law φ = k l^α it is §4 with kd = 0.
-    """
+def radial_energy(xa, ia, xb, ib, kind, p0, p1):
+    """U = Σ_e φ(l_e) for the SPRING, POWER and CONTACT profiles (serial: a fixed summation order)."""
+    U = 0.0
     for e in range(ia.shape[0]):
         i, j = ia[e], ib[e]
         d0 = xa[i, 0] - xb[j, 0]
         d1 = xa[i, 1] - xb[j, 1]
         d2 = xa[i, 2] - xb[j, 2]
         l = math.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
-        if l <= COINCIDENT:
-            continue
-        u0, u1, u2 = d0 / l, d1 / l, d2 / l
-        s = dphi[e]
-        if kd[e] != 0.0:
-            s += kd[e] * (u0 * (va[i, 0] - vb[j, 0]) + u1 * (va[i, 1] - vb[j, 1]) + u2 * (va[i, 2] - vb[j, 2]))
-        fa[i, 0] -= s * u0
-        fa[i, 1] -= s * u1
-        fa[i, 2] -= s * u2
-        fb[j, 0] += s * u0
-        fb[j, 1] += s * u1
-        fb[j, 2] += s * u2
+        if kind == SPRING:
+            U += 0.5 * p0[e] * (l - p1[e]) ** 2
+        elif kind == POWER:
+            U += p0[e] * l ** p1[e]
+        elif l < p1[e]:
+            U += 0.5 * p0[e] * (l - p1[e]) ** 2
+    return U
 
 
-@njit(cache=True)
-def axial_blocks(xa, va, ia, xb, vb, ib, dphi, d2phi, kd, definite, K, D):
+@njit(cache=True, inline="always")
+def axial_force(xa, va, i, xb, vb, j, kind, p0, p1, kd):
+    """s u with f_k = −s u: the force of a radial potential φ(l) plus axial damping (note §4, §5).
+
+    f_k = −(φ'(l) + kd (u·Δv)) u,   f_l = −f_k
+
+    For the rest-length spring φ = ks/2 (l − L)², this is the note's §5
+    result f_i = −(δ_ki − δ_li) u (ks (l − L) + kd uᵀ(v_k − v_l)); for a
+    power law φ = k l^α it is §4 with kd = 0. Zero for coincident points.
+    """
+    d0 = xa[i, 0] - xb[j, 0]
+    d1 = xa[i, 1] - xb[j, 1]
+    d2 = xa[i, 2] - xb[j, 2]
+    l = math.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
+    if l <= COINCIDENT:
+        return 0.0, 0.0, 0.0
+    u0, u1, u2 = d0 / l, d1 / l, d2 / l
+    s, _, on = radial_profile(kind, l, p0, p1)
+    if kd != 0.0 and on != 0.0:
+        s += kd * (u0 * (va[i, 0] - vb[j, 0]) + u1 * (va[i, 1] - vb[j, 1]) + u2 * (va[i, 2] - vb[j, 2]))
+    return s * u0, s * u1, s * u2
+
+
+@njit(cache=True, inline="always")
+def _add_axial(xa, va, ia, xb, vb, ib, kind, p0, p1, kd, e, fa, fb, both):
+    i, j = ia[e], ib[e]
+    F0, F1, F2 = axial_force(xa, va, i, xb, vb, j, kind, p0[e], p1[e], kd[e])
+    fa[i, 0] -= F0
+    fa[i, 1] -= F1
+    fa[i, 2] -= F2
+    if both:
+        fb[j, 0] += F0
+        fb[j, 1] += F1
+        fb[j, 2] += F2
+
+
+@njit(cache=True, parallel=True)
+def axial_forces(xa, va, ia, xb, vb, ib, kind, p0, p1, kd, order, starts, fa, fb, both):
+    """Add :func:`axial_force` of every element into fa (and, if ``both``, −it into fb).
+
+    Blocks of :func:`partition` in parallel, then the boundary elements.
+    """
+    B = starts.shape[0] - 2
+    for b in prange(B):
+        for k in range(starts[b], starts[b + 1]):
+            _add_axial(xa, va, ia, xb, vb, ib, kind, p0, p1, kd, order[k], fa, fb, both)
+    for k in range(starts[B], starts[B + 1]):
+        _add_axial(xa, va, ia, xb, vb, ib, kind, p0, p1, kd, order[k], fa, fb, both)
+
+
+@njit(cache=True, parallel=True)
+def axial_blocks(xa, va, ia, xb, vb, ib, kind, p0, p1, kd, definite, K, D):
     """Blocks B = ∂f_k/∂p_k (K) and ∂f_k/∂v_k (D) of :func:`axial_forces`.
 
     Elastic part (∂u/∂p_k = P / l, note §4)::
@@ -87,90 +192,101 @@ def axial_blocks(xa, va, ia, xb, vb, ib, dphi, d2phi, kd, definite, K, D):
     damping block is dropped (Baraff & Witkin 1998), so B is negative
     semi-definite. The other blocks of the element are ±B (PAIR_SIGNS).
     """
-    u = np.empty(3)
-    w = np.empty(3)
-    for e in range(ia.shape[0]):
+    for e in prange(ia.shape[0]):
         i, j = ia[e], ib[e]
-        l2 = 0.0
-        for r in range(3):
-            u[r] = xa[i, r] - xb[j, r]
-            l2 += u[r] * u[r]
-        l = math.sqrt(l2)
+        d0 = xa[i, 0] - xb[j, 0]
+        d1 = xa[i, 1] - xb[j, 1]
+        d2 = xa[i, 2] - xb[j, 2]
+        l = math.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
         if l <= COINCIDENT:
             K[e] = 0.0
             D[e] = 0.0
             continue
-        udv = 0.0
-        for r in range(3):
-            u[r] /= l
-            w[r] = va[i, r] - vb[j, r]
-            udv += u[r] * w[r]
-        for r in range(3):
-            w[r] -= udv * u[r]  # w = P Δv  (= (Δvᵀ P)ᵀ, P symmetric)
-        a = d2phi[e]
-        b = dphi[e] / l
-        c = kd[e] / l
+        u = (d0 / l, d1 / l, d2 / l)
+        dv = (va[i, 0] - vb[j, 0], va[i, 1] - vb[j, 1], va[i, 2] - vb[j, 2])
+        udv = u[0] * dv[0] + u[1] * dv[1] + u[2] * dv[2]
+        w = (dv[0] - udv * u[0], dv[1] - udv * u[1], dv[2] - udv * u[2])  # P Δv
+        dphi, a, on = radial_profile(kind, l, p0[e], p1[e])
+        b = dphi / l
+        damping = kd[e] * on
+        c = damping / l
         if definite:
             a = max(a, 0.0)
             b = max(b, 0.0)
             c = 0.0
         for r in range(3):
-            for s in range(3):
-                uu = u[r] * u[s]
-                P = (1.0 if r == s else 0.0) - uu
-                K[e, r, s] = -(a * uu + b * P) - c * (udv * P + u[r] * w[s])
-                D[e, r, s] = -kd[e] * uu
+            for t in range(3):
+                uu = u[r] * u[t]
+                P = (1.0 if r == t else 0.0) - uu
+                K[e, r, t] = -(a * uu + b * P) - c * (udv * P + u[r] * w[t])
+                D[e, r, t] = -damping * uu
 
 
-@njit(cache=True)
-def linear_pair_forces(x, v, ik, il, ks, kd, f):
-    """Forces of the zero-rest-length damped spring C = p_k − p_l (note §5).
+@njit(cache=True, inline="always")
+def _add_linear(x, v, ik, il, ks, kd, e, f):
+    i, j = ik[e], il[e]
+    for r in range(3):
+        fr = ks[e] * (x[i, r] - x[j, r]) + kd[e] * (v[i, r] - v[j, r])
+        f[i, r] -= fr
+        f[j, r] += fr
+
+
+@njit(cache=True, parallel=True)
+def linear_pair_forces(x, v, ik, il, ks, kd, order, starts, f):
+    """Forces of the zero-rest-length damped spring C = p_k − p_l (note §5), added into f.
 
     f_k = −(ks (p_k − p_l) + kd (v_k − v_l)),   f_l = −f_k
     """
-    for e in range(ik.shape[0]):
-        i, j = ik[e], il[e]
-        for r in range(3):
-            fr = ks[e] * (x[i, r] - x[j, r]) + kd[e] * (v[i, r] - v[j, r])
-            f[i, r] -= fr
-            f[j, r] += fr
+    B = starts.shape[0] - 2
+    for b in prange(B):
+        for k in range(starts[b], starts[b + 1]):
+            _add_linear(x, v, ik, il, ks, kd, order[k], f)
+    for k in range(starts[B], starts[B + 1]):
+        _add_linear(x, v, ik, il, ks, kd, order[k], f)
 
 
-@njit(cache=True)
-def _bend_frame(x, p, q, s, ah, bh):
-    """Unit vectors â, b̂ (into ah, bh) of a = p_q − p_p, b = p_s − p_q; returns (|a|, |b|, â·b̂).
+@njit(cache=True, inline="always")
+def bend_frame(x, p, q, s):
+    """(|a|, |b|, â·b̂, â, b̂) of a = p_q − p_p, b = p_s − p_q (note §6); â, b̂ as 3-tuples.
 
-    Returns (0, 0, 1) when a segment is degenerate (length <= COINCIDENT).
+    Returns |a| = |b| = 0 and â·b̂ = 1 when a segment is degenerate (length <= COINCIDENT).
     """
-    la = lb = 0.0
-    for r in range(3):
-        ah[r] = x[q, r] - x[p, r]
-        bh[r] = x[s, r] - x[q, r]
-        la += ah[r] * ah[r]
-        lb += bh[r] * bh[r]
-    la, lb = math.sqrt(la), math.sqrt(lb)
+    a0, a1, a2 = x[q, 0] - x[p, 0], x[q, 1] - x[p, 1], x[q, 2] - x[p, 2]
+    b0, b1, b2 = x[s, 0] - x[q, 0], x[s, 1] - x[q, 1], x[s, 2] - x[q, 2]
+    la = math.sqrt(a0 * a0 + a1 * a1 + a2 * a2)
+    lb = math.sqrt(b0 * b0 + b1 * b1 + b2 * b2)
     if la <= COINCIDENT or lb <= COINCIDENT:
-        return 0.0, 0.0, 1.0
-    c = 0.0
-    for r in range(3):
-        ah[r] /= la
-        bh[r] /= lb
-        c += ah[r] * bh[r]
-    return la, lb, c
+        zero = (0.0, 0.0, 0.0)
+        return 0.0, 0.0, 1.0, zero, zero
+    ah = (a0 / la, a1 / la, a2 / la)
+    bh = (b0 / lb, b1 / lb, b2 / lb)
+    return la, lb, ah[0] * bh[0] + ah[1] * bh[1] + ah[2] * bh[2], ah, bh
 
 
 @njit(cache=True)
 def bend_cosines(x, i0, i1, i2, out):
     """out[e] = cos θ = â·b̂ with a = p1 − p0, b = p2 − p1 (note §6); 1 when degenerate."""
-    ah = np.empty(3)
-    bh = np.empty(3)
     for e in range(i0.shape[0]):
-        out[e] = _bend_frame(x, i0[e], i1[e], i2[e], ah, bh)[2]
+        out[e] = bend_frame(x, i0[e], i1[e], i2[e])[2]
 
 
-@njit(cache=True)
-def bend_forces(x, i0, i1, i2, k, f):
-    """Forces of the hair bend spring U = k/2 (1 − â·b̂) (note §6)::
+@njit(cache=True, inline="always")
+def _add_bend(x, i0, i1, i2, k, e, f):
+    p, q, s = i0[e], i1[e], i2[e]
+    la, lb, c, ah, bh = bend_frame(x, p, q, s)
+    if la == 0.0:
+        return
+    for r in range(3):
+        f0 = -k[e] / (2.0 * la) * (bh[r] - c * ah[r])
+        f2 = k[e] / (2.0 * lb) * (ah[r] - c * bh[r])
+        f[p, r] += f0
+        f[s, r] += f2
+        f[q, r] -= f0 + f2
+
+
+@njit(cache=True, parallel=True)
+def bend_forces(x, i0, i1, i2, k, order, starts, f):
+    """Forces of the hair bend spring U = k/2 (1 − â·b̂) (note §6), added into f::
 
         f0 = −k / (2|a|) (b̂ − (â·b̂) â)
         f2 =  k / (2|b|) (â − (â·b̂) b̂)
@@ -178,22 +294,15 @@ def bend_forces(x, i0, i1, i2, k, f):
 
     Zero when a segment has zero length (NOTES.md).
     """
-    ah = np.empty(3)
-    bh = np.empty(3)
-    for e in range(i0.shape[0]):
-        p, q, s = i0[e], i1[e], i2[e]
-        la, lb, c = _bend_frame(x, p, q, s, ah, bh)
-        if la == 0.0:
-            continue
-        for r in range(3):
-            f0 = -k[e] / (2.0 * la) * (bh[r] - c * ah[r])
-            f2 = k[e] / (2.0 * lb) * (ah[r] - c * bh[r])
-            f[p, r] += f0
-            f[s, r] += f2
-            f[q, r] -= f0 + f2
+    B = starts.shape[0] - 2
+    for b in prange(B):
+        for j in range(starts[b], starts[b + 1]):
+            _add_bend(x, i0, i1, i2, k, order[j], f)
+    for j in range(starts[B], starts[B + 1]):
+        _add_bend(x, i0, i1, i2, k, order[j], f)
 
 
-@njit(cache=True)
+@njit(cache=True, parallel=True)
 def bend_blocks(x, i0, i1, i2, k, K):
     """Blocks K[e, α, β] = ∂f_α/∂p_β (3x3 each) of the bend spring (note §6).
 
@@ -210,18 +319,16 @@ def bend_blocks(x, i0, i1, i2, k, K):
     """
     sa = (-1.0, 1.0, 0.0)
     sb = (0.0, -1.0, 1.0)
-    ah = np.empty(3)
-    bh = np.empty(3)
-    ga = np.empty(3)
-    gb = np.empty(3)
-    Haa = np.empty((3, 3))
-    Hbb = np.empty((3, 3))
-    Hab = np.empty((3, 3))
-    for e in range(i0.shape[0]):
-        la, lb, c = _bend_frame(x, i0[e], i1[e], i2[e], ah, bh)
+    for e in prange(i0.shape[0]):
+        la, lb, c, ah, bh = bend_frame(x, i0[e], i1[e], i2[e])
         if la == 0.0:
             K[e] = 0.0
             continue
+        ga = np.empty(3)
+        gb = np.empty(3)
+        Haa = np.empty((3, 3))
+        Hbb = np.empty((3, 3))
+        Hab = np.empty((3, 3))
         for r in range(3):
             ga[r] = (bh[r] - c * ah[r]) / la
             gb[r] = (ah[r] - c * bh[r]) / lb
@@ -244,7 +351,7 @@ def bend_blocks(x, i0, i1, i2, k, K):
                         )
 
 
-@njit(cache=True)
+@njit(cache=True, parallel=True)
 def bend_blocks_gauss_newton(x, i0, i1, i2, k, K):
     """Negative semi-definite blocks of the bend spring: its Gauss–Newton part.
 
@@ -257,14 +364,12 @@ def bend_blocks_gauss_newton(x, i0, i1, i2, k, K):
 
     negative semi-definite, and exact at a straight triple (C = 0).
     """
-    G = np.empty((3, 3, 3))
-    ah = np.empty(3)
-    bh = np.empty(3)
-    for e in range(i0.shape[0]):
-        la, lb, _ = _bend_frame(x, i0[e], i1[e], i2[e], ah, bh)
+    for e in prange(i0.shape[0]):
+        la, lb, _, ah, bh = bend_frame(x, i0[e], i1[e], i2[e])
         if la == 0.0:
             K[e] = 0.0
             continue
+        G = np.empty((3, 3, 3))
         for r in range(3):
             for t in range(3):
                 delta = 1.0 if r == t else 0.0
@@ -280,3 +385,39 @@ def bend_blocks_gauss_newton(x, i0, i1, i2, k, K):
                         for j in range(3):
                             acc += G[al, j, r] * G[be, j, t]
                         K[e, al, be, r, t] = h * acc
+
+
+@njit(cache=True, parallel=True)
+def add_scaled_rows(f, c, v):
+    """f[i] += c[i] v[i] (drag: c = −coefficient)."""
+    for i in prange(f.shape[0]):
+        for r in range(3):
+            f[i, r] += c[i] * v[i, r]
+
+
+@njit(cache=True, parallel=True)
+def all_finite(a, b):
+    """Whether every entry of the (n, 3) arrays a and b is finite."""
+    bad = 0
+    for i in prange(a.shape[0]):
+        for r in range(3):
+            if not (math.isfinite(a[i, r]) and math.isfinite(b[i, r])):
+                bad += 1
+    return bad == 0
+
+
+@njit(cache=True, parallel=True)
+def scale_rows(f, c):
+    """f[i] *= c[i]."""
+    for i in prange(f.shape[0]):
+        for r in range(3):
+            f[i, r] *= c[i]
+
+
+@njit(cache=True, parallel=True)
+def copy_state(x, v, x1, v1):
+    """x[...] = x1, v[...] = v1, over (n, 3) arrays."""
+    for i in prange(x.shape[0]):
+        for r in range(3):
+            x[i, r] = x1[i, r]
+            v[i, r] = v1[i, r]

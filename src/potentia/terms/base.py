@@ -4,7 +4,10 @@ from __future__ import annotations
 
 from typing import TYPE_CHECKING
 
+import numba
 import numpy as np
+
+from . import _kernels as kern
 
 if TYPE_CHECKING:
     from ..assembly import JacobianAccumulator
@@ -105,3 +108,21 @@ class Term:
     def __repr__(self) -> str:
         m = getattr(self, "size", None)
         return f"{self.label}({m} elements)" if m is not None else f"{self.label}()"
+
+
+class ElementPartition:
+    """The elements of a term ordered for race-free parallel force kernels.
+
+    See ``_kernels.partition``: ``order`` lists the elements block by block,
+    then the boundary ones; ``starts`` delimits them. Built once, when the term
+    is added to a system.
+
+    Parameters
+    ----------
+    elements : (m, q) int array; a negative index means "no particle" (a fixed point).
+    n : int, the number of particles.
+    """
+
+    def __init__(self, elements: np.ndarray, n: int) -> None:
+        blocks = max(1, numba.get_num_threads())
+        self.order, self.starts = kern.partition(np.ascontiguousarray(elements, dtype=np.int64), n, blocks)

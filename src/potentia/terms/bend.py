@@ -6,7 +6,7 @@ import numpy as np
 
 from .. import _validate as check
 from . import _kernels as kern
-from .base import Term
+from .base import ElementPartition, Term
 
 
 class BendSpring(Term):
@@ -42,6 +42,7 @@ class BendSpring(Term):
 
     def bind(self, system) -> None:
         check.indices_in_range(self.triples, "BendSpring: triples", system.n)
+        self._partition = ElementPartition(self.triples, system.n)
 
     def cosines(self, x: np.ndarray) -> np.ndarray:
         """cos θ = â·b̂ of every triple, shape (m,)."""
@@ -53,7 +54,7 @@ class BendSpring(Term):
         return float(0.5 * np.dot(self.stiffness, 1.0 - self.cosines(x)))
 
     def add_forces(self, x, v, f) -> None:
-        kern.bend_forces(x, *self._i, self.stiffness, f)
+        kern.bend_forces(x, *self._i, self.stiffness, self._partition.order, self._partition.starts, f)
 
     def add_jacobians(self, x, v, jac, definite) -> None:
         K = np.empty((self.size, 3, 3, 3, 3))

@@ -14,7 +14,7 @@ import numpy as np
 
 from .. import _validate as check
 from . import _kernels as kern
-from .base import Term
+from .base import ElementPartition, Term
 
 
 class Plane(Term):
@@ -101,8 +101,17 @@ class Sphere(Term):
         self._vc = np.zeros((1, 3))
 
     def bind(self, system) -> None:
-        self._all = np.arange(system.n)
-        self._zero = np.zeros(system.n, dtype=np.int64)
+        n = system.n
+        self._all = np.arange(n)
+        self._zero = np.zeros(n, dtype=np.int64)
+        # profile CONTACT: φ = ks/2 min(r − R, 0)², damping only while inside
+        self._p0, self._p1 = np.full(n, self.stiffness), np.full(n, self.radius)
+        self._kd = np.full(n, self.damping)
+        self._partition = ElementPartition(np.stack([self._all, np.full(n, -1)], axis=1), n)
+        self._no_anchor_force = np.zeros((1, 3))
+
+    def _kernel_args(self, x, v):
+        return x, v, self._all, self._c, self._vc, self._zero, kern.CONTACT, self._p0, self._p1, self._kd
 
     def distance(self, x: np.ndarray) -> np.ndarray:
         """r = |p − center| of every particle, shape (n,)."""
@@ -110,27 +119,15 @@ class Sphere(Term):
         kern.element_lengths(x, self._all, self._c, self._zero, out)
         return out
 
-    def _profile(self, x):
-        """φ'(r), φ''(r), kd of every particle: non-zero only inside (r < R)."""
-        r = self.distance(x)
-        on = r < self.radius
-        return (
-            np.where(on, self.stiffness * (r - self.radius), 0.0),
-            np.where(on, self.stiffness, 0.0),
-            np.where(on, self.damping, 0.0),
-        )
-
     def energy(self, x, v) -> float:
-        C = np.minimum(self.distance(x) - self.radius, 0.0)
-        return float(0.5 * self.stiffness * np.dot(C, C))
+        return kern.radial_energy(x, self._all, self._c, self._zero, kern.CONTACT, self._p0, self._p1)
 
     def add_forces(self, x, v, f) -> None:
-        dphi, _, kd = self._profile(x)
-        kern.axial_forces(x, v, self._all, self._c, self._vc, self._zero, dphi, kd, f, np.zeros((1, 3)))
+        part = self._partition
+        kern.axial_forces(*self._kernel_args(x, v), part.order, part.starts, f, self._no_anchor_force, False)
 
     def add_jacobians(self, x, v, jac, definite) -> None:
-        dphi, d2phi, kd = self._profile(x)
         K = np.empty((len(x), 3, 3))
         D = np.empty((len(x), 3, 3))
-        kern.axial_blocks(x, v, self._all, self._c, self._vc, self._zero, dphi, d2phi, kd, definite, K, D)
+        kern.axial_blocks(*self._kernel_args(x, v), definite, K, D)
         jac.add_particle_blocks(self._all, dfdx=K, dfdv=D if self.damping else None)

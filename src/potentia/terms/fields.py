@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from .. import _validate as check
+from . import _kernels as kern
 from .base import Term
 
 
@@ -21,12 +22,13 @@ class Gravity(Term):
 
     def bind(self, system) -> None:
         self._masses = system.masses
+        self._weights = system.masses[:, None] * self.acceleration  # m_i g, (n, 3)
 
     def energy(self, x, v) -> float:
         return -float(self._masses @ (x @ self.acceleration))
 
     def add_forces(self, x, v, f) -> None:
-        f += self._masses[:, None] * self.acceleration
+        f += self._weights
 
 
 class Drag(Term):
@@ -49,12 +51,13 @@ class Drag(Term):
         self.coefficient = check.coefficient(self._value, "Drag: coefficient", system.n)
         self._all = np.arange(system.n)
         self._D = -self.coefficient[:, None, None] * np.eye(3)
+        self._minus_c = -self.coefficient
 
     def energy(self, x, v) -> float:
         return 0.0
 
     def add_forces(self, x, v, f) -> None:
-        f -= self.coefficient[:, None] * v
+        kern.add_scaled_rows(f, self._minus_c, v)
 
     def add_jacobians(self, x, v, jac, definite) -> None:
         jac.add_particle_blocks(self._all, dfdv=self._D)

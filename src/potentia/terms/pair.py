@@ -13,7 +13,7 @@ import numpy as np
 
 from .. import _validate as check
 from . import _kernels as kern
-from .base import Term
+from .base import ElementPartition, Term
 
 
 class PairTerm(Term):
@@ -31,6 +31,7 @@ class PairTerm(Term):
 
     def bind(self, system) -> None:
         check.indices_in_range(self.pairs, f"{self.label}: pairs", system.n)
+        self._partition = ElementPartition(self.pairs, system.n)
 
     def _coefficient(self, value, name: str, **kw) -> np.ndarray:
         return check.coefficient(value, f"{self.label}: {name}", self.size, **kw)
@@ -45,53 +46,64 @@ class PairTerm(Term):
 class RadialPair(PairTerm):
     """A potential of the pair separation only: U = Σ_e φ_e(l_e), l = |p_k − p_l|.
 
-    Subclasses override :meth:`phi`, :meth:`dphi` and :meth:`d2phi`, vectorised
-    over the (m,) array of lengths. Forces and Jacobians follow from the note's
-    §4 (chain rule through ∂l/∂p_k = uᵀ, and ∂u/∂p_k = P / l)::
+    Forces and Jacobians follow from the note's §4 (chain rule through
+    ∂l/∂p_k = uᵀ, and ∂u/∂p_k = P / l)::
 
         f_k = −φ'(l) u − kd (u·Δv) u,    f_l = −f_k
         ∂f_k/∂p_k = −[φ'' u uᵀ + (φ'/l) P]  (+ damping, see _kernels.axial_blocks)
 
-    ``damping`` (m,) is the axial damping coefficient kd of the Witkin force
-    (note §5); it is zero for the conservative pair potentials.
+    **A radial potential of your own**: subclass and override :meth:`phi`,
+    :meth:`dphi` and :meth:`d2phi`, vectorised over the (m,) array of lengths,
+    and set ``self.damping`` (m,) (zeros for a conservative potential). The
+    built-in ones (:class:`PowerLaw`, :class:`~potentia.Spring`) instead name a
+    compiled profile of ``_kernels.radial_profile`` in ``kind`` and give its
+    parameters in ``_p0``, ``_p1``, so that the whole evaluation is one
+    parallel kernel.
 
     Coincident particles (l ≤ ``COINCIDENT`` = 1e-30) exert no force on each other.
     """
 
+    kind: int = kern.TABLE
     damping: np.ndarray
 
     def phi(self, l: np.ndarray) -> np.ndarray:
         """φ(l), shape (m,)."""
-        raise NotImplementedError
+        raise NotImplementedError(f"{type(self).__name__} must override phi(l) (see potentia.RadialPair)")
 
     def dphi(self, l: np.ndarray) -> np.ndarray:
         """φ'(l), shape (m,)."""
-        raise NotImplementedError
+        raise NotImplementedError(f"{type(self).__name__} must override dphi(l) (see potentia.RadialPair)")
 
     def d2phi(self, l: np.ndarray) -> np.ndarray:
         """φ''(l), shape (m,)."""
-        raise NotImplementedError
+        raise NotImplementedError(f"{type(self).__name__} must override d2phi(l) (see potentia.RadialPair)")
 
-    def _safe(self, fn, l):
+    def _profile(self, x) -> tuple[np.ndarray, np.ndarray]:
+        """The per-element parameters of the kernels' profile: (φ', φ'') for a NumPy one."""
+        if self.kind != kern.TABLE:
+            return self._p0, self._p1
+        l = self.lengths(x)
         with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
-            return np.where(l > kern.COINCIDENT, fn(l), 0.0)
+            safe = l > kern.COINCIDENT
+            return np.where(safe, self.dphi(l), 0.0), np.where(safe, self.d2phi(l), 0.0)
 
     def energy(self, x, v) -> float:
+        if self.kind != kern.TABLE:
+            return kern.radial_energy(x, self._k, x, self._l, self.kind, self._p0, self._p1)
         with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
             return float(np.sum(self.phi(self.lengths(x))))
 
     def add_forces(self, x, v, f) -> None:
-        dphi = self._safe(self.dphi, self.lengths(x))
-        kern.axial_forces(x, v, self._k, x, v, self._l, dphi, self.damping, f, f)
+        p0, p1 = self._profile(x)
+        part = self._partition
+        kern.axial_forces(x, v, self._k, x, v, self._l, self.kind, p0, p1, self.damping, part.order, part.starts,
+                          f, f, True)  # fmt: skip
 
     def add_jacobians(self, x, v, jac, definite) -> None:
-        l = self.lengths(x)
+        p0, p1 = self._profile(x)
         K = np.empty((self.size, 3, 3))
         D = np.empty((self.size, 3, 3))
-        kern.axial_blocks(
-            x, v, self._k, x, v, self._l,
-            self._safe(self.dphi, l), self._safe(self.d2phi, l), self.damping, definite, K, D,
-        )  # fmt: skip
+        kern.axial_blocks(x, v, self._k, x, v, self._l, self.kind, p0, p1, self.damping, definite, K, D)
         jac.add_pair_blocks(self.pairs, dfdx=K, dfdv=D if self.damping.any() else None)
 
 
@@ -100,7 +112,7 @@ class PowerLaw(RadialPair):
 
     ∂U/∂p_i = α k |d|^(α−1) (δ_ki − δ_li) ûᵀ (the note's last line; NOTES.md
     lists the typo in its first). With α = −1 and k = −G m_k m_l this is
-    Newtonian gravity.
+    Newtonian gravity. Profile ``POWER``: φ' = k α l^(α−1), φ'' = k α (α−1) l^(α−2).
 
     Parameters
     ----------
@@ -112,22 +124,14 @@ class PowerLaw(RadialPair):
         Coefficient; negative for attraction when α < 0.
     """
 
+    kind = kern.POWER
+
     def __init__(self, pairs, exponent, k=1.0) -> None:
         super().__init__(pairs)
         self.exponent = self._coefficient(exponent, "exponent", signed=True)
         self.k = self._coefficient(k, "k", signed=True)
         self.damping = np.zeros(self.size)
-
-    def phi(self, l):
-        return self.k * l**self.exponent
-
-    def dphi(self, l):
-        a = self.exponent
-        return self.k * a * l ** (a - 1.0)
-
-    def d2phi(self, l):
-        a = self.exponent
-        return self.k * a * (a - 1.0) * l ** (a - 2.0)
+        self._p0, self._p1 = self.k, self.exponent
 
 
 class Distance(PowerLaw):
@@ -161,7 +165,8 @@ class LinearPair(PairTerm):
         return float(0.5 * np.einsum("e,ei,ei->", self._ks, d, d))
 
     def add_forces(self, x, v, f) -> None:
-        kern.linear_pair_forces(x, v, self._k, self._l, self._ks, self._kd, f)
+        part = self._partition
+        kern.linear_pair_forces(x, v, self._k, self._l, self._ks, self._kd, part.order, part.starts, f)
 
     def add_jacobians(self, x, v, jac, definite) -> None:
         jac.add_pair_blocks(self.pairs, dfdx=self._K_definite if definite else self._K, dfdv=self._D)

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from . import _kernels as kern
 from .pair import LinearPair, RadialPair
 
 
@@ -31,7 +32,7 @@ class ZeroLengthSpring(LinearPair):
 class Spring(RadialPair):
     """Damped spring with rest length, C = |p_k − p_l| − L (note §5).
 
-    U = ks/2 (l − L)², and::
+    U = ks/2 (l − L)² (profile ``SPRING`` of ``_kernels.radial_profile``), and::
 
         f_i = −(δ_ki − δ_li) u (ks (l − L) + kd uᵀ(v_k − v_l))
 
@@ -49,6 +50,8 @@ class Spring(RadialPair):
         None: the lengths of the pairs when the spring is added to a system.
     """
 
+    kind = kern.SPRING
+
     def __init__(self, pairs, stiffness, damping=0.0, rest_length=None) -> None:
         super().__init__(pairs)
         self.stiffness = self._coefficient(stiffness, "stiffness")
@@ -59,16 +62,8 @@ class Spring(RadialPair):
         super().bind(system)
         if self.rest_length is None:
             self.rest_length = self.lengths(system.x)
+        self._p0, self._p1 = self.stiffness, self.rest_length
 
     def tension(self, x: np.ndarray) -> np.ndarray:
         """Elastic tension ks (l − L) of every spring, shape (m,); positive when stretched."""
         return self.stiffness * (self.lengths(x) - self.rest_length)
-
-    def phi(self, l):
-        return 0.5 * self.stiffness * (l - self.rest_length) ** 2
-
-    def dphi(self, l):
-        return self.stiffness * (l - self.rest_length)
-
-    def d2phi(self, l):
-        return self.stiffness

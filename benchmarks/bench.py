@@ -1,0 +1,295 @@
+"""potentia's benchmark suite: each case measured side by side with its yardsticks.
+
+    make bench                                  # every case, table + benchmarks/results.json
+    .venv/bin/python benchmarks/bench.py --cases cloth-100 nbody --repeats 3
+
+Times are medians over ``--repeats`` runs after a warm-up run, so JIT compilation
+is excluded; compilation is measured separately (case ``startup``), cold (empty
+Numba cache) and warm, in fresh processes. The machine is shared and noisy:
+compare the ratios, which are measured in the same run.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+HERE = Path(__file__).resolve().parent
+sys.path.insert(0, str(HERE))
+
+import yardsticks  # noqa: E402
+
+import potentia as pt  # noqa: E402
+from potentia.scenes import generators  # noqa: E402
+
+
+def median_time(fn, repeats: int) -> float:
+    fn()  # warm-up: compilation, caches, sparsity patterns
+    times = []
+    for _ in range(repeats):
+        t = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - t)
+    return float(np.median(times))
+
+
+# -- scenes ------------------------------------------------------------------------------
+def cloth_system(n: int) -> pt.ParticleSystem:
+    """n x n sheet, left edge fixed; structural, shear and skip-one bend springs, gravity."""
+    st = generators.cloth(width=1.0, height=1.0, nx=n, ny=n, mass=1e-3, stiffness=1e3, shear_stiffness=1e3,
+                          bend_stiffness=1e3, damping=0.1, fixed="left-edge")  # fmt: skip
+    s = st.system()
+    s.add(pt.Gravity())
+    return s
+
+
+def spring_arrays(s: pt.ParticleSystem):
+    springs = [t for t in s.terms if isinstance(t, pt.Spring)]
+    i = np.concatenate([t.pairs[:, 0] for t in springs])
+    j = np.concatenate([t.pairs[:, 1] for t in springs])
+    ks = np.concatenate([t.stiffness for t in springs])
+    kd = np.concatenate([t.damping for t in springs])
+    L = np.concatenate([t.rest_length for t in springs])
+    return i, j, ks, kd, L, s.inverse_masses, np.array([0.0, 0.0, -9.81])
+
+
+def hair_system(strands: int, points: int = 32) -> pt.ParticleSystem:
+    st = generators.hair(strands=strands, points=points, curl=0.004)
+    s = st.system()
+    s.add(pt.Gravity())
+    return s
+
+
+# -- cases -------------------------------------------------------------------------------
+def case_cloth(n: int, steps: int, repeats: int) -> dict:
+    h = 1e-4
+    s = cloth_system(n)
+    i, j, ks, kd, L, inv_m, g = spring_arrays(s)
+    x0, v0 = s.x.copy(), s.v.copy()
+    result = {"particles": s.n, "springs": len(i), "dt": h, "steps_per_run": steps}
+
+    sim = pt.Simulator(s, h, integrator="symplectic_euler")
+    result["potentia_steps_per_s"] = steps / median_time(lambda: sim.step(steps), repeats)
+
+    x, v, f = x0.copy(), v0.copy(), np.empty_like(x0)
+
+    def serial():
+        for _ in range(steps):
+            yardsticks.numba_serial_step(x, v, i, j, ks, kd, L, inv_m, g, h, f)
+
+    result["numba_serial_steps_per_s"] = steps / median_time(serial, repeats)
+    xn, vn = x0.copy(), v0.copy()
+    np_steps = max(1, steps // 20)
+
+    def numpy_run():
+        for _ in range(np_steps):
+            yardsticks.numpy_step(xn, vn, i, j, ks, kd, L, inv_m, g, h)
+
+    result["numpy_steps_per_s"] = np_steps / median_time(numpy_run, max(1, repeats // 2))
+    warp = yardsticks.warp_stepper(x0.copy(), v0.copy(), i, j, ks, kd, L, inv_m, g, h)
+    if warp is not None:
+
+        def warp_run():
+            for _ in range(steps):
+                warp()
+            warp.positions()
+
+        result["warp_cpu_steps_per_s"] = steps / median_time(warp_run, repeats)
+    # the same physics: potentia against the serial loop after the same number of steps
+    a = pt.ParticleSystem(x0, v0, masses=s.masses, fixed=s.fixed)
+    for t in s.terms:
+        a.add(t)
+    pt.Simulator(a, h, integrator="symplectic_euler").step(10)
+    xb, vb = x0.copy(), v0.copy()
+    for _ in range(10):
+        yardsticks.numba_serial_step(xb, vb, i, j, ks, kd, L, inv_m, g, h, f)
+    result["max_position_difference_vs_serial_m"] = float(np.abs(a.x - xb).max())
+    p = result["potentia_steps_per_s"]
+    result["ratio_vs_numba_serial"] = p / result["numba_serial_steps_per_s"]
+    result["ratio_vs_numpy"] = p / result["numpy_steps_per_s"]
+    if "warp_cpu_steps_per_s" in result:
+        result["ratio_vs_warp_cpu"] = p / result["warp_cpu_steps_per_s"]
+    result["springs_per_s"] = p * len(i)
+    return result
+
+
+def implicit_costs(s: pt.ParticleSystem, repeats: int) -> dict:
+    integrator = pt.integrators.ImplicitEuler()
+    sim = pt.Simulator(s, 1.0 / 240.0, integrator=integrator)
+    step = median_time(sim.step, repeats)
+    evaluation = median_time(lambda: (s.forces(), s.jacobians(definite=True)), repeats)
+    out = {"particles": s.n, "step_s": step, "forces_and_jacobians_s": evaluation,
+           "step_over_evaluation": step / evaluation, "solver": integrator.last_solver}  # fmt: skip
+    if integrator.last_solver == "cg":
+        out["cg_iterations"] = integrator.last_iterations
+    return out
+
+
+def case_hair_10k(repeats: int) -> dict:
+    s = hair_system(10_000)
+    out = implicit_costs(s, repeats)
+    # the linear solve alone, on the step's own matrix
+    integ = pt.integrators.ImplicitEuler()
+    K, D = s.jacobians(definite=True)
+    A, diag, band = integ._matrix(np.repeat(s.masses, 3), K, D, 1 / 240)
+    free = np.flatnonzero(np.repeat(~s.fixed, 3))
+    A, b = A[free][:, free], np.ones(len(free))
+    out["solve_s"] = median_time(lambda: integ.solve(A, b, diagonal=diag[free], half_bandwidth=band), repeats)
+    out["solve_method"] = integ.last_solver
+    return out
+
+
+def case_scaling(repeats: int, largest: int) -> dict:
+    rows = []
+    for strands in (312, 3125, 31250)[:largest]:
+        rows.append(implicit_costs(hair_system(strands), repeats))
+    n = np.array([r["particles"] for r in rows], dtype=float)
+    fit = {}
+    for key in ("step_s", "forces_and_jacobians_s"):
+        fit[key] = float(np.polyfit(np.log(n), np.log([r[key] for r in rows]), 1)[0])
+    return {"rows": rows, "fitted_exponent": fit}
+
+
+def case_nbody(repeats: int) -> dict:
+    rows = []
+    for n in (1000, 10_000):
+        rng = np.random.default_rng(0)
+        i, j = np.triu_indices(n, k=1)
+        s = pt.ParticleSystem(rng.normal(size=(n, 3)), masses=1.0)
+        s.add(pt.PowerLaw(np.stack([i, j], 1), -1.0, k=-1.0))
+        t = median_time(s.forces, repeats)
+        rows.append({"bodies": n, "pairs": len(i), "force_evaluations_per_s": 1 / t, "pairs_per_s": len(i) / t})
+    return {"rows": rows}
+
+
+MEMORY_PROBE = """
+import resource, sys
+sys.path.insert(0, {here!r})
+import numpy as np, potentia as pt
+from bench import cloth_system, hair_system
+before = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+s = {build}
+sim = pt.Simulator(s, {dt}, integrator={integrator!r})
+sim.step(2)
+after = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+print(s.n, before, after)
+"""
+
+
+def case_memory() -> dict:
+    out = {}
+    for name, build, dt, integrator in (("hair-10k", "hair_system(10_000)", 1 / 240, "implicit_euler"),
+                                        ("cloth-1000", "cloth_system(1000)", 1e-4, "symplectic_euler")):  # fmt: skip
+        code = MEMORY_PROBE.format(here=str(HERE), build=build, dt=dt, integrator=integrator)
+        res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+        n, before, after = map(int, res.stdout.split())
+        out[name] = {"particles": n, "peak_rss_mib": after / 1024, "peak_bytes_per_particle": after * 1024 / n,
+                     "bytes_per_particle_above_import": (after - before) * 1024 / n}  # fmt: skip
+    return out
+
+
+STARTUP = [sys.executable, "-m", "potentia", "run", "rope", "--steps", "10", "--quiet", "--no-preview", "--force"]
+
+
+def case_startup() -> dict:
+    out = {}
+    with tempfile.TemporaryDirectory() as cache, tempfile.TemporaryDirectory() as work:
+        env = dict(os.environ, NUMBA_CACHE_DIR=cache)
+        for label in ("cold_cache_s", "warm_cache_s"):
+            t = time.perf_counter()
+            subprocess.run([*STARTUP, "--out", work], env=env, check=True, capture_output=True)
+            out[label] = time.perf_counter() - t
+    return out
+
+
+# -- driver ------------------------------------------------------------------------------
+def table(results: dict) -> str:
+    lines = []
+    for name, r in results.items():
+        if name.startswith("cloth"):
+            lines.append(
+                f"{name}: {r['particles']} particles, {r['springs']} springs, symplectic Euler, dt {r['dt']:g} s"
+            )
+            for key, label in (("potentia_steps_per_s", "potentia"), ("numba_serial_steps_per_s", "plain serial Numba"),
+                               ("numpy_steps_per_s", "NumPy vectorised"), ("warp_cpu_steps_per_s", "Warp CPU (float32)")):  # fmt: skip
+                if key in r:
+                    ratio = r["potentia_steps_per_s"] / r[key]
+                    lines.append(f"  {label:<22} {r[key]:>10,.1f} steps/s   potentia / this = {ratio:6.2f}")
+            lines.append(f"  potentia: {r['springs_per_s'] / 1e6:.0f} M springs/s; positions match the serial loop "
+                         f"to {r['max_position_difference_vs_serial_m']:.1e} m after 10 steps")  # fmt: skip
+        elif name == "hair-10k":
+            lines.append(f"hair-10k: {r['particles']} particles, implicit Euler dt 1/240 s")
+            lines.append(f"  step {r['step_s'] * 1e3:.0f} ms, forces + Jacobians {r['forces_and_jacobians_s'] * 1e3:.0f} ms "
+                         f"(ratio {r['step_over_evaluation']:.1f}), linear solve {r['solve_s'] * 1e3:.0f} ms "
+                         f"({r['solve_method']})")  # fmt: skip
+        elif name == "scaling":
+            lines.append("scaling: hair strands of 32 points, implicit Euler")
+            for row in r["rows"]:
+                lines.append(f"  {row['particles']:>8} particles: step {row['step_s'] * 1e3:9.1f} ms, "
+                             f"forces + Jacobians {row['forces_and_jacobians_s'] * 1e3:8.1f} ms ({row['solver']})")  # fmt: skip
+            fe = r["fitted_exponent"]
+            lines.append(
+                f"  fitted exponent: step {fe['step_s']:.2f}, forces + Jacobians {fe['forces_and_jacobians_s']:.2f}"
+            )
+        elif name == "nbody":
+            lines.append("nbody: all-pairs PowerLaw(α = −1)")
+            for row in r["rows"]:
+                lines.append(f"  {row['bodies']:>6} bodies: {row['force_evaluations_per_s']:10.2f} evaluations/s, "
+                             f"{row['pairs_per_s'] / 1e6:7.1f} M pairs/s")  # fmt: skip
+        elif name == "memory":
+            lines.append("memory: peak resident set")
+            for k, row in r.items():
+                lines.append(f"  {k}: {row['particles']} particles, {row['peak_rss_mib']:.0f} MiB, "
+                             f"{row['peak_bytes_per_particle'] / 1024:.2f} KiB/particle "
+                             f"({row['bytes_per_particle_above_import'] / 1024:.2f} above the import)")  # fmt: skip
+        elif name == "startup":
+            lines.append(f"startup: potentia run rope --steps 10: {r['cold_cache_s']:.1f} s with an empty JIT cache "
+                         f"(compilation), {r['warm_cache_s']:.1f} s with a warm one")  # fmt: skip
+    return "\n".join(lines)
+
+
+ALL = ("cloth-100", "cloth-1000", "hair-10k", "scaling", "nbody", "memory", "startup")
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--cases", nargs="+", choices=ALL, default=list(ALL))
+    ap.add_argument("--repeats", type=int, default=5)
+    ap.add_argument("--out", type=Path, default=HERE / "results.json")
+    args = ap.parse_args(argv)
+    results = {}
+    for case in args.cases:
+        t = time.perf_counter()
+        if case == "cloth-100":
+            results[case] = case_cloth(100, 200, args.repeats)
+        elif case == "cloth-1000":
+            results[case] = case_cloth(1000, 5, max(3, args.repeats // 2))
+        elif case == "hair-10k":
+            results[case] = case_hair_10k(args.repeats)
+        elif case == "scaling":
+            results[case] = case_scaling(max(3, args.repeats // 2), 3)
+        elif case == "nbody":
+            results[case] = case_nbody(args.repeats)
+        elif case == "memory":
+            results[case] = case_memory()
+        elif case == "startup":
+            results[case] = case_startup()
+        print(table({case: results[case]}), f"\n  [{time.perf_counter() - t:.0f} s]", flush=True)
+    meta = {"machine": platform.machine(), "cpus": os.cpu_count(), "python": platform.python_version(),
+            "potentia": pt.__version__, "numpy": np.__version__, "date": time.strftime("%Y-%m-%d %H:%M")}  # fmt: skip
+    args.out.write_text(json.dumps({"meta": meta, "results": results}, indent=2))
+    print(f"wrote {args.out}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
