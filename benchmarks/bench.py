@@ -148,6 +148,17 @@ def case_hair_10k(repeats: int) -> dict:
     return out
 
 
+def case_sheet(repeats: int) -> dict:
+    """A crumpled 316 x 316 sheet (structural, shear, bend springs), one implicit step."""
+    st = generators.cloth(width=3.16, height=3.16, nx=316, ny=316, mass=1e-4, stiffness=20.0, shear_stiffness=20.0,
+                          bend_stiffness=20.0, damping=0.01, fixed="top-edge")  # fmt: skip
+    rng = np.random.default_rng(1)
+    st.positions = st.positions + 1e-3 * rng.standard_normal(st.positions.shape)  # full 3x3 blocks
+    s = st.system()
+    s.add(pt.Gravity())
+    return implicit_costs(s, repeats)
+
+
 def case_scaling(repeats: int, largest: int) -> dict:
     rows = []
     for strands in (312, 3125, 31250)[:largest]:
@@ -172,16 +183,21 @@ def case_nbody(repeats: int) -> dict:
 
 
 MEMORY_PROBE = """
-import resource, sys
+import sys
 sys.path.insert(0, {here!r})
 import numpy as np, potentia as pt
 from bench import cloth_system, hair_system
-before = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+
+def peak_kib():  # VmHWM: this process's peak resident set (ru_maxrss would carry the parent's over exec)
+    for line in open("/proc/self/status"):
+        if line.startswith("VmHWM:"):
+            return int(line.split()[1])
+
+before = peak_kib()
 s = {build}
 sim = pt.Simulator(s, {dt}, integrator={integrator!r})
-sim.step(2)
-after = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
-print(s.n, before, after)
+sim.step(3)
+print(s.n, before, peak_kib())
 """
 
 
@@ -231,6 +247,11 @@ def table(results: dict) -> str:
             lines.append(f"  step {r['step_s'] * 1e3:.0f} ms, forces + Jacobians {r['forces_and_jacobians_s'] * 1e3:.0f} ms "
                          f"(ratio {r['step_over_evaluation']:.1f}), linear solve {r['solve_s'] * 1e3:.0f} ms "
                          f"({r['solve_method']})")  # fmt: skip
+        elif name == "sheet-100k":
+            lines.append(f"sheet-100k: {r['particles']} particles, crumpled, implicit Euler dt 1/240 s")
+            cg = f", {r['cg_iterations']} CG iterations" if "cg_iterations" in r else ""
+            lines.append(f"  step {r['step_s'] * 1e3:.0f} ms ({r['solver']}{cg}), forces + Jacobians "
+                         f"{r['forces_and_jacobians_s'] * 1e3:.0f} ms")  # fmt: skip
         elif name == "scaling":
             lines.append("scaling: hair strands of 32 points, implicit Euler")
             for row in r["rows"]:
@@ -257,7 +278,7 @@ def table(results: dict) -> str:
     return "\n".join(lines)
 
 
-ALL = ("cloth-100", "cloth-1000", "hair-10k", "scaling", "nbody", "memory", "startup")
+ALL = ("cloth-100", "cloth-1000", "hair-10k", "sheet-100k", "scaling", "nbody", "memory", "startup")
 
 
 def main(argv=None) -> int:
@@ -275,6 +296,8 @@ def main(argv=None) -> int:
             results[case] = case_cloth(1000, 5, max(3, args.repeats // 2))
         elif case == "hair-10k":
             results[case] = case_hair_10k(args.repeats)
+        elif case == "sheet-100k":
+            results[case] = case_sheet(args.repeats)
         elif case == "scaling":
             results[case] = case_scaling(max(3, args.repeats // 2), 3)
         elif case == "nbody":
