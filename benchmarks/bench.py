@@ -171,14 +171,22 @@ def case_scaling(repeats: int, largest: int) -> dict:
 
 
 def case_nbody(repeats: int) -> dict:
+    """AllPairsPowerLaw (each pair once, parallel) beside PowerLaw on an explicit (n², 2) pair list."""
     rows = []
     for n in (1000, 10_000):
         rng = np.random.default_rng(0)
-        i, j = np.triu_indices(n, k=1)
-        s = pt.ParticleSystem(rng.normal(size=(n, 3)), masses=1.0)
-        s.add(pt.PowerLaw(np.stack([i, j], 1), -1.0, k=-1.0))
+        x = rng.normal(size=(n, 3))
+        pairs = n * (n - 1) // 2
+        s = pt.ParticleSystem(x, masses=1.0)
+        s.add(pt.AllPairsPowerLaw(-1.0, -1.0))
         t = median_time(s.forces, repeats)
-        rows.append({"bodies": n, "pairs": len(i), "force_evaluations_per_s": 1 / t, "pairs_per_s": len(i) / t})
+        i, j = np.triu_indices(n, k=1)
+        listed = pt.ParticleSystem(x, masses=1.0)
+        listed.add(pt.PowerLaw(np.stack([i, j], 1), -1.0, k=-1.0))
+        del i, j
+        t_list = median_time(listed.forces, repeats)
+        rows.append({"bodies": n, "pairs": pairs, "force_evaluations_per_s": 1 / t, "pairs_per_s": pairs / t,
+                     "pair_list_pairs_per_s": pairs / t_list})  # fmt: skip
     return {"rows": rows}
 
 
@@ -262,10 +270,11 @@ def table(results: dict) -> str:
                 f"  fitted exponent: step {fe['step_s']:.2f}, forces + Jacobians {fe['forces_and_jacobians_s']:.2f}"
             )
         elif name == "nbody":
-            lines.append("nbody: all-pairs PowerLaw(α = −1)")
+            lines.append("nbody: AllPairsPowerLaw(α = −1), each pair once; yardstick: the n(n−1)/2 pair count")
             for row in r["rows"]:
                 lines.append(f"  {row['bodies']:>6} bodies: {row['force_evaluations_per_s']:10.2f} evaluations/s, "
-                             f"{row['pairs_per_s'] / 1e6:7.1f} M pairs/s")  # fmt: skip
+                             f"{row['pairs_per_s'] / 1e6:7.1f} M pairs/s (PowerLaw on a pair list: "
+                             f"{row['pair_list_pairs_per_s'] / 1e6:.1f} M pairs/s)")  # fmt: skip
         elif name == "memory":
             lines.append("memory: peak resident set")
             for k, row in r.items():

@@ -13,6 +13,7 @@ from .io import load
 from .simulator import Simulator, Trajectory
 from .system import ParticleSystem
 from .terms import (
+    AllPairsPowerLaw,
     BendSpring,
     Constraint,
     Distance,
@@ -32,6 +33,7 @@ __version__ = "0.1.0"
 
 __all__ = [
     "INTEGRATORS",
+    "AllPairsPowerLaw",
     "BendSpring",
     "Constraint",
     "DerivativeReport",

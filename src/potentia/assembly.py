@@ -34,7 +34,7 @@ class _Part:
     @property
     def elements(self) -> np.ndarray:
         """Indices as (m, q)."""
-        return self.indices.reshape(len(self.indices), -1)
+        return self.indices.reshape(-1, 1) if self.indices.ndim == 1 else self.indices
 
 
 @dataclass

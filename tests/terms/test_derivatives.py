@@ -50,6 +50,9 @@ FACTORIES = {
     "DistanceSquared": lambda rng, x: pt.DistanceSquared(PAIRS, k=_signed(rng, 4)),
     "Distance": lambda rng, x: pt.Distance(PAIRS, k=_signed(rng, 4)),
     "PowerLaw": lambda rng, x: pt.PowerLaw(PAIRS, rng.uniform(-2.0, 3.0, 4), k=_signed(rng, 4)),
+    "AllPairsPowerLaw": lambda rng, x: pt.AllPairsPowerLaw(
+        rng.uniform(-2.0, 3.0), _signed(rng, 1)[0], rng.uniform(0.5, 2.0, N)
+    ),  # fmt: skip
     "ZeroLengthSpring": lambda rng, x: pt.ZeroLengthSpring(PAIRS, rng.uniform(1, 10, 4), rng.uniform(0, 2, 4)),
     "Spring": lambda rng, x: pt.Spring(
         PAIRS,

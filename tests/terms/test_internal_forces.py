@@ -21,6 +21,7 @@ INTERNAL = {
     "ZeroLengthSpring": lambda: pt.ZeroLengthSpring(PAIRS, 5.0, 0.0),
     "Spring": lambda: pt.Spring(PAIRS, 5.0, 0.5, rest_length=rng.uniform(0.2, 1.0, len(PAIRS))),
     "BendSpring": lambda: pt.BendSpring(TRIPLES, rng.uniform(0.5, 3.0, len(TRIPLES))),
+    "AllPairsPowerLaw": lambda: pt.AllPairsPowerLaw(rng.uniform(-2, 3), -1.5, rng.uniform(0.5, 2.0, N)),
 }
 
 
@@ -88,3 +89,18 @@ def test_zero_length_spring_damper_torque_is_the_notes_formula():
     d, dv = x[0] - x[1], v[0] - v[1]
     np.testing.assert_allclose(np.cross(x, f).sum(axis=0), -0.5 * np.cross(d, dv), rtol=1e-12, atol=1e-13)
     assert np.abs(f.sum(axis=0)).max() <= 1e-14 * np.abs(f).max()
+
+
+def test_all_pairs_power_law_equals_power_law_on_every_pair():
+    """Each pair once, in any schedule of blocks: the same forces as the explicit pair list."""
+    for n in (1, 2, 3, 17, 64):
+        x = rng.normal(size=(n, 3))
+        w = rng.uniform(0.5, 2.0, n)
+        a, b = pt.ParticleSystem(x), pt.ParticleSystem(x)
+        a.add(pt.AllPairsPowerLaw(-1.0, -0.7, w))
+        i, j = np.triu_indices(n, k=1)
+        b.add(pt.PowerLaw(np.stack([i, j], 1), -1.0, -0.7 * w[i] * w[j]))
+        fa, fb = a.forces(), b.forces()
+        assert np.abs(fa - fb).max() <= 1e-13 * max(np.abs(fb).max(), 1e-300)
+        assert a.potential_energy() == pytest.approx(b.potential_energy(), rel=1e-13, abs=1e-300)
+        assert np.array_equal(a.jacobians()[0].toarray(), b.jacobians()[0].toarray())

@@ -12,7 +12,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..system import ParticleSystem
-from ..terms import BendSpring, PowerLaw, Sphere, Spring, Term
+from ..terms import AllPairsPowerLaw, BendSpring, Sphere, Spring, Term
 
 
 @dataclass
@@ -190,15 +190,15 @@ def cloth(
 
 
 def orbit(bodies: list[dict], G: float = 6.674e-11) -> Structure:
-    """Bodies under mutual Newtonian gravity: PowerLaw(α = −1, k = −G m_i m_j) on all pairs.
+    """Bodies under mutual Newtonian gravity: the power law α = −1, k = −G m_i m_j, on all pairs
+    (:class:`~potentia.AllPairsPowerLaw` with weights m).
 
     Each body is a dict with ``mass`` (kg), ``position`` (m), ``velocity`` (m/s).
     """
     m = np.array([b["mass"] for b in bodies], dtype=float)
     x = np.array([b["position"] for b in bodies], dtype=float)
     v = np.array([b.get("velocity", (0.0, 0.0, 0.0)) for b in bodies], dtype=float)
-    i, j = np.triu_indices(len(bodies), k=1)
-    terms: list[Term] = [PowerLaw(np.stack([i, j], 1), -1.0, k=-G * m[i] * m[j])] if len(i) else []
+    terms: list[Term] = [AllPairsPowerLaw(-1.0, -G, m)] if len(m) > 1 else []
     return Structure(x, v, m, np.zeros(len(m), dtype=bool), terms, {})
 
 

@@ -4,6 +4,7 @@
 module             classes                                       note
 =================  ============================================  ==========
 ``pair``           DistanceSquared, Distance, PowerLaw,          §4
+                   AllPairsPowerLaw (n bodies),
                    RadialPair (lift a φ(l) of your own)
 ``springs``        ZeroLengthSpring, Spring                      §5
 ``bend``           BendSpring                                    §6
@@ -19,11 +20,12 @@ from .bend import BendSpring
 from .colliders import Plane, Sphere
 from .constraint import Constraint
 from .fields import Drag, Gravity
-from .pair import Distance, DistanceSquared, PowerLaw, RadialPair
+from .pair import AllPairsPowerLaw, Distance, DistanceSquared, PowerLaw, RadialPair
 from .springs import Spring, ZeroLengthSpring
 
 __all__ = [
     "COINCIDENT",
+    "AllPairsPowerLaw",
     "BendSpring",
     "Constraint",
     "Distance",

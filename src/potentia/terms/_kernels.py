@@ -421,3 +421,53 @@ def copy_state(x, v, x1, v1):
         for r in range(3):
             x[i, r] = x1[i, r]
             v[i, r] = v1[i, r]
+
+
+@njit(cache=True, inline="always")
+def _add_power_pair(x, w, i, j, k, alpha, f):
+    """f_i += F, f_j −= F with F = −k w_i w_j α l^(α−2) d, d = p_i − p_j (note §4, power law)."""
+    d0, d1, d2 = x[i, 0] - x[j, 0], x[i, 1] - x[j, 1], x[i, 2] - x[j, 2]
+    l = math.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
+    if l <= COINCIDENT:
+        return
+    dphi, _, _ = radial_profile(POWER, l, k * w[i] * w[j], alpha)
+    s = dphi / l
+    f[i, 0] -= s * d0
+    f[i, 1] -= s * d1
+    f[i, 2] -= s * d2
+    f[j, 0] += s * d0
+    f[j, 1] += s * d1
+    f[j, 2] += s * d2
+
+
+@njit(cache=True, parallel=True)
+def all_pairs_power_forces(x, w, k, alpha, bounds, schedule, f):
+    """Forces of U = Σ_{i<j} k w_i w_j |p_i − p_j|^α over all pairs, each pair evaluated once.
+
+    The particles are cut into B blocks (``bounds``, B + 1 offsets) and the block
+    pairs are played as a round-robin tournament (``schedule``: rounds x matches x 2,
+    a block against itself in the first round): within a round no two matches share
+    a block, so the matches run in parallel without two threads ever writing one
+    particle, and every particle receives its forces in a fixed order.
+    """
+    for r in range(schedule.shape[0]):
+        for m in prange(schedule.shape[1]):
+            I, J = schedule[r, m, 0], schedule[r, m, 1]
+            if I < 0:
+                continue
+            for i in range(bounds[I], bounds[I + 1]):
+                start = i + 1 if I == J else bounds[J]
+                for j in range(start, bounds[J + 1]):
+                    _add_power_pair(x, w, i, j, k, alpha, f)
+
+
+@njit(cache=True)
+def all_pairs_power_energy(x, w, k, alpha):
+    """U = Σ_{i<j} k w_i w_j |p_i − p_j|^α (serial: a fixed summation order)."""
+    U = 0.0
+    n = x.shape[0]
+    for i in range(n):
+        for j in range(i + 1, n):
+            d0, d1, d2 = x[i, 0] - x[j, 0], x[i, 1] - x[j, 1], x[i, 2] - x[j, 2]
+            U += k * w[i] * w[j] * math.sqrt(d0 * d0 + d1 * d1 + d2 * d2) ** alpha
+    return U

@@ -9,6 +9,7 @@ of your own.
 
 from __future__ import annotations
 
+import numba
 import numpy as np
 
 from .. import _validate as check
@@ -188,3 +189,75 @@ class DistanceSquared(LinearPair):
         super().__init__(pairs)
         self.k = self._coefficient(k, "k", signed=True)
         self._setup(2.0 * self.k, np.zeros(self.size))
+
+
+def tournament(blocks: int) -> np.ndarray:
+    """Round-robin schedule of block pairs: (rounds, matches, 2), −1 for a bye.
+
+    Round 0 pairs every block with itself; then the circle method pairs every two
+    distinct blocks exactly once, no block twice in a round.
+    """
+    teams = blocks + (blocks % 2)  # an even number; the extra one is a bye
+    rounds = [[(b, b) for b in range(blocks)]]
+    ring = list(range(teams))
+    for _ in range(teams - 1):
+        matches = []
+        for a in range(teams // 2):
+            I, J = ring[a], ring[teams - 1 - a]
+            matches.append((I, J) if I < blocks and J < blocks else (-1, -1))
+        rounds.append(matches)
+        ring = [ring[0], ring[-1], *ring[1:-1]]
+    width = max(len(r) for r in rounds)
+    return np.array([r + [(-1, -1)] * (width - len(r)) for r in rounds], dtype=np.int64)
+
+
+class AllPairsPowerLaw(Term):
+    """The power law of note §4 between every two particles: U = Σ_{i<j} k w_i w_j |p_i − p_j|^α.
+
+    For n bodies under Newtonian gravity, k = −G and w = the masses; for
+    charges, k = 1/(4π ε0) and w = the charges. Each pair is evaluated once, in
+    parallel and without races (a round-robin tournament of particle blocks,
+    ``_kernels.all_pairs_power_forces``), and no (n², 2) pair list is stored:
+    O(n) memory. Its Jacobian is dense (all n² blocks) and is assembled only
+    when asked for, from :class:`PowerLaw` on the explicit pair list.
+
+    Parameters
+    ----------
+    exponent : float, α
+    k : float, the coefficient
+    weights : None (ones) or (n,) array, w_i
+    """
+
+    def __init__(self, exponent: float, k: float = 1.0, weights=None) -> None:
+        self.exponent = check.scalar(exponent, "AllPairsPowerLaw: exponent")
+        self.k = check.scalar(k, "AllPairsPowerLaw: k")
+        self._w = weights
+        self._pairwise = None
+
+    def bind(self, system) -> None:
+        n = system.n
+        self.weights = check.coefficient(1.0 if self._w is None else self._w, "AllPairsPowerLaw: weights", n,
+                                         signed=True)  # fmt: skip
+        blocks = 2 * max(1, numba.get_num_threads())
+        self._bounds = np.linspace(0, n, blocks + 1).round().astype(np.int64)
+        self._schedule = tournament(blocks)
+        self._n = n
+
+    @property
+    def size(self) -> int:
+        """Number of pairs n(n − 1)/2."""
+        return self._n * (self._n - 1) // 2
+
+    def energy(self, x, v) -> float:
+        return kern.all_pairs_power_energy(x, self.weights, self.k, self.exponent)
+
+    def add_forces(self, x, v, f) -> None:
+        kern.all_pairs_power_forces(x, self.weights, self.k, self.exponent, self._bounds, self._schedule, f)
+
+    def add_jacobians(self, x, v, jac, definite) -> None:
+        if self._pairwise is None:  # the dense Jacobian needs the pair list: built on first use
+            i, j = np.triu_indices(self._n, k=1)
+            pw = PowerLaw(np.stack([i, j], 1), self.exponent, self.k * self.weights[i] * self.weights[j])
+            pw._partition = None
+            self._pairwise = pw
+        self._pairwise.add_jacobians(x, v, jac, definite)
