@@ -24,6 +24,7 @@ def test_coincident_pair_gives_finite_forces_and_jacobians(name):
     K, D = s.jacobians()
     for A in (f, K.toarray(), D.toarray(), s.jacobians(definite=True)[0].toarray()):
         assert np.all(np.isfinite(A))
+    assert not np.isnan(s.potential_energy())  # inf for the singular power law, finite otherwise
     if name in ("Distance", "PowerLaw", "Spring"):  # undefined direction: no force
         assert np.abs(f).max() == 0.0
     else:  # C = p_k − p_l has no singularity: the damping force remains, exactly

@@ -92,12 +92,27 @@ def element_lengths(xa, ia, xb, ib, out):
 
 
 @njit(cache=True, inline="always")
+def power(l, e):
+    """l**e, by repeated multiplication when e is a small integer (gravity's l^−2, l^−3); 0^−|e| = inf."""
+    if l == 0.0 and e < 0.0:
+        return math.inf
+    n = int(e)
+    if n == e and -8 <= n <= 8:
+        base = l if n >= 0 else 1.0 / l
+        r = 1.0
+        for _ in range(abs(n)):
+            r *= base
+        return r
+    return l**e
+
+
+@njit(cache=True, inline="always")
 def radial_profile(kind, l, p0, p1):
     """(φ'(l), φ''(l), damping on?) of the radial profile ``kind`` (SPRING, POWER, CONTACT, TABLE)."""
     if kind == SPRING:
         return p0 * (l - p1), p0, 1.0
     if kind == POWER:
-        return p0 * p1 * l ** (p1 - 1.0), p0 * p1 * (p1 - 1.0) * l ** (p1 - 2.0), 1.0
+        return p0 * p1 * power(l, p1 - 1.0), p0 * p1 * (p1 - 1.0) * power(l, p1 - 2.0), 1.0
     if kind == CONTACT:
         if l < p1:
             return p0 * (l - p1), p0, 1.0
@@ -118,7 +133,7 @@ def radial_energy(xa, ia, xb, ib, kind, p0, p1):
         if kind == SPRING:
             U += 0.5 * p0[e] * (l - p1[e]) ** 2
         elif kind == POWER:
-            U += p0[e] * l ** p1[e]
+            U += p0[e] * power(l, p1[e])
         elif l < p1[e]:
             U += 0.5 * p0[e] * (l - p1[e]) ** 2
     return U
@@ -469,5 +484,5 @@ def all_pairs_power_energy(x, w, k, alpha):
     for i in range(n):
         for j in range(i + 1, n):
             d0, d1, d2 = x[i, 0] - x[j, 0], x[i, 1] - x[j, 1], x[i, 2] - x[j, 2]
-            U += k * w[i] * w[j] * math.sqrt(d0 * d0 + d1 * d1 + d2 * d2) ** alpha
+            U += k * w[i] * w[j] * power(math.sqrt(d0 * d0 + d1 * d1 + d2 * d2), alpha)
     return U
