@@ -486,3 +486,14 @@ def all_pairs_power_energy(x, w, k, alpha):
             d0, d1, d2 = x[i, 0] - x[j, 0], x[i, 1] - x[j, 1], x[i, 2] - x[j, 2]
             U += k * w[i] * w[j] * power(math.sqrt(d0 * d0 + d1 * d1 + d2 * d2), alpha)
     return U
+
+
+@njit(cache=True, parallel=True)
+def plane_forces(x, v, q, nrm, ks, kd, f):
+    """Half-space penalty, C = n·(p − q): f = −(ks C + kd n·v) n while C < 0 (note §5, one-sided)."""
+    for i in prange(x.shape[0]):
+        C = nrm[0] * (x[i, 0] - q[0]) + nrm[1] * (x[i, 1] - q[1]) + nrm[2] * (x[i, 2] - q[2])
+        if C < 0.0:
+            lam = ks * C + kd * (nrm[0] * v[i, 0] + nrm[1] * v[i, 1] + nrm[2] * v[i, 2])
+            for r in range(3):
+                f[i, r] -= lam * nrm[r]

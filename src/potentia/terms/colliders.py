@@ -56,10 +56,7 @@ class Plane(Term):
         return float(0.5 * self.stiffness * np.dot(C, C))
 
     def add_forces(self, x, v, f) -> None:
-        C = self.gap(x)
-        on = C < 0.0
-        lam = self.stiffness * C[on] + self.damping * (v[on] @ self.normal)
-        f[on] -= lam[:, None] * self.normal
+        kern.plane_forces(x, v, self.point, self.normal, self.stiffness, self.damping, f)
 
     def add_jacobians(self, x, v, jac, definite) -> None:
         on = (self.gap(x) < 0.0).astype(float)[:, None, None]
