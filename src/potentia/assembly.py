@@ -39,9 +39,20 @@ class _Part:
 
 @dataclass
 class _Pattern:
+    """Where blocks land in the CSR arrays, found once per set of index arrays.
+
+    The pattern is built per 3x3 block, not per entry (nine times smaller).
+    Distinct blocks are sorted by (block row, block column); the entry (i, j)
+    of distinct block b lies at data[base[b] + i·stride[b] + j] of the CSR
+    arrays, where row 3r + i holds, block after block, the three columns of
+    each block of block row r.
+    """
+
     signature: tuple
     keep_alive: list  # the index arrays, so that their ids stay unique
-    slots: list  # per part: (m, q, q, 3, 3) position of each block entry in the CSR data
+    slots: list  # per part: (m, q, q), the distinct block each element block adds into
+    base: np.ndarray  # (blocks,)
+    stride: np.ndarray  # (blocks,)
     indptr: np.ndarray
     indices: np.ndarray
 
@@ -109,57 +120,65 @@ class JacobianAccumulator:
         for (key, part), slots in zip(parts, pattern.slots, strict=True):
             blocks = np.ascontiguousarray(part.blocks, dtype=np.float64)
             if part.pair:
-                _scatter_pair(blocks, slots, data[key])
+                _scatter_pair(blocks, slots, pattern.base, pattern.stride, data[key])
             else:
-                _scatter(blocks.reshape(-1), slots.reshape(-1), data[key])
+                _scatter(blocks.reshape(-1, 3, 3), slots.reshape(-1), pattern.base, pattern.stride, data[key])
         return tuple(_csr(data[key], pattern, N) for key in ("dfdx", "dfdv"))
 
 
 def _csr(data: np.ndarray, pattern: _Pattern, N: int) -> sp.csr_array:
     A = sp.csr_array((data, pattern.indices, pattern.indptr), shape=(N, N))
-    A.has_canonical_format = True  # sorted, no duplicates: np.unique built it
+    A.has_canonical_format = True  # sorted, no duplicates: built from np.unique
     return A
 
 
 @njit(cache=True)
-def _scatter(values, slots, data):
-    """data[slots[i]] += values[i]."""
-    for i in range(values.shape[0]):
-        data[slots[i]] += values[i]
+def _scatter(blocks, slots, base, stride, data):
+    """Add element blocks (k, 3, 3) into the CSR data of their distinct blocks slots (k,)."""
+    for e in range(blocks.shape[0]):
+        b = slots[e]
+        for i in range(3):
+            row = base[b] + i * stride[b]
+            for j in range(3):
+                data[row + j] += blocks[e, i, j]
 
 
 @njit(cache=True)
-def _scatter_pair(B, slots, data):
-    """The four blocks of each pair: data[slots[e, a, b]] += PAIR_SIGNS[a, b] B[e]."""
+def _scatter_pair(B, slots, base, stride, data):
+    """The four blocks of each pair, PAIR_SIGNS[a, b] B[e], into their distinct blocks slots[e, a, b]."""
     for e in range(B.shape[0]):
         for a in range(2):
-            for b in range(2):
-                sign = 1.0 if a == b else -1.0
+            for c in range(2):
+                sign = 1.0 if a == c else -1.0
+                b = slots[e, a, c]
                 for i in range(3):
+                    row = base[b] + i * stride[b]
                     for j in range(3):
-                        data[slots[e, a, b, i, j]] += sign * B[e, i, j]
-
-
-def _rows_cols(part: _Part) -> tuple[np.ndarray, np.ndarray]:
-    idx = part.elements
-    q = idx.shape[1]
-    comp = np.arange(3)
-    rows = 3 * idx[:, :, None, None, None] + comp[None, None, None, :, None]
-    cols = 3 * idx[:, None, :, None, None] + comp[None, None, None, None, :]
-    shape = (idx.shape[0], q, q, 3, 3)
-    return np.broadcast_to(rows, shape).ravel(), np.broadcast_to(cols, shape).ravel()
+                        data[row + j] += sign * B[e, i, j]
 
 
 def _build_pattern(parts: list[_Part], N: int, signature: tuple) -> _Pattern:
-    pieces = [_rows_cols(p) for p in parts]
-    diagonal = np.arange(N, dtype=np.int64)
-    keys = np.concatenate([r * N + c for r, c in pieces] + [diagonal * N + diagonal])
-    unique, slots = np.unique(keys, return_inverse=True)
-    counts = np.bincount(unique // N, minlength=N)
-    indptr = np.concatenate([[0], np.cumsum(counts)]).astype(np.int64)
-    sizes = np.cumsum([0] + [r.size for r, _ in pieces])
-    per_part = [
-        slots.ravel()[a:b].reshape(len(p.indices), p.elements.shape[1], p.elements.shape[1], 3, 3)
-        for a, b, p in zip(sizes[:-1], sizes[1:], parts, strict=True)
+    n = N // 3
+    elements = [p.elements for p in parts]
+    keys = [(idx[:, :, None] * n + idx[:, None, :]).ravel() for idx in elements]
+    diagonal = np.arange(n, dtype=np.int64) * (n + 1)
+    unique, inverse = np.unique(np.concatenate([*keys, diagonal]), return_inverse=True)
+    block_row, block_col = unique // n, unique % n
+    per_row = np.bincount(block_row, minlength=n)  # blocks in each block row
+    first = np.concatenate([[0], np.cumsum(per_row)])  # first block of each block row
+    rank = np.arange(len(unique)) - first[block_row]  # position of a block within its row
+    base = 9 * first[block_row] + 3 * rank
+    stride = 3 * per_row[block_row]
+    # scalar CSR: row 3r + i starts at 9 first[r] + 3 i per_row[r] and holds per_row[r] blocks of 3 columns
+    rows = np.arange(N)
+    indptr = np.append(9 * first[rows // 3] + 3 * (rows % 3) * per_row[rows // 3], 9 * first[-1]).astype(np.int64)
+    indices = np.empty(9 * len(unique), dtype=np.int64)
+    for i in range(3):
+        for j in range(3):
+            indices[base + i * stride + j] = 3 * block_col + j
+    sizes = np.cumsum([0] + [k.size for k in keys])
+    slots = [
+        inverse.ravel()[a:b].reshape(idx.shape[0], idx.shape[1], idx.shape[1])
+        for a, b, idx in zip(sizes[:-1], sizes[1:], elements, strict=True)
     ]
-    return _Pattern(signature, [p.indices for p in parts], per_part, indptr, (unique % N).astype(np.int64))
+    return _Pattern(signature, [p.indices for p in parts], slots, base, stride, indptr, indices)
