@@ -75,8 +75,9 @@ class ImplicitEuler(Integrator):
         x0, v0 = system.x, system.v
         f0 = system.forces(x0, v0).ravel()
         K, D = system.jacobians(x0, v0, definite=self.definite)
-        A, diagonal, bandwidth = self._matrix(np.repeat(system.masses, 3), K, D, dt)
         b = dt * (f0 + dt * (K @ v0.ravel()))
+        A, diagonal, bandwidth = self._matrix(np.repeat(system.masses, 3), K, D, dt)
+        del K, D
         free = np.flatnonzero(np.repeat(~system.fixed, 3))
         if len(free) < A.shape[0]:
             A, b, diagonal = A[free][:, free], b[free], diagonal[free]
@@ -90,9 +91,10 @@ class ImplicitEuler(Integrator):
         """M − h D − h² K, its diagonal, and its half-bandwidth (None if unknown).
 
         ``ParticleSystem.jacobians`` returns K and D on one pattern that holds
-        the diagonal, so this is a sum of their data arrays. The positions of
-        the diagonal in that pattern and its bandwidth are found once and kept
-        with the pattern.
+        the diagonal, so this is a sum of their data arrays, formed in place in
+        K's and D's (fresh on every call; K and D are spent afterwards). The
+        positions of the diagonal in that pattern and its bandwidth are found
+        once and kept with the pattern.
         """
         if K.indptr is D.indptr and K.has_canonical_format and D.has_canonical_format:
             if self._pattern is None or self._pattern[0] is not K.indptr:
@@ -101,7 +103,10 @@ class ImplicitEuler(Integrator):
                 self._pattern = (K.indptr, np.flatnonzero(K.indices == rows), band)
             _, diagonal, band = self._pattern
             if len(diagonal) == K.shape[0]:
-                data = -(dt * dt) * K.data - dt * D.data
+                data = K.data
+                data *= -(dt * dt)
+                D.data *= dt
+                data -= D.data
                 data[diagonal] += m3
                 return sp.csr_array((data, K.indices, K.indptr), shape=K.shape), data[diagonal], band
         A = (sp.diags_array(m3) - dt * D - (dt * dt) * K).tocsr()
