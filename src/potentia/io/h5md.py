@@ -108,11 +108,15 @@ class TrajectoryWriter:
         except BaseException:
             f.close()
             raise
+        self._attach(f)
+        self._frames, self._last_step = 0, None
+
+    def _attach(self, f: h5py.File) -> None:
+        """Keep the open file and the datasets every frame extends."""
         self._f = f
         self._step = f["particles/all/position/step"]
         self._time = f["particles/all/position/time"]
         self._values = [f[f"{group}/value"] for group, _ in _TIMED.values()]
-        self._frames, self._last_step = 0, None
 
     @classmethod
     def reopen(cls, path) -> TrajectoryWriter:
@@ -132,10 +136,7 @@ class TrajectoryWriter:
             f = h5py.File(self.path, "a", libver="latest")
         _check_layout(f, self.path)
         f.swmr_mode = True
-        self._f = f
-        self._step = f["particles/all/position/step"]
-        self._time = f["particles/all/position/time"]
-        self._values = [f[f"{group}/value"] for group, _ in _TIMED.values()]
+        self._attach(f)
         frames = _frame_count(f)
         for ds in [*self._values, self._step, self._time]:
             if ds.shape[0] > frames:  # a frame half-written when the writer died
