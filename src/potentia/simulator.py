@@ -5,13 +5,28 @@ from __future__ import annotations
 import numbers
 from dataclasses import dataclass
 
+import numba
 import numpy as np
+from threadpoolctl import ThreadpoolController
 
 from . import _validate as check
 from .errors import SimulationError
 from .integrators import Integrator, make_integrator
 from .system import ParticleSystem
 from .terms._kernels import all_finite
+
+#: BLAS runs single-threaded while the simulator steps: its idle threads spin
+#: after each call and take the cores from the compiled kernels' threads (on 2
+#: cores the 4,800-particle hair scene stepped 2-4x slower with both pools
+#: active), and the banded and sparse solves of these sizes gain nothing from it.
+_BLAS = ThreadpoolController()
+
+#: Below this many particles the compiled kernels run on one thread while
+#: stepping: waking a second thread for each kernel costs more than it saves
+#: (the 4,800-particle hair scene: 8.1 s on two threads, 5.4 s on one). The
+#: results are the same bits either way: the kernels' blocks are fixed when
+#: a term is added.
+PARALLEL_MIN_PARTICLES = 8000
 
 
 @dataclass
@@ -86,6 +101,15 @@ class Simulator:
             finite one.
         """
         n = _count(n, "n")
+        threads = numba.get_num_threads()
+        numba.set_num_threads(1 if self.system.n < PARALLEL_MIN_PARTICLES else threads)
+        try:
+            with _BLAS.limit(limits=1, user_api="blas"):
+                self._steps(n)
+        finally:
+            numba.set_num_threads(threads)
+
+    def _steps(self, n: int) -> None:
         s = self.system
         for _ in range(n):
             x1, v1 = self.integrator.advance(s, self.dt)

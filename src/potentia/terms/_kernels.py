@@ -339,30 +339,23 @@ def bend_blocks(x, i0, i1, i2, k, K):
         if la == 0.0:
             K[e] = 0.0
             continue
-        ga = np.empty(3)
-        gb = np.empty(3)
-        Haa = np.empty((3, 3))
-        Hbb = np.empty((3, 3))
-        Hab = np.empty((3, 3))
-        for r in range(3):
-            ga[r] = (bh[r] - c * ah[r]) / la
-            gb[r] = (ah[r] - c * bh[r]) / lb
+        ga = ((bh[0] - c * ah[0]) / la, (bh[1] - c * ah[1]) / la, (bh[2] - c * ah[2]) / la)
+        gb = ((ah[0] - c * bh[0]) / lb, (ah[1] - c * bh[1]) / lb, (ah[2] - c * bh[2]) / lb)
+        h = 0.5 * k[e]
         for r in range(3):
             for t in range(3):
                 delta = 1.0 if r == t else 0.0
-                Haa[r, t] = -(ah[r] * ga[t] + ga[r] * ah[t]) / la - c * (delta - ah[r] * ah[t]) / (la * la)
-                Hbb[r, t] = -(bh[r] * gb[t] + gb[r] * bh[t]) / lb - c * (delta - bh[r] * bh[t]) / (lb * lb)
-                Hab[r, t] = (delta - ah[r] * ah[t] - bh[r] * bh[t] + c * ah[r] * bh[t]) / (la * lb)
-        h = 0.5 * k[e]
-        for al in range(3):
-            for be in range(3):
-                for r in range(3):
-                    for t in range(3):
+                Haa = -(ah[r] * ga[t] + ga[r] * ah[t]) / la - c * (delta - ah[r] * ah[t]) / (la * la)
+                Hbb = -(bh[r] * gb[t] + gb[r] * bh[t]) / lb - c * (delta - bh[r] * bh[t]) / (lb * lb)
+                Hab = (delta - ah[r] * ah[t] - bh[r] * bh[t] + c * ah[r] * bh[t]) / (la * lb)
+                Hba = (delta - ah[t] * ah[r] - bh[t] * bh[r] + c * ah[t] * bh[r]) / (la * lb)  # H_ab[t, r]
+                for al in range(3):
+                    for be in range(3):
                         K[e, al, be, r, t] = h * (
-                            sa[al] * sa[be] * Haa[r, t]
-                            + sa[al] * sb[be] * Hab[r, t]
-                            + sb[al] * sa[be] * Hab[t, r]
-                            + sb[al] * sb[be] * Hbb[r, t]
+                            sa[al] * sa[be] * Haa
+                            + sa[al] * sb[be] * Hab
+                            + sb[al] * sa[be] * Hba
+                            + sb[al] * sb[be] * Hbb
                         )
 
 
@@ -377,29 +370,34 @@ def bend_blocks_gauss_newton(x, i0, i1, i2, k, K):
 
         K[α, β] = −(k/2) G_αᵀ G_β
 
-    negative semi-definite, and exact at a straight triple (C = 0).
+    negative semi-definite, and exact at a straight triple (C = 0). With P
+    symmetric and idempotent the products are A = G_0ᵀG_0 = P_a/|a|²,
+    B = G_2ᵀG_2 = P_b/|b|², X = G_0ᵀG_2 = P_a P_b/(|a||b|), and those with G_1
+    follow from G_1 = −G_0 − G_2.
     """
     for e in prange(i0.shape[0]):
-        la, lb, _, ah, bh = bend_frame(x, i0[e], i1[e], i2[e])
+        la, lb, c, ah, bh = bend_frame(x, i0[e], i1[e], i2[e])
         if la == 0.0:
             K[e] = 0.0
             continue
-        G = np.empty((3, 3, 3))
+        h = -0.5 * k[e]
         for r in range(3):
             for t in range(3):
                 delta = 1.0 if r == t else 0.0
-                G[0, r, t] = -(delta - ah[r] * ah[t]) / la
-                G[2, r, t] = -(delta - bh[r] * bh[t]) / lb
-                G[1, r, t] = -G[0, r, t] - G[2, r, t]
-        h = -0.5 * k[e]
-        for al in range(3):
-            for be in range(3):
-                for r in range(3):
-                    for t in range(3):
-                        acc = 0.0
-                        for j in range(3):
-                            acc += G[al, j, r] * G[be, j, t]
-                        K[e, al, be, r, t] = h * acc
+                A = (delta - ah[r] * ah[t]) / (la * la)
+                B = (delta - bh[r] * bh[t]) / (lb * lb)
+                # P_a P_b [r, t] = δ − â_r â_t − b̂_r b̂_t + c â_r b̂_t, and its transpose
+                X = (delta - ah[r] * ah[t] - bh[r] * bh[t] + c * ah[r] * bh[t]) / (la * lb)
+                Xt = (delta - ah[r] * ah[t] - bh[r] * bh[t] + c * bh[r] * ah[t]) / (la * lb)
+                K[e, 0, 0, r, t] = h * A
+                K[e, 0, 2, r, t] = h * X
+                K[e, 2, 0, r, t] = h * Xt
+                K[e, 2, 2, r, t] = h * B
+                K[e, 0, 1, r, t] = h * (-A - X)
+                K[e, 1, 0, r, t] = h * (-A - Xt)
+                K[e, 2, 1, r, t] = h * (-Xt - B)
+                K[e, 1, 2, r, t] = h * (-X - B)
+                K[e, 1, 1, r, t] = h * (A + X + Xt + B)
 
 
 @njit(cache=True, parallel=True)
