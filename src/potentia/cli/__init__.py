@@ -135,7 +135,7 @@ def cmd_run(args) -> int:
         "integrator": scene.integrator, "record_every": scene.record_every, "seed": scene.seed,
         "potentia_version": __version__,
     }  # fmt: skip
-    writer = TrajectoryWriter(path, s.masses, s.fixed, parameters, scene.connectivity())
+    writer = TrajectoryWriter(path, s.masses, s.fixed, parameters, scene.connectivity(), scene.geometry())
     sim = Simulator(s, scene.dt, scene.integrator)
     writer.append(0, 0.0, s.x, s.v, s.kinetic_energy(), s.potential_energy())
     return _record(scene, sim, writer, args)
@@ -183,7 +183,6 @@ def _record(scene: Scene, sim: Simulator, writer: TrajectoryWriter, args) -> int
     handlers = {sig: signal.signal(sig, request_stop) for sig in (signal.SIGINT, signal.SIGTERM)}
     progress = Progress(total, sim.step_count, scene.dt, enabled=not args.quiet and sys.stderr.isatty())
     start_step, t0 = sim.step_count, time.perf_counter()
-    E0 = None
     try:
         while sim.step_count < total and stop["signal"] is None:
             target = min((sim.step_count // every + 1) * every, total)
@@ -214,7 +213,7 @@ def _record(scene: Scene, sim: Simulator, writer: TrajectoryWriter, args) -> int
         return 0 if paused else 128 + stop["signal"]
     with TrajectoryFile(writer.path) as f:
         E = f.kinetic_energy + f.potential_energy
-        E0 = E[0]
+    E0 = E[0]
     written = [writer.path]
     if not args.no_preview:
         from ..viz import mp4_available, plot_energy, render_animation
@@ -243,9 +242,9 @@ def cmd_render(args) -> int:
     TrajectoryFile(args.file).close()  # a clear error for a bad file before drawing
     try:
         render_animation(args.file, out, max_frames=args.frames)
-    except ValueError as exc:
-        if isinstance(exc, TrajectoryFileError):
-            raise
+    except TrajectoryFileError:
+        raise
+    except ValueError as exc:  # a bad output name, or MP4 without ffmpeg
         raise UsageError(str(exc)) from None
     print(f"wrote {out}")
     return 0

@@ -12,7 +12,8 @@ Layout (H5MD 1.1, de Buyl et al., Comput. Phys. Commun. 185 (2014) 1546)::
     /observables/potential_energy/   step, time, value (F,)                 [J]
     /connectivity/<name>             (m, k) particle indices: springs, bends,
                                      strands (polylines), grid (cloth rows)
-    /parameters/potentia             the scene as TOML text, the run settings
+    /parameters/potentia             the scene as TOML text, the run settings, and
+                                     geometry/ (collider shapes, for drawing)
 
 **Crash safety.** The file is written in HDF5's single-writer/multiple-reader
 (SWMR) mode: every frame is appended and flushed before the next step, and
@@ -59,9 +60,11 @@ class TrajectoryWriter:
         Stored as attributes of ``/parameters/potentia`` (``scene`` is stored
         as a dataset: the scene's TOML text).
     connectivity : dict of name -> (m, k) int array
+    geometry : dict of name -> float array, e.g. ``spheres`` (k, 4): centre and radius
     """
 
-    def __init__(self, path, masses, fixed, parameters: dict, connectivity: dict | None = None) -> None:
+    def __init__(self, path, masses, fixed, parameters: dict, connectivity: dict | None = None,
+                 geometry: dict | None = None) -> None:  # fmt: skip
         from .. import __version__
 
         self.path = Path(path)
@@ -99,6 +102,9 @@ class TrajectoryWriter:
                 ds = conn.create_dataset(cname, data=np.asarray(idx, dtype=np.int64))
                 ds.attrs["particles_group"] = f["particles/all"].ref
             p = f.create_group("parameters/potentia")
+            shapes = p.create_group("geometry")
+            for gname, arr in (geometry or {}).items():
+                shapes.create_dataset(gname, data=np.asarray(arr, dtype=np.float64))
             for key, value in parameters.items():
                 if key == "scene":
                     p.create_dataset("scene", data=str(value), dtype=h5py.string_dtype())
@@ -213,6 +219,7 @@ class TrajectoryFile:
         self.parameters = {k: _plain(v) for k, v in p.attrs.items()}
         self.scene = p["scene"][()].decode() if "scene" in p else ""
         self.connectivity = {k: ds[()] for k, ds in f["connectivity"].items()}
+        self.geometry = {k: ds[()] for k, ds in p["geometry"].items()} if "geometry" in p else {}
 
     def frame(self, i: int) -> tuple[np.ndarray, np.ndarray]:
         """(positions, velocities) of frame ``i``, each (n, 3); negative i counts from the end."""

@@ -23,7 +23,7 @@ import numpy as np
 from .. import terms as term_classes
 from ..integrators import INTEGRATORS
 from ..system import ParticleSystem
-from ..terms import Spring, ZeroLengthSpring
+from ..terms import Sphere, Spring, ZeroLengthSpring
 from .generators import CLOTH_FIXED, GENERATORS, Structure
 
 
@@ -156,6 +156,11 @@ class Scene:
         if bends:
             out["bends"] = np.concatenate(bends)
         return out
+
+    def geometry(self) -> dict[str, np.ndarray]:
+        """The colliders' shapes, for drawing: ``spheres`` (k, 4) as centre and radius."""
+        spheres = [np.append(t.center, t.radius) for t in self.system.terms if isinstance(t, Sphere)]
+        return {"spheres": np.array(spheres)} if spheres else {}
 
 
 # -- built-in scenes -------------------------------------------------------------------

@@ -74,12 +74,17 @@ def render_animation(path, out, *, max_frames: int = MAX_FRAMES, fps: int | None
         ax.set_ylabel("y [m]")
         ax.set_zlabel("z [m]")
         ax.view_init(elev=20, azim=-60)
+        ax.computed_zorder = False  # colliders first, then the particles over them
+        for cx, cy, cz, radius in f.geometry.get("spheres", ()):  # colliders: a head, a ball
+            u, w = np.meshgrid(np.linspace(0, 2 * np.pi, 25), np.linspace(0, np.pi, 13))
+            ax.plot_surface(cx + radius * np.cos(u) * np.sin(w), cy + radius * np.sin(u) * np.sin(w),
+                            cz + radius * np.cos(w), color="wheat", alpha=0.8, linewidth=0, zorder=0)  # fmt: skip
         ax.set_title(f"{name}: {f.n_particles} particles")
         color = "tab:brown" if "strands" in f.connectivity else "tab:blue"
         collection = Line3DCollection([np.zeros((2, 3))], linewidths=0.8, colors=color)
         ax.add_collection3d(collection, autolim=False)
         dots = ax.plot([], [], [], "o", ms=3, color="tab:blue")[0]
-        pinned = ax.plot([], [], [], "s", ms=3, color="black", label="fixed")[0]
+        pinned = ax.plot([], [], [], "s", ms=3 if f.fixed.sum() <= 50 else 1, color="black", label="fixed")[0]
         trails = (
             []
             if lines is not None
