@@ -140,10 +140,9 @@ def case_hair_10k(repeats: int) -> dict:
     # the linear solve alone, on the step's own matrix
     integ = pt.integrators.ImplicitEuler()
     K, D = s.jacobians(definite=True)
-    A, diag, band = integ._matrix(np.repeat(s.masses, 3), K, D, 1 / 240)
-    free = np.flatnonzero(np.repeat(~s.fixed, 3))
-    A, b = A[free][:, free], np.ones(len(free))
-    out["solve_s"] = median_time(lambda: integ.solve(A, b, diagonal=diag[free], half_bandwidth=band), repeats)
+    A, diag, band = integ._matrix(np.repeat(s.masses, 3), K, D, 1 / 240, s.fixed)
+    b = np.where(np.repeat(s.fixed, 3), 0.0, 1.0)
+    out["solve_s"] = median_time(lambda: integ.solve(A, b, diagonal=diag, half_bandwidth=band), repeats)
     out["solve_method"] = integ.last_solver
     return out
 

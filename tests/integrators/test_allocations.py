@@ -12,7 +12,7 @@ from potentia.scenes import generators
 
 
 def scene():
-    st = generators.cloth(nx=40, ny=40, fixed="top-edge")
+    st = generators.cloth(nx=100, ny=100, fixed="top-edge")
     s = st.system()
     for t in (pt.Gravity(), pt.Drag(0.01), pt.Plane([0, 0, -2.0], [0, 0, 1], 100.0, 0.1),
               pt.BendSpring(np.stack([np.arange(0, 38), np.arange(1, 39), np.arange(2, 40)], 1), 1e-3),
@@ -30,5 +30,5 @@ def test_steady_state_steps_allocate_nothing_proportional_to_the_system(integrat
     sim.step(20)
     _, peak = tracemalloc.get_traced_memory()
     tracemalloc.stop()
-    state_bytes = s.x.nbytes
+    state_bytes = s.x.nbytes  # 240 kB: one (n, 3) temporary would exceed the bound, a few Python objects do not
     assert peak < 0.05 * state_bytes, f"{peak} bytes allocated during 20 steps (state: {state_bytes} bytes)"

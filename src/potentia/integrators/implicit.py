@@ -28,8 +28,9 @@ class ImplicitEuler(Integrator):
         (M − h D − h² K) Δv = h (f0 + h K v0),    v1 = v0 + Δv,    x1 = x0 + h v1
 
     with K = ∂f/∂x and D = ∂f/∂v at the start of the step. The degrees of
-    freedom of fixed particles are removed from the system before solving
-    (equivalent to Baraff & Witkin's filtered CG), so their Δv is exactly 0.
+    freedom of fixed particles are taken out of the solve (equivalent to Baraff
+    & Witkin's filtered CG): their rows and columns are replaced by the
+    identity, so their Δv is exactly 0 and no other unknown sees them.
 
     Parameters
     ----------
@@ -69,48 +70,68 @@ class ImplicitEuler(Integrator):
         self.last_solver: str | None = None
         self.last_iterations: int = 0
         self._guess: np.ndarray | None = None
-        self._pattern: tuple | None = None  # (indptr it belongs to, diagonal positions, half-bandwidth)
+        # (indptr and fixed mask it belongs to, diagonal positions, decoupled entries, half-bandwidth)
+        self._pattern: tuple | None = None
 
     def advance(self, system, dt):
         x0, v0 = system.x, system.v
         f0 = system.forces(x0, v0).ravel()
         K, D = system.jacobians(x0, v0, definite=self.definite)
         b = dt * (f0 + dt * (K @ v0.ravel()))
-        A, diagonal, bandwidth = self._matrix(np.repeat(system.masses, 3), K, D, dt)
+        fixed = np.repeat(system.fixed, 3)
+        A, diagonal, bandwidth = self._matrix(np.repeat(system.masses, 3), K, D, dt, system.fixed)
         del K, D
-        free = np.flatnonzero(np.repeat(~system.fixed, 3))
-        if len(free) < A.shape[0]:
-            A, b, diagonal = A[free][:, free], b[free], diagonal[free]
         dv = np.zeros(3 * system.n)
-        # eliminating rows and columns never widens the band: the bound still holds
-        dv[free] = self.solve(A, b, diagonal=diagonal, half_bandwidth=bandwidth)
+        if diagonal is not None:  # fixed degrees of freedom decoupled in place: Δv = 0 there
+            b[fixed] = 0.0
+            dv[:] = self.solve(A, b, diagonal=diagonal, half_bandwidth=bandwidth)
+            dv[fixed] = 0.0  # already 0 to rounding: the identity rows with b = 0
+        else:  # a matrix of another pattern: remove the fixed degrees of freedom
+            free = np.flatnonzero(~fixed)
+            dv[free] = self.solve(A[free][:, free], b[free])
         v1 = v0 + dv.reshape(-1, 3)
         return x0 + dt * v1, v1
 
-    def _matrix(self, m3, K, D, dt) -> tuple[sp.csr_array, np.ndarray, int | None]:
-        """M − h D − h² K, its diagonal, and its half-bandwidth (None if unknown).
+    def _matrix(self, m3, K, D, dt, fixed_particles) -> tuple[sp.csr_array, np.ndarray | None, int | None]:
+        """M − h D − h² K with the fixed degrees of freedom decoupled, its diagonal and half-bandwidth.
 
         ``ParticleSystem.jacobians`` returns K and D on one pattern that holds
         the diagonal, so this is a sum of their data arrays, formed in place in
         K's and D's (fresh on every call; K and D are spent afterwards). The
-        positions of the diagonal in that pattern and its bandwidth are found
-        once and kept with the pattern.
+        rows and columns of fixed degrees of freedom are then cleared and their
+        diagonal set to 1: their equations read Δv = 0 and no other equation
+        sees them, which is the same solve as removing them (NOTES.md), without
+        copying the matrix. The positions of the diagonal and of those rows and
+        columns, and the bandwidth, are found once and kept with the pattern.
+        Returns (A, None, None) with A unmodified for a matrix of another pattern.
         """
         if K.indptr is D.indptr and K.has_canonical_format and D.has_canonical_format:
-            if self._pattern is None or self._pattern[0] is not K.indptr:
+            p = self._pattern
+            if p is None or p[0] is not K.indptr or p[1] is not fixed_particles:  # the system's read-only mask
+                fixed = np.repeat(fixed_particles, 3)
                 rows = np.repeat(np.arange(K.shape[0]), np.diff(K.indptr))
                 band = int(np.abs(rows - K.indices).max(initial=0))
-                self._pattern = (K.indptr, np.flatnonzero(K.indices == rows), band)
-            _, diagonal, band = self._pattern
+                diagonal = np.flatnonzero(K.indices == rows)
+                decoupled = np.flatnonzero(fixed[rows] | fixed[K.indices])
+                p = self._pattern = (
+                    K.indptr,
+                    fixed_particles,
+                    diagonal,
+                    decoupled,
+                    diagonal[fixed[: len(diagonal)]],
+                    band,
+                )
+            _, _, diagonal, decoupled, fixed_diagonal, band = p
             if len(diagonal) == K.shape[0]:
                 data = K.data
                 data *= -(dt * dt)
                 D.data *= dt
                 data -= D.data
                 data[diagonal] += m3
+                data[decoupled] = 0.0
+                data[fixed_diagonal] = 1.0
                 return sp.csr_array((data, K.indices, K.indptr), shape=K.shape), data[diagonal], band
-        A = (sp.diags_array(m3) - dt * D - (dt * dt) * K).tocsr()
-        return A, A.diagonal(), None
+        return (sp.diags_array(m3) - dt * D - (dt * dt) * K).tocsr(), None, None
 
     # -- linear solve ---------------------------------------------------------------
     def solve(self, A: sp.csr_array, b: np.ndarray, *, diagonal=None, half_bandwidth: int | None = None) -> np.ndarray:
