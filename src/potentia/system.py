@@ -110,15 +110,15 @@ class ParticleSystem:
 
     # -- evaluation ------------------------------------------------------------------
     def _state(self, x, v):
-        if x is None:
-            x = self._x
-        elif not _is_state_array(x, self.n):
-            x = np.ascontiguousarray(x, dtype=np.float64).reshape(self.n, 3)
-        if v is None:
-            v = self._v
-        elif not _is_state_array(v, self.n):
-            v = np.ascontiguousarray(v, dtype=np.float64).reshape(self.n, 3)
-        return x, v
+        return self._as_state(x, self._x), self._as_state(v, self._v)
+
+    def _as_state(self, a, default: np.ndarray) -> np.ndarray:
+        """``a`` as an (n, 3) float64 array, used as it is when it already is one; None: ``default``."""
+        if a is None:
+            return default
+        if isinstance(a, np.ndarray) and a.dtype == np.float64 and a.shape == (self.n, 3) and a.flags.c_contiguous:
+            return a
+        return np.ascontiguousarray(a, dtype=np.float64).reshape(self.n, 3)
 
     def potential_energy(self, x=None, v=None, *, terms=None) -> float:
         """U = Σ over terms of their potentials (J)."""
@@ -188,11 +188,6 @@ class ParticleSystem:
     def __repr__(self) -> str:
         names = ", ".join(repr(t) for t in self.terms) or "no terms"
         return f"ParticleSystem({self.n} particles, {int(self.fixed.sum())} fixed; {names})"
-
-
-def _is_state_array(a, n: int) -> bool:
-    """Whether ``a`` can be used as an (n, 3) state as it is, without a copy."""
-    return isinstance(a, np.ndarray) and a.dtype == np.float64 and a.shape == (n, 3) and a.flags.c_contiguous
 
 
 def _fixed_mask(fixed, n: int) -> np.ndarray:

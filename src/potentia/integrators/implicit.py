@@ -17,8 +17,8 @@ SOLVERS = ("auto", "banded", "direct", "cg")
 #: bend springs, so any number of them qualifies; a sheet of c columns has
 #: b ≈ 3c, so small sheets do.
 BANDED_WORK_LIMIT = 2e8
-#: "auto" uses the sparse LU factorisation up to this many free degrees of
-#: freedom when the matrix is not banded (sheets); conjugate gradients above.
+#: "auto" uses the sparse LU factorisation up to this many unknowns when the
+#: matrix is not banded (sheets); conjugate gradients above.
 DIRECT_LIMIT = 60_000
 
 
@@ -70,7 +70,8 @@ class ImplicitEuler(Integrator):
         self.last_solver: str | None = None
         self.last_iterations: int = 0
         self._guess: np.ndarray | None = None
-        # (indptr and fixed mask it belongs to, diagonal positions, decoupled entries, half-bandwidth)
+        # (indptr and fixed mask it belongs to, diagonal positions, entries in fixed rows or
+        # columns, diagonal positions of fixed unknowns, half-bandwidth)
         self._pattern: tuple | None = None
 
     def advance(self, system, dt):
@@ -108,29 +109,23 @@ class ImplicitEuler(Integrator):
         if K.indptr is D.indptr and K.has_canonical_format and D.has_canonical_format:
             p = self._pattern
             if p is None or p[0] is not K.indptr or p[1] is not fixed_particles:  # the system's read-only mask
-                fixed = np.repeat(fixed_particles, 3)
-                rows = np.repeat(np.arange(K.shape[0]), np.diff(K.indptr))
-                band = int(np.abs(rows - K.indices).max(initial=0))
+                rows = _entry_rows(K)
                 diagonal = np.flatnonzero(K.indices == rows)
+                if len(diagonal) != K.shape[0]:
+                    return (sp.diags_array(m3) - dt * D - (dt * dt) * K).tocsr(), None, None
+                fixed = np.repeat(fixed_particles, 3)
                 decoupled = np.flatnonzero(fixed[rows] | fixed[K.indices])
-                p = self._pattern = (
-                    K.indptr,
-                    fixed_particles,
-                    diagonal,
-                    decoupled,
-                    diagonal[fixed[: len(diagonal)]],
-                    band,
-                )
+                band = int(np.abs(rows - K.indices).max(initial=0))
+                p = self._pattern = (K.indptr, fixed_particles, diagonal, decoupled, diagonal[fixed], band)
             _, _, diagonal, decoupled, fixed_diagonal, band = p
-            if len(diagonal) == K.shape[0]:
-                data = K.data
-                data *= -(dt * dt)
-                D.data *= dt
-                data -= D.data
-                data[diagonal] += m3
-                data[decoupled] = 0.0
-                data[fixed_diagonal] = 1.0
-                return sp.csr_array((data, K.indices, K.indptr), shape=K.shape), data[diagonal], band
+            data = K.data
+            data *= -(dt * dt)
+            D.data *= dt
+            data -= D.data
+            data[diagonal] += m3
+            data[decoupled] = 0.0
+            data[fixed_diagonal] = 1.0
+            return sp.csr_array((data, K.indices, K.indptr), shape=K.shape), data[diagonal], band
         return (sp.diags_array(m3) - dt * D - (dt * dt) * K).tocsr(), None, None
 
     # -- linear solve ---------------------------------------------------------------
@@ -197,9 +192,13 @@ def _is_symmetric(A: sp.csr_array) -> bool:
     return abs(z @ Aw - w @ Az) <= 1e-12 * scale
 
 
+def _entry_rows(A: sp.csr_array) -> np.ndarray:
+    """The row of every stored entry of a CSR matrix, aligned with ``A.indices``."""
+    return np.repeat(np.arange(A.shape[0]), np.diff(A.indptr))
+
+
 def _half_bandwidth(A: sp.csr_array) -> int:
-    rows = np.repeat(np.arange(A.shape[0]), np.diff(A.indptr))
-    return int(np.abs(rows - A.indices).max(initial=0))
+    return int(np.abs(_entry_rows(A) - A.indices).max(initial=0))
 
 
 def _banded_cholesky(A: sp.csr_array, b: np.ndarray) -> np.ndarray | None:

@@ -400,7 +400,7 @@ def _generate(ctx: _Context, data: dict, name: str, seed: int) -> Structure:
     t = ctx.table(data, name)
     kwargs = {key: ctx.value(t, name, key) for key in SCHEMA[name] if key in t}
     if name == "orbit":
-        bodies = kwargs.get("bodies") or ctx.value(t, name, "bodies")
+        bodies = ctx.value(t, name, "bodies")  # required: a missing table is reported here
         kwargs["bodies"] = []
         for i, body in enumerate(bodies):
             where = f"[[orbit.bodies]] #{i + 1}"
