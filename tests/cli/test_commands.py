@@ -124,9 +124,9 @@ def test_check_exits_1_when_a_term_fails(tmp_path, capsys, monkeypatch):
 
     original = _kernels.bend_blocks
 
-    def wrong(x, i0, i1, i2, k, K):  # a deliberately broken Jacobian
-        original(x, i0, i1, i2, k, K)
-        K *= 1.5
+    def wrong(*args):  # a deliberately broken Jacobian: the blocks are the last argument
+        original(*args)
+        args[-1][...] *= 1.5
 
     monkeypatch.setattr(_kernels, "bend_blocks", wrong)
     assert main(["check", "rope"]) == 1

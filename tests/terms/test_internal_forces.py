@@ -21,6 +21,7 @@ INTERNAL = {
     "ZeroLengthSpring": lambda: pt.ZeroLengthSpring(PAIRS, 5.0, 0.0),
     "Spring": lambda: pt.Spring(PAIRS, 5.0, 0.5, rest_length=rng.uniform(0.2, 1.0, len(PAIRS))),
     "BendSpring": lambda: pt.BendSpring(TRIPLES, rng.uniform(0.5, 3.0, len(TRIPLES))),
+    "BendSpring-rest-angles": lambda: pt.BendSpring(TRIPLES, 2.0, rng.uniform(0.1, 3.0, len(TRIPLES))),
     "AllPairsPowerLaw": lambda: pt.AllPairsPowerLaw(rng.uniform(-2, 3), -1.5, rng.uniform(0.5, 2.0, N)),
 }
 
@@ -104,3 +105,38 @@ def test_all_pairs_power_law_equals_power_law_on_every_pair():
         assert np.abs(fa - fb).max() <= 1e-13 * max(np.abs(fb).max(), 1e-300)
         assert a.potential_energy() == pytest.approx(b.potential_energy(), rel=1e-13, abs=1e-300)
         assert np.array_equal(a.jacobians()[0].toarray(), b.jacobians()[0].toarray())
+
+
+def test_bend_spring_with_rest_angle_is_one_minus_cosine_of_the_angle_error():
+    """U = k/2 (1 − cos(θ − θ0)) for θ and θ0 across (0, π)."""
+    for _ in range(20):
+        k, theta0, theta = rng.uniform(0.1, 5.0), rng.uniform(0.05, 3.1), rng.uniform(0.05, 3.1)
+        p = [[-1.0, 0.0, 0.0], [0.0, 0.0, 0.0], [np.cos(theta), np.sin(theta), 0.0]]
+        s = pt.ParticleSystem(p)
+        s.add(pt.BendSpring([[0, 1, 2]], k, theta0))
+        assert s.potential_energy() == pytest.approx(k / 2 * (1 - np.cos(theta - theta0)), rel=1e-12, abs=1e-15)
+
+
+def test_bend_spring_at_rest_holds_a_curved_chain_still():
+    """The rest shape is an equilibrium and its definite Jacobian is the exact one there."""
+    t = np.linspace(0.0, 3.0, 12)
+    x = np.stack([np.cos(2 * t), np.sin(2 * t), 0.3 * t], axis=1)  # a helix
+    triples = np.stack([np.arange(10), np.arange(1, 11), np.arange(2, 12)], axis=1)
+    s = pt.ParticleSystem(x)
+    bend = s.add(pt.BendSpring.at_rest(triples, 2.0, x))
+    assert np.all(bend.rest_angles > 0.1)
+    assert np.abs(s.forces()).max() <= 1e-14
+    assert s.potential_energy() <= 1e-14
+    exact, definite = (A.toarray() for A in (s.jacobians()[0], s.jacobians(definite=True)[0]))
+    assert np.abs(definite - exact).max() <= 1e-9 * np.abs(exact).max()
+    # and it pulls a displaced point back: the work of the force along a small push is negative
+    push = np.zeros_like(x)
+    push[5] = [0.0, 0.0, 1e-3]
+    assert np.sum(s.forces(x + push) * push) < 0
+
+
+def test_bend_spring_refuses_rest_angles_outside_zero_to_pi():
+    with pytest.raises(ValueError, match=r"rest_angles\[1\] = 3.5 must be in \[0, π\]"):
+        pt.BendSpring([[0, 1, 2], [1, 2, 3]], 1.0, [0.5, 3.5])
+    with pytest.raises(ValueError, match=r"rest_angles\[0\] = -0.1 must be >= 0"):
+        pt.BendSpring([[0, 1, 2]], 1.0, [-0.1])

@@ -278,48 +278,91 @@ def bend_frame(x, p, q, s):
     return la, lb, ah[0] * bh[0] + ah[1] * bh[1] + ah[2] * bh[2], ah, bh
 
 
-@njit(cache=True)
-def bend_cosines(x, i0, i1, i2, out):
-    """out[e] = cos θ = â·b̂ with a = p1 − p0, b = p2 − p1 (note §6); 1 when degenerate."""
-    for e in range(i0.shape[0]):
-        out[e] = bend_frame(x, i0[e], i1[e], i2[e])[2]
+@njit(cache=True, inline="always")
+def bend_sine(ah, bh):
+    """sin θ = |â × b̂| (accurate near θ = 0 and π, where sqrt(1 − c²) is not)."""
+    c0 = ah[1] * bh[2] - ah[2] * bh[1]
+    c1 = ah[2] * bh[0] - ah[0] * bh[2]
+    c2 = ah[0] * bh[1] - ah[1] * bh[0]
+    return math.sqrt(c0 * c0 + c1 * c1 + c2 * c2)
+
+
+#: sin θ at or below which a bend with a rest angle drops its sin θ0 part (its
+#: gradient direction is undefined at θ = 0 and θ = π; see :func:`bend_weights`).
+SINE_MIN = 1e-8
 
 
 @njit(cache=True, inline="always")
-def _add_bend(x, i0, i1, i2, k, e, f):
+def bend_weights(k, c, s, cos0, sin0):
+    """w1 = −dU/dc and w2 = d²U/dc² of U = k/2 (1 − cos(θ − θ0)), as functions of c = cos θ.
+
+    With s = sin θ = √(1 − c²) (θ in [0, π]), U = k/2 (1 − c cos θ0 − s sin θ0) and
+    ds/dc = −c/s, d(c/s)/dc = 1/s³, so::
+
+        w1 = k/2 (cos θ0 − sin θ0 · c/s)
+        w2 = k/2 · sin θ0 / s³
+
+    θ0 = 0 (sin θ0 = 0) gives the note's §6 spring: w1 = k/2, w2 = 0. For
+    θ0 > 0 the energy has a cone at θ = 0 and θ = π, where it is not
+    differentiable; there (s <= SINE_MIN) the sin θ0 part is dropped.
+    """
+    h = 0.5 * k
+    if sin0 == 0.0 or s <= SINE_MIN:
+        return h * cos0, 0.0
+    return h * (cos0 - sin0 * c / s), h * sin0 / (s * s * s)
+
+
+@njit(cache=True)
+def bend_angles(x, i0, i1, i2, cos_out, sin_out):
+    """cos θ = â·b̂ and sin θ = |â × b̂| of every triple, a = p1 − p0, b = p2 − p1 (note §6).
+
+    A degenerate triple has cos θ = 1, sin θ = 0.
+    """
+    for e in range(i0.shape[0]):
+        la, lb, c, ah, bh = bend_frame(x, i0[e], i1[e], i2[e])
+        cos_out[e] = c
+        sin_out[e] = bend_sine(ah, bh) if la != 0.0 else 0.0
+
+
+@njit(cache=True, inline="always")
+def _add_bend(x, i0, i1, i2, k, cos0, sin0, e, f):
     p, q, s = i0[e], i1[e], i2[e]
     la, lb, c, ah, bh = bend_frame(x, p, q, s)
     if la == 0.0:
         return
+    sn = bend_sine(ah, bh) if sin0[e] != 0.0 else 0.0
+    w1 = bend_weights(k[e], c, sn, cos0[e], sin0[e])[0]
     for r in range(3):
-        f0 = -k[e] / (2.0 * la) * (bh[r] - c * ah[r])
-        f2 = k[e] / (2.0 * lb) * (ah[r] - c * bh[r])
+        f0 = -w1 / la * (bh[r] - c * ah[r])
+        f2 = w1 / lb * (ah[r] - c * bh[r])
         f[p, r] += f0
         f[s, r] += f2
         f[q, r] -= f0 + f2
 
 
 @njit(cache=True, parallel=True)
-def bend_forces(x, i0, i1, i2, k, order, starts, f):
-    """Forces of the hair bend spring U = k/2 (1 − â·b̂) (note §6), added into f::
+def bend_forces(x, i0, i1, i2, k, cos0, sin0, order, starts, f):
+    """Forces of the bend spring U = k/2 (1 − cos(θ − θ0)) (note §6 for θ0 = 0), added into f.
 
-        f0 = −k / (2|a|) (b̂ − (â·b̂) â)
-        f2 =  k / (2|b|) (â − (â·b̂) b̂)
-        f1 = −f0 − f2
+    With c = â·b̂, g_a = ∂c/∂a = (b̂ − c â)/|a|, g_b = ∂c/∂b = (â − c b̂)/|b|
+    and w1 = −dU/dc (:func:`bend_weights`; k/2 when straight at rest)::
 
-    Zero when a segment has zero length (NOTES.md).
+        f0 = −w1 g_a,   f2 = w1 g_b,   f1 = −f0 − f2
+
+    which for θ0 = 0 are the note's f0 = −k/(2|a|) (b̂ − (â·b̂) â) and
+    f2 = k/(2|b|) (â − (â·b̂) b̂). Zero when a segment has zero length (NOTES.md).
     """
     B = starts.shape[0] - 2
     for b in prange(B):
         for j in range(starts[b], starts[b + 1]):
-            _add_bend(x, i0, i1, i2, k, order[j], f)
+            _add_bend(x, i0, i1, i2, k, cos0, sin0, order[j], f)
     for j in range(starts[B], starts[B + 1]):
-        _add_bend(x, i0, i1, i2, k, order[j], f)
+        _add_bend(x, i0, i1, i2, k, cos0, sin0, order[j], f)
 
 
 @njit(cache=True, parallel=True)
-def bend_blocks(x, i0, i1, i2, k, K):
-    """Blocks K[e, α, β] = ∂f_α/∂p_β (3x3 each) of the bend spring (note §6).
+def bend_blocks(x, i0, i1, i2, k, cos0, sin0, K):
+    """Blocks K[e, α, β] = ∂f_α/∂p_β (3x3 each) of the bend spring, exactly.
 
     With c = â·b̂, its gradients g_a = (b̂ − c â)/|a| and g_b = (â − c b̂)/|b|,
     and P_a = I − â âᵀ, P_b = I − b̂ b̂ᵀ, the Hessian of c is::
@@ -328,9 +371,12 @@ def bend_blocks(x, i0, i1, i2, k, K):
         H_bb = −(b̂ g_bᵀ + g_b b̂ᵀ)/|b| − c P_b/|b|²
         H_ab = (I − â âᵀ − b̂ b̂ᵀ + c â b̂ᵀ) / (|a| |b|),   H_ba = H_abᵀ
 
-    and with ∂a/∂p = (−I, I, 0), ∂b/∂p = (0, −I, I) (signs s_a, s_b)::
+    With ∂a/∂p = (−I, I, 0), ∂b/∂p = (0, −I, I) (signs s_a, s_b), the gradient
+    of c at p_α is ∇_α c = s_aα g_a + s_bα g_b, and since K = −∇²U with
+    ∇²U = U′ ∇²c + U″ ∇c ∇cᵀ (w1 = −U′, w2 = U″, :func:`bend_weights`)::
 
-        K[α, β] = k/2 (s_aα s_aβ H_aa + s_aα s_bβ H_ab + s_bα s_aβ H_ba + s_bα s_bβ H_bb)
+        K[α, β] = w1 (s_aα s_aβ H_aa + s_aα s_bβ H_ab + s_bα s_aβ H_ba + s_bα s_bβ H_bb)
+                  − w2 ∇_α c ∇_β cᵀ
     """
     sa = (-1.0, 1.0, 0.0)
     sb = (0.0, -1.0, 1.0)
@@ -339,9 +385,10 @@ def bend_blocks(x, i0, i1, i2, k, K):
         if la == 0.0:
             K[e] = 0.0
             continue
+        sn = bend_sine(ah, bh) if sin0[e] != 0.0 else 0.0
+        w1, w2 = bend_weights(k[e], c, sn, cos0[e], sin0[e])
         ga = ((bh[0] - c * ah[0]) / la, (bh[1] - c * ah[1]) / la, (bh[2] - c * ah[2]) / la)
         gb = ((ah[0] - c * bh[0]) / lb, (ah[1] - c * bh[1]) / lb, (ah[2] - c * bh[2]) / lb)
-        h = 0.5 * k[e]
         for r in range(3):
             for t in range(3):
                 delta = 1.0 if r == t else 0.0
@@ -351,22 +398,29 @@ def bend_blocks(x, i0, i1, i2, k, K):
                 Hba = (delta - ah[t] * ah[r] - bh[t] * bh[r] + c * ah[t] * bh[r]) / (la * lb)  # H_ab[t, r]
                 for al in range(3):
                     for be in range(3):
-                        K[e, al, be, r, t] = h * (
-                            sa[al] * sa[be] * Haa
-                            + sa[al] * sb[be] * Hab
-                            + sb[al] * sa[be] * Hba
-                            + sb[al] * sb[be] * Hbb
+                        gr = sa[al] * ga[r] + sb[al] * gb[r]  # (∇_α c)_r
+                        gt = sa[be] * ga[t] + sb[be] * gb[t]  # (∇_β c)_t
+                        K[e, al, be, r, t] = (
+                            w1
+                            * (
+                                sa[al] * sa[be] * Haa
+                                + sa[al] * sb[be] * Hab
+                                + sb[al] * sa[be] * Hba
+                                + sb[al] * sb[be] * Hbb
+                            )
+                            - w2 * gr * gt
                         )
 
 
 @njit(cache=True, parallel=True)
-def bend_blocks_gauss_newton(x, i0, i1, i2, k, K):
+def bend_blocks_gauss_newton(x, i0, i1, i2, k, cos0, sin0, K):
     """Negative semi-definite blocks of the bend spring: its Gauss–Newton part.
 
-    Since |â − b̂|² = 2 (1 − â·b̂), the bend energy is a sum of squares,
-    U = k/4 |C|² with C = â − b̂. Its Jacobian, by ∂â/∂a = P_a/|a| (note §4), is
-    G_0 = −P_a/|a|, G_2 = −P_b/|b|, G_1 = −G_0 − G_2 (∂C/∂p_α), and the
-    Gauss–Newton approximation of ∂f/∂p drops the term in C::
+    Straight at rest (θ0 = 0): since |â − b̂|² = 2 (1 − â·b̂), the energy is a
+    sum of squares, U = k/4 |C|² with C = â − b̂. Its Jacobian, by
+    ∂â/∂a = P_a/|a| (note §4), is G_0 = −P_a/|a|, G_2 = −P_b/|b|,
+    G_1 = −G_0 − G_2 (∂C/∂p_α), and the Gauss–Newton approximation of ∂f/∂p
+    drops the term in C::
 
         K[α, β] = −(k/2) G_αᵀ G_β
 
@@ -374,11 +428,35 @@ def bend_blocks_gauss_newton(x, i0, i1, i2, k, K):
     symmetric and idempotent the products are A = G_0ᵀG_0 = P_a/|a|²,
     B = G_2ᵀG_2 = P_b/|b|², X = G_0ᵀG_2 = P_a P_b/(|a||b|), and those with G_1
     follow from G_1 = −G_0 − G_2.
+
+    Bent at rest (θ0 > 0): U = k/2 (1 − cos(θ − θ0)) = k/4 ((c − cos θ0)² + (s − sin θ0)²)
+    is a sum of squares as well, with residuals c − cos θ0 and s − sin θ0;
+    with ∇s = −(c/s) ∇c its Gauss–Newton part is::
+
+        K[α, β] = −(k/2) (1 + c²/s²) ∇_α c ∇_β cᵀ = −(k/2) ∇_α c ∇_β cᵀ / s²
+
+    (−(k/2) ∇θ ∇θᵀ, exact at the rest angle). Where s <= SINE_MIN the
+    straight form is used.
     """
+    sa = (-1.0, 1.0, 0.0)
+    sb = (0.0, -1.0, 1.0)
     for e in prange(i0.shape[0]):
         la, lb, c, ah, bh = bend_frame(x, i0[e], i1[e], i2[e])
         if la == 0.0:
             K[e] = 0.0
+            continue
+        sn = bend_sine(ah, bh) if sin0[e] != 0.0 else 0.0
+        if sn > SINE_MIN:
+            h = -0.5 * k[e] / (sn * sn)
+            ga = ((bh[0] - c * ah[0]) / la, (bh[1] - c * ah[1]) / la, (bh[2] - c * ah[2]) / la)
+            gb = ((ah[0] - c * bh[0]) / lb, (ah[1] - c * bh[1]) / lb, (ah[2] - c * bh[2]) / lb)
+            for al in range(3):
+                for be in range(3):
+                    for r in range(3):
+                        for t in range(3):
+                            gr = sa[al] * ga[r] + sb[al] * gb[r]
+                            gt = sa[be] * ga[t] + sb[be] * gb[t]
+                            K[e, al, be, r, t] = h * gr * gt
             continue
         h = -0.5 * k[e]
         for r in range(3):

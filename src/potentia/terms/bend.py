@@ -1,4 +1,4 @@
-"""The hair bend spring of the note's §6."""
+"""The hair bend spring of the note's §6, with rest angles."""
 
 from __future__ import annotations
 
@@ -10,30 +10,72 @@ from .base import ElementPartition, Term
 
 
 class BendSpring(Term):
-    """Hair bend spring U = k/2 (1 − â·b̂), a = p1 − p0, b = p2 − p1 (note §6).
+    """Bend spring U = k/2 (1 − cos(θ − θ0)) on triples, a = p1 − p0, b = p2 − p1 (note §6).
 
-    U = k/2 (1 − cos θ) ≈ k θ²/4 near straight, so the angular stiffness is
-    k/2 per radian² there (NOTES.md). Forces are the note's closed forms::
+    θ is the angle between the segments, cos θ = â·b̂ and sin θ = |â × b̂|.
+    With the default θ0 = 0 this is the note's §6 hair bend spring
+    U = k/2 (1 − â·b̂) ≈ k θ²/4 near straight, so the angular stiffness is
+    k/2 per radian² there (NOTES.md), and the forces are the note's::
 
         f0 = −k/(2|a|) (b̂ − (â·b̂) â),   f2 = k/(2|b|) (â − (â·b̂) b̂),   f1 = −f0 − f2
 
-    The Jacobian is the exact Hessian (see ``_kernels.bend_blocks``). It is
-    indefinite for any bent triple; with ``definite=True`` it is replaced by
-    the Gauss–Newton part of U = k/4 |â − b̂|² (``_kernels.bend_blocks_gauss_newton``),
-    negative semi-definite and exact at a straight triple. A triple with a
-    zero-length segment exerts no force.
+    A rest angle θ0 > 0 (a curly strand's rest shape, see :meth:`at_rest`)
+    writes U = k/2 (1 − cos θ cos θ0 − sin θ sin θ0), a function of c = â·b̂
+    alone; forces and Jacobian follow from dU/dc and d²U/dc² by the chain
+    rule (``_kernels.bend_weights``). Only the angle is held, not the plane
+    of the bend: turning the triple about a segment costs nothing. For
+    θ0 > 0 the energy has a cone at θ = 0 and θ = π, where its gradient has
+    no direction; there (sin θ <= 1e-8) the sin θ0 part is dropped.
+
+    The Jacobian is the exact Hessian (``_kernels.bend_blocks``), indefinite
+    for a triple away from its rest angle. With ``definite=True`` it is the
+    Gauss–Newton part of U written as a sum of squares
+    (``_kernels.bend_blocks_gauss_newton``): negative semi-definite, and exact
+    at the rest angle. A triple with a zero-length segment exerts no force.
 
     Parameters
     ----------
     triples : (m, 3) int array
         (p0, p1, p2) of each bend element; p1 is the middle point.
     stiffness : float or (m,) array, k >= 0 (J)
+    rest_angles : float or (m,) array, θ0 in [0, π] (rad), default 0 (straight)
+
+    Examples
+    --------
+    A triple bent by 90° at rest exerts no force there:
+
+    >>> import potentia as pt
+    >>> x = [[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [1.0, 1.0, 0.0]]
+    >>> s = pt.ParticleSystem(x)
+    >>> bend = s.add(pt.BendSpring.at_rest([[0, 1, 2]], 1.0, x))
+    >>> float(bend.rest_angles[0].round(6)), float(abs(s.forces()).max()) < 1e-15
+    (1.570796, True)
     """
 
-    def __init__(self, triples, stiffness) -> None:
+    def __init__(self, triples, stiffness, rest_angles=0.0) -> None:
         self.triples = check.index_tuples(triples, "BendSpring: triples", 3)
         self._i = [np.ascontiguousarray(self.triples[:, a]) for a in range(3)]
         self.stiffness = check.coefficient(stiffness, "BendSpring: stiffness", self.size)
+        theta0 = check.coefficient(rest_angles, "BendSpring: rest_angles", self.size)
+        above = theta0 > np.pi
+        if above.any():
+            i = int(np.argmax(above))
+            raise ValueError(f"BendSpring: rest_angles[{i}] = {theta0[i]:g} must be in [0, π] (radians)")
+        self.rest_angles = theta0
+        self._cos0 = np.cos(theta0)
+        self._sin0 = np.where(theta0 == 0.0, 0.0, np.sin(theta0))  # exactly 0 selects the §6 form
+        for a in (self.rest_angles, self._cos0, self._sin0):
+            a.flags.writeable = False
+
+    @classmethod
+    def at_rest(cls, triples, stiffness, positions) -> BendSpring:
+        """A bend spring whose rest angles are those of ``positions`` (n, 3): its rest shape."""
+        triples = check.index_tuples(triples, "BendSpring: triples", 3)
+        x = check.vectors(positions, "BendSpring: positions")
+        check.indices_in_range(triples, "BendSpring: triples", len(x))
+        c, s = np.empty(len(triples)), np.empty(len(triples))
+        kern.bend_angles(x, *[np.ascontiguousarray(triples[:, a]) for a in range(3)], c, s)
+        return cls(triples, stiffness, np.arctan2(s, c))
 
     @property
     def size(self) -> int:
@@ -44,20 +86,22 @@ class BendSpring(Term):
         check.indices_in_range(self.triples, "BendSpring: triples", system.n)
         self._partition = ElementPartition(self.triples, system.n)
 
-    def cosines(self, x: np.ndarray) -> np.ndarray:
-        """cos θ = â·b̂ of every triple, shape (m,)."""
-        out = np.empty(self.size)
-        kern.bend_cosines(x, *self._i, out)
-        return out
+    def angles(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(cos θ, sin θ) of every triple, each of shape (m,)."""
+        c, s = np.empty(self.size), np.empty(self.size)
+        kern.bend_angles(x, *self._i, c, s)
+        return c, s
 
     def energy(self, x, v) -> float:
-        return float(0.5 * np.dot(self.stiffness, 1.0 - self.cosines(x)))
+        c, s = self.angles(x)
+        return float(0.5 * np.dot(self.stiffness, 1.0 - c * self._cos0 - s * self._sin0))
 
     def add_forces(self, x, v, f) -> None:
-        kern.bend_forces(x, *self._i, self.stiffness, self._partition.order, self._partition.starts, f)
+        p = self._partition
+        kern.bend_forces(x, *self._i, self.stiffness, self._cos0, self._sin0, p.order, p.starts, f)
 
     def add_jacobians(self, x, v, jac, definite) -> None:
         K = np.empty((self.size, 3, 3, 3, 3))
         blocks = kern.bend_blocks_gauss_newton if definite else kern.bend_blocks
-        blocks(x, *self._i, self.stiffness, K)
+        blocks(x, *self._i, self.stiffness, self._cos0, self._sin0, K)
         jac.add_blocks(self.triples, dfdx=K)
