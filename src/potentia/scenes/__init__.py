@@ -1,6 +1,6 @@
 """Scenes: TOML descriptions of simulations, their generators, and the built-in ones."""
 
-from .generators import GENERATORS, Structure, cloth, hair, orbit, rope
+from .generators import GENERATORS, Structure, cloth, hair, hair_from_model, orbit, rope
 from .scene import Scene, SceneError, builtin_names, builtin_text, load_scene, reference, scene_from_text
 
 __all__ = [
@@ -12,6 +12,7 @@ __all__ = [
     "builtin_text",
     "cloth",
     "hair",
+    "hair_from_model",
     "load_scene",
     "orbit",
     "reference",

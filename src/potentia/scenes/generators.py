@@ -11,6 +11,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ..io.hair import HairModel
 from ..system import ParticleSystem
 from ..terms import AllPairsPowerLaw, BendSpring, Sphere, Spring, Term
 
@@ -26,7 +27,8 @@ class Structure:
     fixed : (n,) bool array
     terms : list of Term
     drawing : dict of name -> int array, the connectivity to draw: ``strands``
-        (S, P) polylines, ``grid`` (rows, cols) of a sheet, ``springs`` (m, 2).
+        (S, P) polylines (a shorter strand padded with −1), ``grid`` (rows, cols)
+        of a sheet, ``springs`` (m, 2).
     """
 
     positions: np.ndarray
@@ -44,14 +46,35 @@ class Structure:
         return s
 
 
-def _chain_terms(idx: np.ndarray, stiffness, damping, bend_stiffness, rest_length=None) -> list[Term]:
-    """Stretch springs along each row of idx (S, P), and bend springs on its triples."""
-    pairs = np.stack([idx[:, :-1].ravel(), idx[:, 1:].ravel()], 1)
-    terms: list[Term] = [Spring(pairs, stiffness, damping, rest_length=rest_length)]
-    if bend_stiffness > 0 and idx.shape[1] >= 3:
-        terms.append(BendSpring(np.stack([idx[:, :-2].ravel(), idx[:, 1:-1].ravel(), idx[:, 2:].ravel()], 1),
-                                bend_stiffness))  # fmt: skip
+def _chain_terms(counts, stiffness, damping, bend_stiffness, rest_length=None, rest_shape=None) -> list[Term]:
+    """Stretch springs between neighbours along each strand, and bend springs on their triples.
+
+    Strand s owns the ``counts[s]`` consecutive particles after those of
+    strands 0 … s − 1. The bend springs are straight at rest, or, given
+    ``rest_shape`` (n, 3), take their rest angles from it.
+    """
+    counts = np.asarray(counts)
+    strand = np.repeat(np.arange(len(counts)), counts)  # strand of each particle
+    j = np.arange(len(strand))
+    first = j[:-1][strand[:-1] == strand[1:]]  # p, p + 1 on one strand
+    terms: list[Term] = [Spring(np.stack([first, first + 1], 1), stiffness, damping, rest_length=rest_length)]
+    first = j[:-2][strand[:-2] == strand[2:]]  # p, p + 1, p + 2 on one strand
+    if bend_stiffness > 0 and len(first):
+        triples = np.stack([first, first + 1, first + 2], 1)
+        bend = BendSpring(triples, bend_stiffness) if rest_shape is None else BendSpring.at_rest(
+            triples, bend_stiffness, rest_shape)  # fmt: skip
+        terms.append(bend)
     return terms
+
+
+def strand_table(counts) -> np.ndarray:
+    """(S, max count) particle indices of contiguous strands, padded with −1 after each strand's end."""
+    counts = np.asarray(counts, dtype=np.int64)
+    table = np.full((len(counts), int(counts.max(initial=0))), -1, dtype=np.int64)
+    starts = np.concatenate([[0], np.cumsum(counts)[:-1]])
+    for s, (start, c) in enumerate(zip(starts, counts, strict=True)):
+        table[s, :c] = np.arange(start, start + c)
+    return table
 
 
 def hair(
@@ -101,9 +124,78 @@ def hair(
     idx = np.arange(strands * points).reshape(strands, points)
     fixed = np.zeros(len(x), dtype=bool)
     fixed[idx[:, :2].ravel()] = True
-    terms = _chain_terms(idx, stretch_stiffness, stretch_damping, bend_stiffness)
+    terms = _chain_terms(np.full(strands, points), stretch_stiffness, stretch_damping, bend_stiffness)
     terms.append(Sphere((0.0, 0.0, 0.0), head_radius, head_stiffness, head_damping))
     return Structure(x, np.zeros_like(x), np.full(len(x), float(mass)), fixed, terms, {"strands": idx})
+
+
+HAIR_UP = ("z", "y")
+
+
+def hair_from_model(
+    model: HairModel,
+    subsample: int = 1,
+    max_strands: int | None = None,
+    scale: float = 1.0,
+    translate=(0.0, 0.0, 0.0),
+    up: str = "z",
+    mass: float = 1e-4,
+    stretch_stiffness: float = 50.0,
+    stretch_damping: float = 0.01,
+    bend_stiffness: float = 2e-4,
+    fixed_points: int = 2,
+    head_radius: float | None = None,
+    head_center=(0.0, 0.0, 0.0),
+    head_stiffness: float = 200.0,
+    head_damping: float = 0.02,
+) -> Structure:
+    """Strands of a ``.hair`` model (:func:`potentia.io.read_hair`) whose shape is their rest shape.
+
+    Each strand keeps every ``subsample``-th point and its tip; ``max_strands``
+    keeps that many strands, evenly spread through the file's order. Points
+    are mapped to x' = scale · R x + translate, R turning a ``up = "y"``
+    model's y axis onto z (x, y, z → x, −z, y) and the identity for "z". A
+    point that coincides with the one before it is dropped, and a strand left
+    with fewer than 3 points is skipped. Terms: stretch :class:`Spring` at
+    the initial segment lengths, :class:`BendSpring` with the initial angles as
+    rest angles (:meth:`BendSpring.at_rest`), so that the model as read is an
+    equilibrium; and, given ``head_radius`` (m), a :class:`Sphere` head at
+    ``head_center``. The first ``fixed_points`` points of each strand (its
+    root) are fixed. ``mass`` is per particle (kg).
+    """
+    if up not in HAIR_UP:
+        raise ValueError(f"up = {up!r} must be one of {', '.join(HAIR_UP)}")
+    if subsample < 1 or (max_strands is not None and max_strands < 1) or fixed_points < 0:
+        raise ValueError("subsample and max_strands must be >= 1, fixed_points >= 0")
+    strands = model.strands()
+    if max_strands is not None and max_strands < len(strands):
+        pick = np.unique(np.linspace(0, len(strands) - 1, max_strands).round().astype(int))
+        strands = [strands[i] for i in pick]
+    size = float(np.ptp(model.points, axis=0).max()) if len(model.points) else 0.0
+    R = np.eye(3) if up == "z" else np.array([[1.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0]])
+    kept = []
+    for s in strands:
+        keep = np.arange(0, len(s), subsample)
+        if len(s) and keep[-1] != len(s) - 1:
+            keep = np.append(keep, len(s) - 1)
+        p = s[keep].astype(np.float64) @ R.T * scale + np.asarray(translate, dtype=np.float64)
+        distinct = np.linalg.norm(np.diff(p, axis=0), axis=1) > 1e-9 * size * scale
+        p = p[np.concatenate([[True], distinct])]
+        if len(p) >= 3:
+            kept.append(p)
+    if not kept:
+        raise ValueError(f"no strand of the {len(strands)} read has 3 or more distinct points after subsampling")
+    counts = np.array([len(p) for p in kept])
+    x = np.concatenate(kept)
+    fixed = np.zeros(len(x), dtype=bool)
+    starts = np.concatenate([[0], np.cumsum(counts)[:-1]])
+    for start, c in zip(starts, counts, strict=True):
+        fixed[start : start + min(fixed_points, c)] = True
+    terms = _chain_terms(counts, stretch_stiffness, stretch_damping, bend_stiffness, rest_shape=x)
+    if head_radius is not None:
+        terms.append(Sphere(head_center, head_radius, head_stiffness, head_damping))
+    drawing = {"strands": strand_table(counts)}
+    return Structure(x, np.zeros_like(x), np.full(len(x), float(mass)), fixed, terms, drawing)
 
 
 def rope(
@@ -131,7 +223,7 @@ def rope(
     idx = np.arange(points)[None]
     mask = np.zeros(points, dtype=bool)
     mask[[0] if fixed == "start" else [-1] if fixed == "end" else [0, -1] if fixed == "both" else []] = True
-    terms = _chain_terms(idx, stiffness, damping, bend_stiffness, rest_length=rest)
+    terms = _chain_terms([points], stiffness, damping, bend_stiffness, rest_length=rest)
     return Structure(x, np.zeros_like(x), np.full(points, float(mass)), mask, terms, {"strands": idx})
 
 

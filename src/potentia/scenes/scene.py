@@ -2,7 +2,8 @@
 
 A scene has one source of particles, either a ``[particles]`` table (arrays
 inline, or loaded from ``.npy`` / ``.npz`` files beside the scene) or one
-generator table (``[hair]``, ``[rope]``, ``[cloth]``, ``[orbit]``), plus any
+generator table (``[hair]``, ``[rope]``, ``[cloth]``, ``[orbit]``; ``[hair]``
+with ``file = "model.hair"`` imports a ``.hair`` model), plus any
 number of ``[[terms]]`` and a ``[simulation]`` table. ``potentia scene
 --reference`` prints every key with its default and unit.
 """
@@ -22,9 +23,10 @@ import numpy as np
 
 from .. import terms as term_classes
 from ..integrators import INTEGRATORS
+from ..io.hair import HairFileError, read_hair
 from ..system import ParticleSystem
 from ..terms import Sphere, Spring, ZeroLengthSpring
-from .generators import CLOTH_FIXED, GENERATORS, Structure
+from .generators import CLOTH_FIXED, GENERATORS, HAIR_UP, Structure, hair_from_model
 
 
 class SceneError(ValueError):
@@ -119,6 +121,24 @@ SCHEMA: dict[str, dict[str, Field]] = {
         ),  # fmt: skip
     },
 }
+HAIR_FILE = {
+    "file": Field("str", None, "", "a .hair file (relative to the scene) whose strands are the initial and rest shape",
+                  required=True),
+    "subsample": _i(1, "keep every this many points of each strand (and its tip)", minimum=1),
+    "max_strands": _i(None, "keep at most this many strands, evenly spread through the file", minimum=1),
+    "scale": _f(1.0, "m per file unit", "scale of the model's coordinates", positive=True),
+    "translate": Field("vec3", (0.0, 0.0, 0.0), "m", "added to every point after scaling"),
+    "up": Field("choice", "z", "", "the model's up axis (y: turned onto z)", choices=HAIR_UP),
+    "mass": _f(1e-4, "kg", "mass of each particle", positive=True),
+    "stretch_stiffness": _f(50.0, "N/m", "stiffness of the stretch springs", minimum=0.0),
+    "stretch_damping": _f(0.01, "N s/m", "damping of the stretch springs", minimum=0.0),
+    "bend_stiffness": _f(2e-4, "J", "BendSpring stiffness k, rest angles from the file", minimum=0.0),
+    "fixed_points": _i(2, "points fixed at the root of each strand", minimum=0),
+    "head_radius": _f(None, "m", "radius of a spherical head collider (default: none)", positive=True),
+    "head_center": Field("vec3", (0.0, 0.0, 0.0), "m", "centre of the head collider"),
+    "head_stiffness": _f(200.0, "N/m", "penalty stiffness of the head collider", minimum=0.0),
+    "head_damping": _f(0.02, "N s/m", "damping of the head collider", minimum=0.0),
+}  # fmt: skip
 BODY = {
     "mass": _f(None, "kg", "mass", positive=True, required=True),
     "position": Field("vec3", None, "m", "position", required=True),
@@ -205,6 +225,10 @@ def scene_from_text(text: str, label: str, base_dir: Path, overrides: dict | Non
         raise SceneError(f"{label}: not valid TOML: {exc}") from None
     ctx = _Context(label, base_dir)
     _unknown_keys(ctx, data, TOP_LEVEL, "the top level")
+    if isinstance(data.get("hair"), list):  # [[hair]]: one table, written as an array of tables
+        if len(data["hair"]) != 1:
+            raise ctx.error("[[hair]]", f"a scene takes one hair table, got {len(data['hair'])}")
+        data["hair"] = data["hair"][0]
     info = ctx.table(data, "scene")
     sim = ctx.table(data, "simulation")
     for key, value in (overrides or {}).items():
@@ -260,8 +284,11 @@ def scene_from_text(text: str, label: str, base_dir: Path, overrides: dict | Non
 def reference() -> str:
     """Every table and key of the scene format, with default and unit."""
     lines = []
-    for table, fields in [*SCHEMA.items(), ("orbit.bodies", BODY)]:
-        lines.append(f"[{table}]")
+    tables = [(f"[{name}]", fields) for name, fields in SCHEMA.items()]
+    tables += [("[hair] with file = '...': a .hair model instead of generated strands", HAIR_FILE),
+               ("[[orbit.bodies]]", BODY)]  # fmt: skip
+    for header, fields in tables:
+        lines.append(header)
         for key, fld in fields.items():
             default = "required" if fld.required else ("none" if fld.default is None else repr(fld.default))
             choices = f" one of {', '.join(fld.choices)};" if fld.choices else ""
@@ -396,7 +423,22 @@ def _particles(ctx: _Context, data: dict) -> Structure:
     return Structure(x, v, m, fixed, [], {})
 
 
+def _hair_file(ctx: _Context, data: dict) -> Structure:
+    t = ctx.table(data, "hair", HAIR_FILE)
+    kwargs = {key: ctx.value(t, "hair", key, HAIR_FILE) for key in HAIR_FILE if key in t}
+    try:
+        model = read_hair(ctx.base_dir / kwargs.pop("file"))
+    except HairFileError as exc:
+        raise ctx.error("[hair] file", str(exc)) from None
+    try:
+        return hair_from_model(model, **kwargs)
+    except ValueError as exc:
+        raise ctx.error("[hair]", str(exc)) from None
+
+
 def _generate(ctx: _Context, data: dict, name: str, seed: int) -> Structure:
+    if name == "hair" and isinstance(data["hair"], dict) and "file" in data["hair"]:
+        return _hair_file(ctx, data)
     t = ctx.table(data, name)
     kwargs = {key: ctx.value(t, name, key) for key in SCHEMA[name] if key in t}
     if name == "orbit":

@@ -18,6 +18,7 @@ from matplotlib import animation  # noqa: E402
 from mpl_toolkits.mplot3d.art3d import Line3DCollection  # noqa: E402
 
 from ..io import TrajectoryFile  # noqa: E402
+from ..io.topology import polylines  # noqa: E402
 
 #: At most this many frames go into an animation (evenly spaced).
 MAX_FRAMES = 120
@@ -26,18 +27,6 @@ MAX_FRAMES = 120
 def mp4_available() -> bool:
     """Whether an MP4 writer (ffmpeg on the PATH) is available to matplotlib."""
     return animation.writers.is_available("ffmpeg")
-
-
-def _polylines(conn: dict) -> list[np.ndarray] | None:
-    """Index arrays of the polylines to draw, from a file's connectivity."""
-    if "strands" in conn:
-        return list(conn["strands"])
-    if "grid" in conn:
-        g = conn["grid"]
-        return list(g) + list(g.T)
-    if "springs" in conn:
-        return list(conn["springs"])
-    return None
 
 
 def _frame_indices(n_frames: int, limit: int) -> np.ndarray:
@@ -57,7 +46,7 @@ def render_animation(path, out, *, max_frames: int = MAX_FRAMES, fps: int | None
         raise ValueError(f"{out}: writing MP4 needs ffmpeg on the PATH; write a .gif instead")
     with TrajectoryFile(path) as f:
         frames = _frame_indices(f.n_frames, max_frames)
-        lines = _polylines(f.connectivity)
+        lines = polylines(f.connectivity) or None
         name = f.parameters.get("scene_name", Path(path).stem)
         lo, hi = np.full(3, np.inf), np.full(3, -np.inf)
         for i in frames:

@@ -1,0 +1,42 @@
+"""What a trajectory's connectivity means for drawing and export: polylines and surfaces.
+
+A file's connectivity (``TrajectoryFile.connectivity``) may hold ``strands``
+(S, P) particle indices along each strand, a shorter strand padded with −1;
+``grid`` (rows, cols) of a sheet; ``springs`` (m, 2) and ``bends`` (m, 3).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+def strands(conn: dict) -> list[np.ndarray]:
+    """Index arrays of the strands and chains, padding removed (empty without ``strands``)."""
+    table = conn.get("strands")
+    if table is None:
+        return []
+    return [row[row >= 0] for row in np.asarray(table)]
+
+
+def polylines(conn: dict) -> list[np.ndarray]:
+    """Index arrays of the lines to draw: strands; else the rows and columns of a grid; else springs."""
+    if "strands" in conn:
+        return strands(conn)
+    if "grid" in conn:
+        g = np.asarray(conn["grid"])
+        return list(g) + list(g.T)
+    if "springs" in conn:
+        return list(np.asarray(conn["springs"]))
+    return []
+
+
+def grid_quads(grid: np.ndarray) -> np.ndarray:
+    """(F, 4) corners of each cell of a (rows, cols) grid, counter-clockwise seen along +y for the cloth scene."""
+    g = np.asarray(grid)
+    return np.stack([g[:-1, :-1], g[1:, :-1], g[1:, 1:], g[:-1, 1:]], axis=-1).reshape(-1, 4)
+
+
+def grid_triangles(grid: np.ndarray) -> np.ndarray:
+    """(2F, 3) triangles of a (rows, cols) grid, each quad cut along one diagonal."""
+    q = grid_quads(grid)
+    return np.concatenate([q[:, [0, 1, 2]], q[:, [0, 2, 3]]]).reshape(2, -1, 3).transpose(1, 0, 2).reshape(-1, 3)
