@@ -10,6 +10,7 @@ from .diagnostics import DerivativeReport, check_derivatives
 from .errors import SimulationError
 from .integrators import INTEGRATORS, Integrator
 from .io import load
+from .io.exports import export
 from .simulator import Simulator, Trajectory
 from .system import ParticleSystem
 from .terms import (
@@ -56,5 +57,6 @@ __all__ = [
     "ZeroLengthSpring",
     "__version__",
     "check_derivatives",
+    "export",
     "load",
 ]

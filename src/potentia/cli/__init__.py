@@ -17,6 +17,7 @@ from ..diagnostics import check_derivatives
 from ..errors import SimulationError
 from ..integrators import INTEGRATORS
 from ..io import TrajectoryFile, TrajectoryFileError, TrajectoryWriter
+from ..io.exports import FORMATS, ExportError, export
 from ..scenes import Scene, SceneError, builtin_names, builtin_text, load_scene, reference, scene_from_text
 from ..simulator import Simulator
 from .progress import Progress
@@ -94,6 +95,22 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("file", type=Path, help="a trajectory file")
     p.add_argument("-o", "--output", type=Path, help="the .gif or .mp4 to write (default: beside the file)")
     p.add_argument("--frames", type=int, default=120, help="at most this many frames (default: 120)")
+
+    p = command(
+        "export",
+        "export a trajectory to USD (Blender, Houdini), VTK (ParaView) or .hair files",
+        "  potentia export out/hair.h5 --format usd             # out/hair.usdc\n"
+        "  potentia export out/cloth.h5 --format vtk --frames ::5 # out/cloth.pvd + out/cloth/*.vtp\n"
+        "  potentia export out/hair.h5 --format hair -o frames    # frames/hair_000000.hair ...\n",
+    )
+    p.add_argument("file", type=Path, help="a trajectory file")
+    p.add_argument("--format", required=True, choices=FORMATS, help="usd, vtk or hair")
+    p.add_argument("-o", "--output", type=Path, help="the .usd/.usda/.usdc, the .pvd, or the folder of .hair files "
+                   "(default: beside the trajectory)")  # fmt: skip
+    p.add_argument("--frames", metavar="A:B:STEP", help="frames to export, Python slice rules (default: all)")
+    p.add_argument("--width", type=float, help="drawn width of strands and points in metres "
+                   "(default: 0.2%% of the scene's extent)")  # fmt: skip
+    p.add_argument("--force", action="store_true", help="replace an existing export")
 
     p = command("info", "describe a trajectory file", "  potentia info out/hair.h5\n")
     p.add_argument("file", type=Path, help="a trajectory file")
@@ -250,6 +267,18 @@ def cmd_render(args) -> int:
     return 0
 
 
+def cmd_export(args) -> int:
+    TrajectoryFile(args.file).close()  # a clear error for a bad file first
+    try:
+        written = export(args.file, args.format, args.output, frames=args.frames, width=args.width, force=args.force)
+    except ExportError as exc:
+        raise UsageError(str(exc)) from None
+    except OSError as exc:
+        raise UsageError(f"cannot write the export: {exc}") from None
+    print(f"wrote {written}")
+    return 0
+
+
 def cmd_info(args) -> int:
     with TrajectoryFile(args.file) as f:
         p = f.parameters
@@ -309,7 +338,7 @@ def cmd_scene(args) -> int:
 
 
 COMMANDS = {
-    "run": cmd_run, "resume": cmd_resume, "render": cmd_render, "info": cmd_info,
+    "run": cmd_run, "resume": cmd_resume, "render": cmd_render, "export": cmd_export, "info": cmd_info,
     "check": cmd_check, "scenes": cmd_scenes, "scene": cmd_scene,
 }  # fmt: skip
 

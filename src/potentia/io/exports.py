@@ -1,0 +1,217 @@
+"""Exports of trajectory files to the formats other tools read: USD, VTK and ``.hair``.
+
+    pt.export("hair.h5", "usd")                      # hair.usdc beside the trajectory
+    pt.export("cloth.h5", "vtk", frames="::10")      # cloth.pvd + cloth/cloth_000000.vtp …
+    pt.export("hair.h5", "hair", out="frames")       # frames/hair_000000.hair …
+
+Frames are read from the trajectory one at a time. Every format writes to a
+temporary name first and renames it into place when complete, so an export
+that fails or is interrupted never leaves a half-written file under the final
+name, and an existing output is replaced only with ``force=True``.
+
+Writers (one module per format) take an :class:`ExportJob` and write one
+output; USD needs the extra ``potentia[usd]`` (``usd-core``), VTK ``potentia[vtk]``.
+"""
+
+from __future__ import annotations
+
+import os
+import shutil
+from collections.abc import Iterator
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from .h5md import TrajectoryFile
+from .hair import INFO_SIZE, write_hair
+from .topology import strands
+
+FORMATS = ("usd", "vtk", "hair")
+SUFFIX = {"usd": ".usdc", "vtk": ".pvd", "hair": ""}
+
+
+class ExportError(ValueError):
+    """An export that cannot be done as asked; the message says why."""
+
+
+def parse_frames(text: str | slice | None, n_frames: int) -> np.ndarray:
+    """Frame indices from ``"A:B:STEP"`` (Python slice rules, each part optional) or one index ``"I"``.
+
+    >>> parse_frames("::2", 5).tolist(), parse_frames("-1", 5).tolist(), parse_frames(None, 3).tolist()
+    ([0, 2, 4], [4], [0, 1, 2])
+    """
+    if text is None:
+        return np.arange(n_frames)
+    if isinstance(text, slice):
+        chosen = np.arange(n_frames)[text]
+    else:
+        parts = str(text).split(":")
+        try:
+            values = [int(p) if p.strip() else None for p in parts]
+        except ValueError:
+            raise ExportError(
+                f"--frames {text!r}: write A:B:STEP with integers, e.g. 0:100:5, or one frame index"
+            ) from None
+        if len(parts) == 1:
+            i = values[0]
+            if i is None or not -n_frames <= i < n_frames:
+                raise ExportError(f"--frames {text!r}: the trajectory has frames 0 … {n_frames - 1}")
+            return np.array([i % n_frames])
+        if len(parts) > 3 or (len(parts) == 3 and values[2] == 0):
+            raise ExportError(f"--frames {text!r}: write A:B:STEP with STEP != 0")
+        chosen = np.arange(n_frames)[slice(*values)]
+    if len(chosen) == 0:
+        raise ExportError(f"--frames {text}: selects no frame of the {n_frames} in the trajectory")
+    return chosen
+
+
+@dataclass
+class ExportJob:
+    """What a format writer needs: the open trajectory, the frames, the output and the drawing."""
+
+    file: TrajectoryFile
+    frames: np.ndarray
+    out: Path
+    width: float  # m, the drawn width of strands and points
+
+    @property
+    def name(self) -> str:
+        return self.file.path.stem
+
+    @property
+    def strands(self) -> list[np.ndarray]:
+        return strands(self.file.connectivity)
+
+    @property
+    def grid(self) -> np.ndarray | None:
+        return self.file.connectivity.get("grid")
+
+    def loose(self) -> np.ndarray:
+        """Particles on no strand and no grid: exported as points."""
+        used = np.zeros(self.file.n_particles, dtype=bool)
+        for s in self.strands:
+            used[s] = True
+        if self.grid is not None:
+            used[np.asarray(self.grid).ravel()] = True
+        return np.flatnonzero(~used)
+
+    def frames_read(self) -> Iterator[tuple[int, float, np.ndarray, np.ndarray]]:
+        """(frame index, time in s, x (n, 3), v (n, 3)) of each chosen frame, read one at a time."""
+        for i in self.frames:
+            x, v = self.file.frame(int(i))
+            yield int(i), float(self.file.times[i]), x, v
+
+
+def _default_width(f: TrajectoryFile) -> float:
+    x, _ = f.frame(0)
+    size = float(np.linalg.norm(np.ptp(x, axis=0))) if len(x) > 1 else 1.0
+    return 0.002 * size if size > 0 else 1e-3
+
+
+def export(
+    path: str | os.PathLike,
+    format: str,
+    out: str | os.PathLike | None = None,
+    *,
+    frames: str | slice | None = None,
+    width: float | None = None,
+    force: bool = False,
+) -> Path:
+    """Export the trajectory file ``path`` to ``format`` ("usd", "vtk" or "hair").
+
+    Parameters
+    ----------
+    path : trajectory file written by ``potentia run`` or :class:`~potentia.io.TrajectoryWriter`
+    format : "usd" (one ``.usd``/``.usda``/``.usdc`` stage with time samples),
+        "vtk" (a ``.pvd`` collection and one ``.vtp`` per frame in a folder named after it)
+        or "hair" (a folder with one ``.hair`` file per frame)
+    out : output path; default beside the trajectory: NAME.usdc, NAME.pvd or NAME_hair/
+    frames : "A:B:STEP" or one index (Python slice rules), or a slice; default all frames
+    width : drawn width of strands and points (m); default 0.2 % of the first frame's extent
+    force : replace an existing output
+
+    Returns
+    -------
+    Path of what was written (the stage, the ``.pvd`` file, or the folder of ``.hair`` files).
+    """
+    if format not in FORMATS:
+        raise ExportError(f"unknown export format {format!r}; choose one of {', '.join(FORMATS)}")
+    path = Path(path)
+    with TrajectoryFile(path) as f:
+        if f.n_frames == 0:
+            raise ExportError(f"{path}: the trajectory has no frames to export")
+        chosen = parse_frames(frames, f.n_frames)
+        if width is not None and not (np.isfinite(width) and width > 0):
+            raise ExportError(f"width = {width} must be a positive number of metres")
+        default = (
+            path.with_name(path.stem + SUFFIX[format]) if format != "hair" else path.with_name(f"{path.stem}_hair")
+        )
+        target = Path(out) if out is not None else default
+        if format == "usd" and target.suffix not in (".usd", ".usda", ".usdc"):
+            raise ExportError(f"{target}: a USD stage is named .usd, .usda or .usdc")
+        if format == "vtk" and target.suffix != ".pvd":
+            raise ExportError(f"{target}: the VTK export is a .pvd collection (its frames go in a folder beside it)")
+        outputs = [target, target.with_suffix("")] if format == "vtk" else [target]
+        existing = [p for p in outputs if p.exists()]
+        if existing and not force:
+            raise ExportError(f"{existing[0]} exists; pass --force (force=True) to replace it")
+        if not target.parent.is_dir():
+            raise ExportError(f"{target.parent}: no such folder for the output")
+        job = ExportJob(f, chosen, target, width if width is not None else _default_width(f))
+        writer = _writer(format)
+        writer(job)
+    return target
+
+
+def _writer(format: str):
+    if format == "usd":
+        try:
+            from .usd import write_usd
+        except ImportError as exc:
+            raise ExportError(f"USD export needs usd-core: pip install 'potentia[usd]' ({exc})") from None
+        return write_usd
+    if format == "vtk":
+        try:
+            from .vtk import write_vtk
+        except ImportError as exc:
+            raise ExportError(f"VTK export needs vtk: pip install 'potentia[vtk]' ({exc})") from None
+        return write_vtk
+    return write_hair_frames
+
+
+def temporary_sibling(path: Path, suffix: str | None = None) -> Path:
+    """A fresh hidden name beside ``path`` (keeping its suffix, which USD and VTK read the format from)."""
+    suffix = path.suffix if suffix is None else suffix
+    return path.with_name(f".{path.stem}.{os.getpid()}.part{suffix}")
+
+
+def replace_folder(tmp: Path, target: Path) -> None:
+    """Move the finished folder ``tmp`` to ``target``, removing an old ``target`` only after it is complete."""
+    if target.exists():
+        old = target.with_name(f".{target.name}.{os.getpid()}.old")
+        os.replace(target, old)
+        os.replace(tmp, target)
+        shutil.rmtree(old) if old.is_dir() else old.unlink()
+    else:
+        os.replace(tmp, target)
+
+
+def write_hair_frames(job: ExportJob) -> None:
+    """One ``.hair`` file per frame (NAME_000123.hair, the frame index) in the folder ``job.out``.
+
+    Points in metres, the strands' thickness the export width (m).
+    """
+    lines = job.strands
+    if not lines:
+        raise ExportError(f"{job.file.path}: .hair export needs strands (hair, rope scenes); this trajectory has none")
+    tmp = temporary_sibling(job.out, "")
+    tmp.mkdir()
+    try:
+        for i, t, x, _ in job.frames_read():
+            info = f"potentia {job.name} frame {i} t = {t:.9g} s".encode()[:INFO_SIZE].decode("utf-8", "ignore")
+            write_hair(tmp / f"{job.name}_{i:06d}.hair", [x[s] for s in lines], default_thickness=job.width, info=info)
+        replace_folder(tmp, job.out)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise

@@ -1,0 +1,98 @@
+"""USD export (``usd-core``): strands as linear BasisCurves, cloth as a Mesh, other particles as Points.
+
+The stage is Z-up with one metre per unit; its time codes are frames of the
+trajectory at ``timeCodesPerSecond`` = 1 / (time between recorded frames), so
+Blender and Houdini import it at the simulated scale and speed. Points,
+widths and velocities carry one time sample per exported frame.
+
+Prims, under the default prim ``/potentia``: ``strands`` (BasisCurves),
+``cloth`` (Mesh of the grid's quads), ``particles`` (Points), each with a
+vertex primvar ``fixed``.
+"""
+
+from __future__ import annotations
+
+import os
+
+import numpy as np
+from pxr import Sdf, Usd, UsdGeom, Vt
+
+from .exports import ExportJob, temporary_sibling
+from .topology import grid_quads
+
+
+def frame_rate(times: np.ndarray) -> float:
+    """Frames per second of recorded times (1 s⁻¹ for a single frame)."""
+    if len(times) < 2:
+        return 1.0
+    step = float(np.median(np.diff(times)))
+    return 1.0 / step if step > 0 else 1.0
+
+
+def write_usd(job: ExportJob) -> None:
+    """Write ``job.out`` (.usd, .usda or .usdc) with one time sample per chosen frame."""
+    f = job.file
+    fps = frame_rate(f.times)
+    codes = np.round(f.times[job.frames] * fps, 6)  # frame i sits at time code t_i · fps
+    stage = Usd.Stage.CreateInMemory()
+    UsdGeom.SetStageUpAxis(stage, UsdGeom.Tokens.z)
+    UsdGeom.SetStageMetersPerUnit(stage, 1.0)
+    stage.SetTimeCodesPerSecond(fps)
+    stage.SetFramesPerSecond(fps)
+    stage.SetStartTimeCode(float(codes[0]))
+    stage.SetEndTimeCode(float(codes[-1]))
+    root = UsdGeom.Xform.Define(stage, "/potentia")
+    stage.SetDefaultPrim(root.GetPrim())
+    root.GetPrim().SetDocumentation(f"potentia trajectory {f.path.name}: {f.n_particles} particles")
+
+    prims = []  # (geometry, particle indices in its point order)
+    lines = job.strands
+    if lines:
+        curves = UsdGeom.BasisCurves.Define(stage, "/potentia/strands")
+        curves.CreateTypeAttr(UsdGeom.Tokens.linear)
+        curves.CreateCurveVertexCountsAttr(Vt.IntArray([len(s) for s in lines]))
+        curves.SetWidthsInterpolation(UsdGeom.Tokens.vertex)
+        prims.append((curves, np.concatenate(lines)))
+    if job.grid is not None:
+        mesh = UsdGeom.Mesh.Define(stage, "/potentia/cloth")
+        grid = np.asarray(job.grid)
+        order = grid.ravel()
+        local = np.empty(f.n_particles, dtype=np.int64)
+        local[order] = np.arange(len(order))
+        quads = local[grid_quads(grid)]
+        mesh.CreateFaceVertexCountsAttr(Vt.IntArray(np.full(len(quads), 4).tolist()))
+        mesh.CreateFaceVertexIndicesAttr(Vt.IntArray(quads.ravel().tolist()))
+        mesh.CreateSubdivisionSchemeAttr(UsdGeom.Tokens.none)
+        mesh.CreateDoubleSidedAttr(True)
+        prims.append((mesh, order))
+    loose = job.loose()
+    if len(loose):
+        points = UsdGeom.Points.Define(stage, "/potentia/particles")
+        prims.append((points, loose))
+
+    for geom, idx in prims:
+        fixed = UsdGeom.PrimvarsAPI(geom.GetPrim()).CreatePrimvar(
+            "fixed", Sdf.ValueTypeNames.BoolArray, UsdGeom.Tokens.vertex
+        )
+        fixed.Set(Vt.BoolArray(f.fixed[idx].tolist()))
+        geom.CreatePointsAttr()
+        geom.CreateVelocitiesAttr()
+        geom.CreateExtentAttr()
+        if not isinstance(geom, UsdGeom.Mesh):
+            geom.CreateWidthsAttr()
+    for code, (_, _, x, v) in zip(codes, job.frames_read(), strict=True):
+        t = Usd.TimeCode(float(code))
+        for geom, idx in prims:
+            p = x[idx].astype(np.float32)
+            geom.GetPointsAttr().Set(Vt.Vec3fArray.FromNumpy(p), t)
+            geom.GetVelocitiesAttr().Set(Vt.Vec3fArray.FromNumpy(v[idx].astype(np.float32)), t)
+            geom.GetExtentAttr().Set(Vt.Vec3fArray.FromNumpy(np.stack([p.min(axis=0), p.max(axis=0)])), t)
+            if not isinstance(geom, UsdGeom.Mesh):
+                geom.GetWidthsAttr().Set(Vt.FloatArray.FromNumpy(np.full(len(idx), job.width, np.float32)), t)
+    tmp = temporary_sibling(job.out)
+    try:
+        if not stage.GetRootLayer().Export(str(tmp)):
+            raise OSError(f"USD could not write {tmp}")
+        os.replace(tmp, job.out)
+    finally:
+        tmp.unlink(missing_ok=True)

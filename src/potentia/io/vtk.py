@@ -1,0 +1,89 @@
+"""VTK export (``vtk``): one XML PolyData file per frame and a ParaView ``.pvd`` collection.
+
+Each ``.vtp`` holds every particle as a point, strands and chains as poly-lines,
+the cloth grid as quad polygons, and other particles as vertices. Point data:
+``velocity`` (m/s), ``kinetic_energy`` ½ m |v|² (J), ``mass`` (kg) and
+``fixed`` (0/1). The ``.pvd`` lists the files with their simulated times, so
+ParaView opens the animation at once with the right time axis.
+"""
+
+from __future__ import annotations
+
+import os
+import shutil
+from xml.sax.saxutils import quoteattr
+
+import numpy as np
+from vtkmodules.util.numpy_support import numpy_to_vtk, numpy_to_vtkIdTypeArray
+from vtkmodules.vtkCommonCore import vtkPoints
+from vtkmodules.vtkCommonDataModel import vtkCellArray, vtkPolyData
+from vtkmodules.vtkIOXML import vtkXMLPolyDataWriter
+
+from .exports import ExportJob, replace_folder, temporary_sibling
+from .topology import grid_quads
+
+
+def _cells(groups: list[np.ndarray]) -> vtkCellArray:
+    """A cell array of the given point-index lists (offsets + connectivity, VTK ≥ 9)."""
+    cells = vtkCellArray()
+    if groups:
+        offsets = np.concatenate([[0], np.cumsum([len(g) for g in groups])]).astype(np.int64)
+        connectivity = np.concatenate(groups).astype(np.int64)
+        cells.SetData(numpy_to_vtkIdTypeArray(offsets, deep=True), numpy_to_vtkIdTypeArray(connectivity, deep=True))
+    return cells
+
+
+def _point_array(values: np.ndarray, name: str):
+    arr = numpy_to_vtk(np.ascontiguousarray(values), deep=True)
+    arr.SetName(name)
+    return arr
+
+
+def write_vtk(job: ExportJob) -> None:
+    """Write ``job.out`` (.pvd) and the folder beside it with NAME_000123.vtp per chosen frame."""
+    f = job.file
+    folder = job.out.with_suffix("")
+    lines = job.strands
+    polys = list(grid_quads(job.grid)) if job.grid is not None else []
+    verts = [np.array([i]) for i in job.loose()]
+    tmp = temporary_sibling(folder, "")
+    tmp.mkdir()
+    entries = []
+    try:
+        writer = vtkXMLPolyDataWriter()
+        writer.SetDataModeToAppended()
+        writer.SetCompressorTypeToZLib()
+        for i, t, x, v in job.frames_read():
+            poly = vtkPolyData()
+            points = vtkPoints()
+            points.SetData(numpy_to_vtk(np.ascontiguousarray(x), deep=True))
+            poly.SetPoints(points)
+            poly.SetLines(_cells(lines))
+            poly.SetPolys(_cells(polys))
+            poly.SetVerts(_cells(verts))
+            data = poly.GetPointData()
+            data.AddArray(_point_array(v, "velocity"))
+            data.SetActiveVectors("velocity")
+            data.AddArray(_point_array(0.5 * f.masses * np.sum(v * v, axis=1), "kinetic_energy"))
+            data.AddArray(_point_array(f.masses, "mass"))
+            data.AddArray(_point_array(f.fixed.astype(np.uint8), "fixed"))
+            name = f"{job.name}_{i:06d}.vtp"
+            writer.SetFileName(str(tmp / name))
+            writer.SetInputData(poly)
+            if writer.Write() != 1:
+                raise OSError(f"VTK could not write {tmp / name}")
+            entries.append((t, f"{folder.name}/{name}"))
+        body = "\n".join(
+            f'    <DataSet timestep="{t!r}" group="" part="0" file={quoteattr(name)}/>' for t, name in entries
+        )
+        text = (
+            '<?xml version="1.0"?>\n<VTKFile type="Collection" version="0.1" byte_order="LittleEndian">\n'
+            f"  <Collection>\n{body}\n  </Collection>\n</VTKFile>\n"
+        )
+        pvd = temporary_sibling(job.out)
+        pvd.write_text(text)
+        replace_folder(tmp, folder)
+        os.replace(pvd, job.out)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise

@@ -1,0 +1,179 @@
+"""Exports read back with the libraries that other tools use: pxr for USD, vtk for VTK, ours for .hair."""
+
+from __future__ import annotations
+
+import sys
+import xml.etree.ElementTree as ET
+
+import numpy as np
+import pytest
+from trajectories import trajectory
+
+import potentia as pt
+from potentia.io import TrajectoryFile, read_hair
+from potentia.io.exports import ExportError, parse_frames
+from potentia.io.topology import grid_quads, strands
+
+pxr = pytest.importorskip("pxr", reason="USD tests need usd-core (pip install 'potentia[usd]'; make test installs it)")
+vtk = pytest.importorskip("vtk", reason="VTK tests need vtk (pip install 'potentia[vtk]'; make test installs it)")
+from pxr import Usd, UsdGeom  # noqa: E402
+from vtkmodules.util.numpy_support import vtk_to_numpy  # noqa: E402
+from vtkmodules.vtkIOXML import vtkXMLPolyDataReader  # noqa: E402
+
+
+@pytest.fixture(scope="module")
+def files(tmp_path_factory):
+    folder = tmp_path_factory.mktemp("runs")
+    return {name: trajectory(folder, name) for name in ("hair", "cloth", "orbit")}
+
+
+def _frames(path):
+    with TrajectoryFile(path) as f:
+        return f.times.copy(), [f.frame(i) for i in range(f.n_frames)], f.connectivity, f.masses, f.fixed
+
+
+def test_usd_strands_are_linear_curves_with_time_samples(files, tmp_path):
+    out = pt.export(files["hair"], "usd", tmp_path / "hair.usda", width=0.001)
+    times, frames, conn, _, fixed = _frames(files["hair"])
+    stage = Usd.Stage.Open(str(out))
+    assert UsdGeom.GetStageUpAxis(stage) == UsdGeom.Tokens.z
+    assert UsdGeom.GetStageMetersPerUnit(stage) == 1.0
+    fps = 1.0 / np.diff(times).mean()
+    assert stage.GetTimeCodesPerSecond() == pytest.approx(fps, rel=1e-9)
+    assert stage.GetStartTimeCode() == pytest.approx(times[0] * fps, abs=1e-6)
+    assert stage.GetEndTimeCode() == pytest.approx(times[-1] * fps, abs=1e-6)
+    curves = UsdGeom.BasisCurves(stage.GetPrimAtPath("/potentia/strands"))
+    assert curves.GetTypeAttr().Get() == UsdGeom.Tokens.linear
+    lines = strands(conn)
+    assert list(curves.GetCurveVertexCountsAttr().Get()) == [len(s) for s in lines]
+    order = np.concatenate(lines)
+    codes = curves.GetPointsAttr().GetTimeSamples()
+    assert len(codes) == len(frames)
+    for code, t, (x, v) in zip(codes, times, frames, strict=True):
+        assert code / stage.GetTimeCodesPerSecond() == pytest.approx(t, abs=1e-9)
+        np.testing.assert_allclose(np.array(curves.GetPointsAttr().Get(code)), x[order], rtol=1e-6, atol=1e-7)
+        np.testing.assert_allclose(np.array(curves.GetVelocitiesAttr().Get(code)), v[order], rtol=1e-6, atol=1e-6)
+        np.testing.assert_allclose(np.array(curves.GetWidthsAttr().Get(code)), 0.001, rtol=1e-6)
+    primvar = UsdGeom.PrimvarsAPI(curves.GetPrim()).GetPrimvar("fixed")
+    assert list(primvar.Get()) == fixed[order].tolist()
+
+
+def test_usd_cloth_is_a_mesh_of_the_grid(files, tmp_path):
+    out = pt.export(files["cloth"], "usd", tmp_path / "cloth.usdc", frames="1:")
+    times, frames, conn, _, _ = _frames(files["cloth"])
+    stage = Usd.Stage.Open(str(out))
+    mesh = UsdGeom.Mesh(stage.GetPrimAtPath("/potentia/cloth"))
+    grid = conn["grid"]
+    quads = grid_quads(grid)
+    counts, indices = np.array(mesh.GetFaceVertexCountsAttr().Get()), np.array(mesh.GetFaceVertexIndicesAttr().Get())
+    assert counts.tolist() == [4] * (grid.shape[0] - 1) * (grid.shape[1] - 1)
+    codes = mesh.GetPointsAttr().GetTimeSamples()
+    assert len(codes) == len(frames) - 1  # frames 1:
+    for code, (x, _) in zip(codes, frames[1:], strict=True):
+        points = np.array(mesh.GetPointsAttr().Get(code))
+        np.testing.assert_allclose(points[indices].reshape(-1, 4, 3), x[quads], rtol=1e-6, atol=1e-7)
+    assert not stage.GetPrimAtPath("/potentia/strands")
+
+
+def test_usd_loose_particles_are_points(files, tmp_path):
+    out = pt.export(files["orbit"], "usd", tmp_path / "orbit.usd")
+    _, frames, _, _, _ = _frames(files["orbit"])
+    stage = Usd.Stage.Open(str(out))
+    points = UsdGeom.Points(stage.GetPrimAtPath("/potentia/particles"))
+    code = points.GetPointsAttr().GetTimeSamples()[-1]
+    np.testing.assert_allclose(np.array(points.GetPointsAttr().Get(code)), frames[-1][0], rtol=1e-6, atol=1e-7)
+
+
+def _read_vtp(path):
+    reader = vtkXMLPolyDataReader()
+    reader.SetFileName(str(path))
+    reader.Update()
+    return reader.GetOutput()
+
+
+def _cells(cell_array):
+    offsets = vtk_to_numpy(cell_array.GetOffsetsArray())
+    conn = vtk_to_numpy(cell_array.GetConnectivityArray())
+    return [conn[a:b] for a, b in zip(offsets[:-1], offsets[1:], strict=True)]
+
+
+@pytest.mark.parametrize("name", ["hair", "cloth", "orbit"])
+def test_vtk_frames_and_collection(files, tmp_path, name):
+    out = pt.export(files[name], "vtk", tmp_path / f"{name}.pvd", frames="::2")
+    times, frames, conn, masses, fixed = _frames(files[name])
+    chosen = list(range(0, len(frames), 2))
+    datasets = ET.parse(out).getroot().find("Collection").findall("DataSet")
+    assert [float(d.get("timestep")) for d in datasets] == pytest.approx(times[chosen], abs=0)
+    for d, i in zip(datasets, chosen, strict=True):
+        poly = _read_vtp(out.parent / d.get("file"))
+        x, v = frames[i]
+        np.testing.assert_array_equal(vtk_to_numpy(poly.GetPoints().GetData()), x)
+        data = poly.GetPointData()
+        np.testing.assert_array_equal(vtk_to_numpy(data.GetArray("velocity")), v)
+        ke = vtk_to_numpy(data.GetArray("kinetic_energy"))
+        np.testing.assert_allclose(ke, 0.5 * masses * np.sum(v * v, axis=1), rtol=1e-14)
+        assert ke.sum() == pytest.approx(TrajectoryFile(files[name]).kinetic_energy[i], rel=1e-9)
+        np.testing.assert_array_equal(vtk_to_numpy(data.GetArray("fixed")), fixed)
+        lines, polys, verts = _cells(poly.GetLines()), _cells(poly.GetPolys()), _cells(poly.GetVerts())
+        assert [s.tolist() for s in lines] == [s.tolist() for s in strands(conn)]
+        assert len(polys) == (len(grid_quads(conn["grid"])) if "grid" in conn else 0)
+        assert len(verts) == (3 if name == "orbit" else 0)
+
+
+def test_hair_frames_read_back_as_the_strands(files, tmp_path):
+    out = pt.export(files["hair"], "hair", tmp_path / "frames", frames="-2:")
+    _, frames, conn, _, _ = _frames(files["hair"])
+    written = sorted(out.iterdir())
+    assert [p.name for p in written] == [f"hair_{i:06d}.hair" for i in (len(frames) - 2, len(frames) - 1)]
+    for path, (x, _) in zip(written, frames[-2:], strict=True):
+        model = read_hair(path)
+        for got, idx in zip(model.strands(), strands(conn), strict=True):
+            np.testing.assert_array_equal(got, x[idx].astype(np.float32))
+
+
+def test_existing_exports_are_kept_unless_forced(files, tmp_path):
+    out = pt.export(files["hair"], "usd", tmp_path / "h.usdc")
+    before = out.read_bytes()
+    with pytest.raises(ExportError, match="h.usdc exists; pass --force"):
+        pt.export(files["hair"], "usd", out, frames="0")
+    assert out.read_bytes() == before
+    pt.export(files["hair"], "usd", out, frames="0", force=True)
+    assert out.read_bytes() != before
+
+
+def test_a_failed_export_leaves_the_old_one_and_no_partial_file(files, tmp_path, monkeypatch):
+    from potentia.io import exports
+
+    out = pt.export(files["hair"], "hair", tmp_path / "frames")
+    before = {p.name: p.read_bytes() for p in out.iterdir()}
+    calls = []
+
+    def failing(path, *args, **kwargs):
+        calls.append(path)
+        if len(calls) == 2:
+            raise OSError("disk full")
+        return pt.io.write_hair(path, *args, **kwargs)
+
+    monkeypatch.setattr(exports, "write_hair", failing)
+    with pytest.raises(OSError, match="disk full"):
+        pt.export(files["hair"], "hair", out, force=True)
+    assert {p.name: p.read_bytes() for p in out.iterdir()} == before
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["frames"]  # no temporary left
+
+
+def test_frame_selection():
+    assert parse_frames("1:4", 10).tolist() == [1, 2, 3]
+    assert parse_frames("::3", 7).tolist() == [0, 3, 6]
+    assert parse_frames("-3::", 5).tolist() == [2, 3, 4]
+    assert parse_frames(slice(None, None, -1), 3).tolist() == [2, 1, 0]
+    for bad, message in [("x", "integers"), ("1:2:0", "STEP != 0"), ("5:9", "selects no frame"), ("7", "frames 0 … 4"),
+                         ("1:2:3:4", "A:B:STEP")]:  # fmt: skip
+        with pytest.raises(ExportError, match=message):
+            parse_frames(bad, 5)
+
+
+def test_missing_extra_is_a_clear_error(files, tmp_path, monkeypatch):
+    monkeypatch.setitem(sys.modules, "pxr", None)  # as if usd-core were not installed
+    monkeypatch.delitem(sys.modules, "potentia.io.usd", raising=False)
+    with pytest.raises(ExportError, match=r"USD export needs usd-core: pip install 'potentia\[usd\]'"):
+        pt.export(files["hair"], "usd", tmp_path / "h.usdc")
