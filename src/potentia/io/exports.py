@@ -28,7 +28,7 @@ from .hair import INFO_SIZE, write_hair
 from .topology import strands
 
 FORMATS = ("usd", "vtk", "hair")
-SUFFIX = {"usd": ".usdc", "vtk": ".pvd", "hair": ""}
+SUFFIX = {"usd": ".usdc", "vtk": ".pvd", "hair": "_hair"}  # the default output: NAME + this
 
 
 class ExportError(ValueError):
