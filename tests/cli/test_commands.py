@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 import potentia as pt
-from potentia.cli import main
+from potentia.cli import COMMANDS, main
 from potentia.io import TrajectoryFile, load
 from potentia.scenes import builtin_names, load_scene
 
@@ -135,7 +135,7 @@ def test_check_exits_1_when_a_term_fails(tmp_path, capsys, monkeypatch):
 
 
 def test_every_command_has_help_with_examples(capsys):
-    for command in ("run", "resume", "render", "info", "check", "scenes", "scene"):
+    for command in COMMANDS:
         with pytest.raises(SystemExit) as exit_:
             main([command, "--help"])
         assert exit_.value.code == 0

@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import signal
 import sys
+import threading
 import time
 import tomllib
 import traceback
@@ -111,6 +112,16 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--width", type=float, help="drawn width of strands and points in metres "
                    "(default: 0.2%% of the scene's extent)")  # fmt: skip
     p.add_argument("--force", action="store_true", help="replace an existing export")
+
+    p = command(
+        "view",
+        "show a trajectory in the browser: 3D view, play / pause, frame slider, energy plot",
+        "  potentia view out/hair.h5              # prints the address, e.g. http://127.0.0.1:40125\n"
+        "  potentia view out/cloth.h5 --port 8080 --open\n",
+    )
+    p.add_argument("file", type=Path, help="a trajectory file")
+    p.add_argument("--port", type=int, default=0, help="port on 127.0.0.1 (default: a free one)")
+    p.add_argument("--open", action="store_true", help="open the page in the default browser")
 
     p = command("info", "describe a trajectory file", "  potentia info out/hair.h5\n")
     p.add_argument("file", type=Path, help="a trajectory file")
@@ -279,6 +290,36 @@ def cmd_export(args) -> int:
     return 0
 
 
+def cmd_view(args) -> int:
+    from ..viz.viewer import TrajectoryViewer
+
+    if not 0 <= args.port <= 65535:
+        raise UsageError(f"potentia view: --port {args.port} is not a port number (0 … 65535; 0 picks a free one)")
+    TrajectoryFile(args.file).close()  # a clear error for a bad file first
+    try:
+        viewer = TrajectoryViewer(args.file, port=args.port)
+    except ValueError as exc:
+        raise UsageError(str(exc)) from None
+    print(f"potentia view: {args.file} ({viewer.n_frames} frames) at {viewer.url}", flush=True)
+    print("  press Ctrl-C to stop", flush=True)
+    if args.open:
+        import webbrowser
+
+        webbrowser.open(viewer.url)
+    stop = threading.Event()
+    previous = signal.signal(signal.SIGTERM, lambda *_: stop.set())
+    try:
+        while not stop.wait(0.5):
+            pass
+    except KeyboardInterrupt:
+        pass
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+        viewer.close()
+    print("potentia view: stopped", flush=True)
+    return 0
+
+
 def cmd_info(args) -> int:
     with TrajectoryFile(args.file) as f:
         p = f.parameters
@@ -338,7 +379,8 @@ def cmd_scene(args) -> int:
 
 
 COMMANDS = {
-    "run": cmd_run, "resume": cmd_resume, "render": cmd_render, "export": cmd_export, "info": cmd_info,
+    "run": cmd_run, "resume": cmd_resume, "render": cmd_render, "export": cmd_export, "view": cmd_view,
+    "info": cmd_info,
     "check": cmd_check, "scenes": cmd_scenes, "scene": cmd_scene,
 }  # fmt: skip
 
