@@ -122,13 +122,14 @@ def test_existing_trajectory_is_not_overwritten_without_force(tmp_path, capsys):
     assert main([*args, "--force"]) == 0
 
 
-@pytest.mark.parametrize("command", ["info", "render", "resume"])
+@pytest.mark.parametrize("command", ["info", "render", "resume", "export", "view"])
 def test_unreadable_trajectories_are_refused(command, tmp_path, capsys):
     text = tmp_path / "notes.h5"
     text.write_text("not an HDF5 file")
-    assert main([command, str(text)]) == 2
+    extra = ["--format", "usd"] if command == "export" else []
+    assert main([command, str(text), *extra]) == 2
     _assert_one_line_error(capsys, r"notes\.h5: not an HDF5 file")
-    assert main([command, str(tmp_path / "missing.h5")]) == 2
+    assert main([command, str(tmp_path / "missing.h5"), *extra]) == 2
     _assert_one_line_error(capsys, r"missing\.h5: no such file")
 
 
@@ -166,3 +167,37 @@ def test_arrays_load_from_npy_and_npz_files_beside_the_scene(tmp_path, capsys):
     from potentia.io import load
 
     assert load(tmp_path / "o" / "mine.h5").positions[0, 1, 0] == 1.2
+
+
+@pytest.fixture(scope="module")
+def rope_file(tmp_path_factory):
+    out = tmp_path_factory.mktemp("rope")
+    assert (
+        main(["run", "rope", "--steps", "4", "--record-every", "2", "--out", str(out), "--no-preview", "--quiet"]) == 0
+    )
+    return out / "rope.h5"
+
+
+@pytest.mark.parametrize(
+    "extra, pattern",
+    [
+        (["--format", "obj"], r"argument --format: invalid choice: 'obj'"),
+        (["--format", "usd", "--frames", "1:x"], r"--frames '1:x': write A:B:STEP with integers"),
+        (["--format", "usd", "--frames", "9"], r"--frames '9': the trajectory has frames 0 … 2"),
+        (["--format", "usd", "-o", "rope.abc"], r"rope\.abc: a USD stage is named \.usd, \.usda or \.usdc"),
+        (["--format", "vtk", "-o", "rope.vtp"], r"rope\.vtp: the VTK export is a \.pvd collection"),
+        (["--format", "usd", "-o", "no/such/dir/rope.usd"], r"no/such/dir: no such folder for the output"),
+        (["--format", "hair", "--width", "-1"], r"width = -1.0 must be a positive number of metres"),
+    ],
+)
+def test_bad_exports_are_refused_and_write_nothing(rope_file, extra, pattern, tmp_path, capsys, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    capsys.readouterr()
+    assert main(["export", str(rope_file), *extra]) == 2
+    _assert_one_line_error(capsys, pattern)
+    assert not list(tmp_path.iterdir())
+
+
+def test_view_refuses_a_bad_port(rope_file, capsys):
+    assert main(["view", str(rope_file), "--port", "70000"]) == 2
+    _assert_one_line_error(capsys, r"--port 70000 is not a port number")

@@ -4,24 +4,12 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from hair_models import curly_strands
 
 import potentia as pt
 from potentia.io import read_hair, write_hair
 from potentia.io.topology import strands as strand_indices
 from potentia.scenes import SceneError, load_scene
-
-
-def curly_strands(count=12, seed=0):
-    """Helical strands of different lengths and curls, in file units (cm), y up."""
-    rng = np.random.default_rng(seed)
-    out = []
-    for _ in range(count):
-        n = int(rng.integers(8, 30))
-        t = np.linspace(0.0, 1.0, n)
-        r, turns, root = rng.uniform(0.2, 1.0), rng.uniform(1.0, 4.0), rng.normal(size=3) * 5
-        angle = 2 * np.pi * turns * t + rng.uniform(0, 2 * np.pi)
-        out.append(root + np.stack([r * np.cos(angle), -20.0 * t, r * np.sin(angle)], axis=1))
-    return out
 
 
 def _scene(tmp_path, table: str, gravity="[0.0, 0.0, 0.0]", steps=40):

@@ -103,11 +103,11 @@ class TrajectoryViewer:
         scene.set_up_direction("+z")
         cam = self.server.initial_camera
         cam.look_at = tuple(self._center)
-        cam.position = tuple(self._center + size * np.array([0.55, -0.75, 0.35]))
+        cam.position = tuple(self._center + size * np.array([0.45, -0.6, 0.2]))
         cam.up = (0.0, 0.0, 1.0)
         x0, _ = f.frame(0)
         scene.add_grid("/ground", width=1.2 * size, height=1.2 * size, cell_size=size / 20,
-                       position=(self._center[0], self._center[1], float(x0[:, 2].min()) - 0.05 * size))  # fmt: skip
+                       position=(self._center[0], self._center[1], float(x0[:, 2].min()) - 0.5 * size))  # fmt: skip
         for k, (cx, cy, cz, r) in enumerate(f.geometry.get("spheres", np.zeros((0, 4)))):
             scene.add_icosphere(f"/colliders/sphere{k}", radius=float(r), color=(235, 215, 180),
                                 position=(float(cx), float(cy), float(cz)), subdivisions=4)  # fmt: skip
@@ -126,7 +126,12 @@ class TrajectoryViewer:
         if len(self._fixed):
             pins = x0[self._fixed].astype(np.float32)
             self._pins = scene.add_point_cloud(
-                "/fixed", pins, (0, 0, 0), point_size=0.006 * size, point_shape="square", precision="float32"
+                "/fixed",
+                pins,
+                (0, 0, 0),
+                point_size=(0.006 if len(pins) <= 50 else 0.002) * size,
+                point_shape="square",
+                precision="float32",
             )
 
         name = f.parameters.get("scene_name", self.path.stem)
