@@ -11,6 +11,10 @@ from .system import ParticleSystem
 #: Above this many degrees of freedom the Jacobians are checked along random
 #: directions instead of column by column (each column costs two force calls).
 FULL_CHECK_LIMIT = 600
+#: When the position derivatives fail at the step h they are compared again at
+#: h / 10 and then h / 100, and the smallest error counts.
+STEP_REFINEMENT = 10.0
+REFINEMENTS = 2
 
 
 @dataclass
@@ -69,7 +73,11 @@ def check_derivatives(
       differences of the term's forces in x and in v.
 
     The error is max|analytic − numeric| / max(max|analytic|, max|numeric|,
-    floor) over all entries. The floor is 1e-3 of the term's own scale
+    floor) over all entries, and for the position derivatives the smallest of
+    the errors at the step h, h / 10 and h / 100 (the smaller steps only when
+    h fails): truncation error, which short elements or nearly straight bends
+    with a rest angle make large at h, falls 100-fold per refinement, while a
+    wrong derivative does not improve. The floor is 1e-3 of the term's own scale
     (max|∂f/∂x| · extent for forces, max|f| / extent for ∂f/∂x, max|f| /
     speed for ∂f/∂v), so that a term at rest, whose forces vanish, is not
     failed for the O(h²) differencing noise around zero. Up to ``FULL_CHECK_LIMIT`` degrees
@@ -125,15 +133,21 @@ def _check_term(system, term, x0, v0, sc: _Scales, directions, tolerance) -> Der
 
     K, D = system.jacobians(x0, v0, terms=only)
     f_scale = np.abs(force(xf, vf)).max()
-    e_force = np.nan
-    if term.has_potential:
-        f_at_rest = force(xf, np.zeros_like(vf))
-        grad = _differences(energy, xf, sc.step, directions)
-        floor = 1e-3 * np.abs(K.data).max(initial=0.0) * sc.length
-        e_force = _relative(-f_at_rest if directions is None else -(directions @ f_at_rest), grad, floor)
-    fd_x = _differences(lambda y: force(y, vf), xf, sc.step, directions)
+    e_force = e_x = np.inf
+    f_at_rest = force(xf, np.zeros_like(vf))
+    for h in sc.step / STEP_REFINEMENT ** np.arange(REFINEMENTS + 1):
+        if term.has_potential:
+            grad = _differences(energy, xf, h, directions)
+            floor = 1e-3 * np.abs(K.data).max(initial=0.0) * sc.length
+            e = _relative(-f_at_rest if directions is None else -(directions @ f_at_rest), grad, floor)
+            e_force = min(e_force, e)
+        fd_x = _differences(lambda y: force(y, vf), xf, h, directions)
+        e_x = min(e_x, _relative(_apply(K, directions), fd_x, 1e-3 * f_scale / sc.length))
+        if e_x <= tolerance and (not term.has_potential or e_force <= tolerance):
+            break  # the first step suffices
+    if not term.has_potential:
+        e_force = np.nan
     fd_v = _differences(lambda w: force(xf, w), vf, sc.velocity_step, directions)
-    e_x = _relative(_apply(K, directions), fd_x, 1e-3 * f_scale / sc.length)
     e_v = _relative(_apply(D, directions), fd_v, 1e-3 * f_scale / sc.speed)
     errors = [e for e in (e_force, e_x, e_v) if not np.isnan(e)]
     return DerivativeRow(term.label, e_force, e_x, e_v, all(e <= tolerance for e in errors))

@@ -95,3 +95,22 @@ def test_bad_hair_files_are_scene_errors(tmp_path, model):
     write_hair(tmp_path / "short.hair", [np.zeros((2, 3)), np.ones((1, 3))])
     with pytest.raises(SceneError, match="no strand of the 2 read has 3 or more distinct points"):
         _scene(tmp_path, 'file = "short.hair"')
+
+
+def test_check_passes_on_an_imported_model_and_still_catches_a_wrong_jacobian(tmp_path, monkeypatch, capsys):
+    """Short segments and small rest angles: the check refines its step instead of reporting truncation error."""
+    from potentia.cli import main
+    from potentia.terms import _kernels
+
+    write_hair(tmp_path / "many.hair", curly_strands(40, seed=3))
+    (tmp_path / "many.toml").write_text('[hair]\nfile = "many.hair"\nup = "y"\nscale = 0.01\n')
+    assert main(["check", str(tmp_path / "many.toml")]) == 0, capsys.readouterr().out
+    original = _kernels.bend_blocks
+
+    def wrong(*args):
+        original(*args)
+        args[-1][...] *= 1.001  # 0.1 % off
+
+    monkeypatch.setattr(_kernels, "bend_blocks", wrong)
+    assert main(["check", str(tmp_path / "many.toml")]) == 1
+    assert "BendSpring" in capsys.readouterr().out

@@ -122,3 +122,16 @@ def test_viewer_streams_frames_and_caps_what_it_draws(hair_file):
         with TrajectoryFile(hair_file) as f:
             x, _ = f.frame(3)
         np.testing.assert_allclose(viewer._lines.points[:, 0], x[viewer._seg_a].astype(np.float32))
+
+
+def test_viewer_draws_cloth_as_a_surface_and_loose_particles_as_points(tmp_path):
+    cloth, orbit = trajectory(tmp_path, "cloth"), trajectory(tmp_path, "orbit")
+    with TrajectoryViewer(cloth) as viewer, TrajectoryFile(cloth) as f:
+        assert viewer._lines is None and viewer._points is None
+        viewer.show(f.n_frames - 1)
+        np.testing.assert_allclose(viewer._mesh.vertices, f.frame(f.n_frames - 1)[0].astype(np.float32))
+        np.testing.assert_allclose(viewer._pins.points, f.frame(f.n_frames - 1)[0][f.fixed].astype(np.float32))
+    with TrajectoryViewer(orbit) as viewer, TrajectoryFile(orbit) as f:
+        assert viewer._lines is None and viewer._mesh is None
+        viewer.show(2)
+        np.testing.assert_allclose(viewer._points.points, f.frame(2)[0].astype(np.float32))
