@@ -18,6 +18,10 @@ SCENES = {
 [orbit]\nG = 1.0\n[[orbit.bodies]]\nmass = 1.0\nposition = [0.0, 0.0, 0.0]\n
 [[orbit.bodies]]\nmass = 0.01\nposition = [1.0, 0.0, 0.0]\nvelocity = [0.0, 1.0, 0.0]\n
 [[orbit.bodies]]\nmass = 0.01\nposition = [0.0, 2.0, 0.0]\nvelocity = [-0.7, 0.0, 0.0]\n""",
+    # two springs between three particles, and a fourth particle on none: lines are springs
+    "springs": """[simulation]\ndt = 0.01\nsteps = 4\nrecord_every = 2\ngravity = [0.0, 0.0, 0.0]\n
+[particles]\npositions = [[0.0, 0.0, 0.0], [1.2, 0.0, 0.0], [1.0, 1.0, 0.0], [3.0, 0.0, 0.0]]\n
+[[terms]]\ntype = "Spring"\npairs = [[0, 1], [1, 2]]\nstiffness = 10.0\nrest_length = 1.0\n""",
 }
 
 

@@ -24,7 +24,7 @@ from vtkmodules.vtkIOXML import vtkXMLPolyDataReader  # noqa: E402
 @pytest.fixture(scope="module")
 def files(tmp_path_factory):
     folder = tmp_path_factory.mktemp("runs")
-    return {name: trajectory(folder, name) for name in ("hair", "cloth", "orbit")}
+    return {name: trajectory(folder, name) for name in ("hair", "cloth", "orbit", "springs")}
 
 
 def _frames(path):
@@ -177,3 +177,20 @@ def test_missing_extra_is_a_clear_error(files, tmp_path, monkeypatch):
     monkeypatch.delitem(sys.modules, "potentia.io.usd", raising=False)
     with pytest.raises(ExportError, match=r"USD export needs usd-core: pip install 'potentia\[usd\]'"):
         pt.export(files["hair"], "usd", tmp_path / "h.usdc")
+
+
+def test_springs_without_strands_export_as_two_point_lines(files, tmp_path):
+    usd = pt.export(files["springs"], "usd", tmp_path / "s.usda")
+    pvd = pt.export(files["springs"], "vtk", tmp_path / "s.pvd")
+    _, frames, _, _, _ = _frames(files["springs"])
+    stage = Usd.Stage.Open(str(usd))
+    curves = UsdGeom.BasisCurves(stage.GetPrimAtPath("/potentia/springs"))
+    assert list(curves.GetCurveVertexCountsAttr().Get()) == [2, 2]
+    code = curves.GetPointsAttr().GetTimeSamples()[-1]
+    np.testing.assert_allclose(np.array(curves.GetPointsAttr().Get(code)), frames[-1][0][[0, 1, 1, 2]], rtol=1e-6)
+    points = UsdGeom.Points(stage.GetPrimAtPath("/potentia/particles"))
+    assert len(points.GetPointsAttr().Get(code)) == 1  # particle 3 is on no spring
+    last = ET.parse(pvd).getroot().find("Collection").findall("DataSet")[-1]
+    poly = _read_vtp(pvd.parent / last.get("file"))
+    assert [c.tolist() for c in _cells(poly.GetLines())] == [[0, 1], [1, 2]]
+    assert [c.tolist() for c in _cells(poly.GetVerts())] == [[3]]

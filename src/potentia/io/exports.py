@@ -25,7 +25,7 @@ import numpy as np
 
 from .h5md import TrajectoryFile
 from .hair import INFO_SIZE, write_hair
-from .topology import strands
+from .topology import Layout, layout, strands
 
 FORMATS = ("usd", "vtk", "hair")
 SUFFIX = {"usd": ".usdc", "vtk": ".pvd", "hair": "_hair"}  # the default output: NAME + this
@@ -80,21 +80,9 @@ class ExportJob:
         return self.file.path.stem
 
     @property
-    def strands(self) -> list[np.ndarray]:
-        return strands(self.file.connectivity)
-
-    @property
-    def grid(self) -> np.ndarray | None:
-        return self.file.connectivity.get("grid")
-
-    def loose(self) -> np.ndarray:
-        """Particles on no strand and no grid: exported as points."""
-        used = np.zeros(self.file.n_particles, dtype=bool)
-        for s in self.strands:
-            used[s] = True
-        if self.grid is not None:
-            used[np.asarray(self.grid).ravel()] = True
-        return np.flatnonzero(~used)
+    def layout(self) -> Layout:
+        """Lines (strands, or springs), the grid, and the loose particles (:func:`topology.layout`)."""
+        return layout(self.file.connectivity, self.file.n_particles)
 
     def frames_read(self) -> Iterator[tuple[int, float, np.ndarray, np.ndarray]]:
         """(frame index, time in s, x (n, 3), v (n, 3)) of each chosen frame, read one at a time."""
@@ -202,7 +190,7 @@ def write_hair_frames(job: ExportJob) -> None:
 
     Points in metres, the strands' thickness the export width (m).
     """
-    lines = job.strands
+    lines = strands(job.file.connectivity)
     if not lines:
         raise ExportError(f"{job.file.path}: .hair export needs strands (hair, rope scenes); this trajectory has none")
     tmp = temporary_sibling(job.out, "")

@@ -7,6 +7,8 @@ A file's connectivity (``TrajectoryFile.connectivity``) may hold ``strands``
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
 
@@ -28,6 +30,41 @@ def polylines(conn: dict) -> list[np.ndarray]:
     if "springs" in conn:
         return list(np.asarray(conn["springs"]))
     return []
+
+
+@dataclass
+class Layout:
+    """How a trajectory is drawn: lines, a surface, and the particles on neither.
+
+    Attributes
+    ----------
+    lines : list of int arrays
+        Strands and chains; without strands and grid, the springs (two points each).
+    kind : str
+        "strands", "springs" or "" (no lines).
+    grid : (rows, cols) int array, or None
+    loose : (k,) int array
+        Particles on no line and no grid, drawn as points.
+    """
+
+    lines: list[np.ndarray]
+    kind: str
+    grid: np.ndarray | None
+    loose: np.ndarray
+
+
+def layout(conn: dict, n: int) -> Layout:
+    """The :class:`Layout` of a trajectory with ``n`` particles and connectivity ``conn``."""
+    lines, kind = strands(conn), "strands"
+    grid = np.asarray(conn["grid"]) if "grid" in conn else None
+    if not lines and grid is None and "springs" in conn:
+        lines, kind = list(np.asarray(conn["springs"])), "springs"
+    used = np.zeros(n, dtype=bool)
+    for line in lines:
+        used[line] = True
+    if grid is not None:
+        used[grid.ravel()] = True
+    return Layout(lines, kind if lines else "", grid, np.flatnonzero(~used))
 
 
 def grid_quads(grid: np.ndarray) -> np.ndarray:

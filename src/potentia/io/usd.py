@@ -5,7 +5,8 @@ trajectory at ``timeCodesPerSecond`` = 1 / (time between recorded frames), so
 Blender and Houdini import it at the simulated scale and speed. Points,
 widths and velocities carry one time sample per exported frame.
 
-Prims, under the default prim ``/potentia``: ``strands`` (BasisCurves),
+Prims, under the default prim ``/potentia``: ``strands`` (BasisCurves; for a
+trajectory with springs but no strands or grid, ``springs``, two points each),
 ``cloth`` (Mesh of the grid's quads), ``particles`` (Points), each with a
 vertex primvar ``fixed``.
 """
@@ -46,16 +47,17 @@ def write_usd(job: ExportJob) -> None:
     root.GetPrim().SetDocumentation(f"potentia trajectory {f.path.name}: {f.n_particles} particles")
 
     prims = []  # (geometry, particle indices in its point order)
-    lines = job.strands
+    drawn = job.layout
+    lines = drawn.lines
     if lines:
-        curves = UsdGeom.BasisCurves.Define(stage, "/potentia/strands")
+        curves = UsdGeom.BasisCurves.Define(stage, f"/potentia/{drawn.kind}")
         curves.CreateTypeAttr(UsdGeom.Tokens.linear)
         curves.CreateCurveVertexCountsAttr(Vt.IntArray([len(s) for s in lines]))
         curves.SetWidthsInterpolation(UsdGeom.Tokens.vertex)
         prims.append((curves, np.concatenate(lines)))
-    if job.grid is not None:
+    if drawn.grid is not None:
         mesh = UsdGeom.Mesh.Define(stage, "/potentia/cloth")
-        grid = np.asarray(job.grid)
+        grid = drawn.grid
         order = grid.ravel()
         local = np.empty(f.n_particles, dtype=np.int64)
         local[order] = np.arange(len(order))
@@ -65,10 +67,9 @@ def write_usd(job: ExportJob) -> None:
         mesh.CreateSubdivisionSchemeAttr(UsdGeom.Tokens.none)
         mesh.CreateDoubleSidedAttr(True)
         prims.append((mesh, order))
-    loose = job.loose()
-    if len(loose):
+    if len(drawn.loose):
         points = UsdGeom.Points.Define(stage, "/potentia/particles")
-        prims.append((points, loose))
+        prims.append((points, drawn.loose))
 
     for geom, idx in prims:
         fixed = UsdGeom.PrimvarsAPI(geom.GetPrim()).CreatePrimvar(

@@ -1,6 +1,7 @@
 """VTK export (``vtk``): one XML PolyData file per frame and a ParaView ``.pvd`` collection.
 
-Each ``.vtp`` holds every particle as a point, strands and chains as poly-lines,
+Each ``.vtp`` holds every particle as a point, strands and chains as poly-lines
+(springs as two-point lines when there are neither strands nor grid),
 the cloth grid as quad polygons, and other particles as vertices. Point data:
 ``velocity`` (m/s), ``kinetic_energy`` ½ m |v|² (J), ``mass`` (kg) and
 ``fixed`` (0/1). The ``.pvd`` lists the files with their simulated times, so
@@ -43,9 +44,10 @@ def write_vtk(job: ExportJob) -> None:
     """Write ``job.out`` (.pvd) and the folder beside it with NAME_000123.vtp per chosen frame."""
     f = job.file
     folder = job.out.with_suffix("")
-    lines = job.strands
-    polys = list(grid_quads(job.grid)) if job.grid is not None else []
-    verts = [np.array([i]) for i in job.loose()]
+    drawn = job.layout
+    lines = drawn.lines
+    polys = list(grid_quads(drawn.grid)) if drawn.grid is not None else []
+    verts = [np.array([i]) for i in drawn.loose]
     tmp = temporary_sibling(folder, "")
     tmp.mkdir()
     entries = []

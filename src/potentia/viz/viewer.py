@@ -24,7 +24,7 @@ from pathlib import Path
 import numpy as np
 
 from ..io import TrajectoryFile
-from ..io.topology import grid_triangles, strands
+from ..io.topology import grid_triangles, layout
 
 SPEEDS = ("0.25x", "0.5x", "1x", "2x", "4x")
 STRAND_COLOR = (150, 95, 45)
@@ -72,24 +72,16 @@ class TrajectoryViewer:
     # -- what to draw ----------------------------------------------------------------
     def _plan(self, max_segments: int, max_points: int) -> None:
         f = self.file
-        conn = f.connectivity
-        lines = strands(conn)
-        if not lines and "grid" not in conn and "springs" in conn:
-            lines = list(np.asarray(conn["springs"]))
+        drawn = layout(f.connectivity, f.n_particles)
+        lines = drawn.lines
         total = sum(len(s) - 1 for s in lines)
         every = max(1, int(np.ceil(total / max_segments))) if total else 1
         shown = lines[::every]
         self.strands_every = every
         self._seg_a = np.concatenate([s[:-1] for s in shown]) if shown else np.zeros(0, int)
         self._seg_b = np.concatenate([s[1:] for s in shown]) if shown else np.zeros(0, int)
-        self._triangles = grid_triangles(conn["grid"]) if "grid" in conn else None
-        used = np.zeros(f.n_particles, dtype=bool)
-        for s in lines:
-            used[s] = True
-        if "grid" in conn:
-            used[np.asarray(conn["grid"]).ravel()] = True
-        loose = np.flatnonzero(~used)
-        self._loose = loose[:: max(1, int(np.ceil(len(loose) / max_points)))]
+        self._triangles = grid_triangles(drawn.grid) if drawn.grid is not None else None
+        self._loose = drawn.loose[:: max(1, int(np.ceil(len(drawn.loose) / max_points)))]
         fixed = np.flatnonzero(f.fixed)
         self._fixed = fixed[:: max(1, int(np.ceil(len(fixed) / max_points)))]
         x0, _ = f.frame(0)
