@@ -21,6 +21,7 @@ from ..io import TrajectoryFile, TrajectoryFileError, TrajectoryWriter
 from ..io.exports import FORMATS, ExportError, export
 from ..scenes import Scene, SceneError, builtin_names, builtin_text, load_scene, reference, scene_from_text
 from ..simulator import Simulator
+from ..viz.viewer import MAX_SEGMENTS
 from .progress import Progress
 
 
@@ -122,6 +123,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("file", type=Path, help="a trajectory file")
     p.add_argument("--port", type=int, default=0, help="port on 127.0.0.1 (default: a free one)")
     p.add_argument("--open", action="store_true", help="open the page in the default browser")
+    p.add_argument("--max-segments", type=int, default=MAX_SEGMENTS, metavar="N",
+                   help=f"draw every k-th strand above N line segments (default: {MAX_SEGMENTS:,})")  # fmt: skip
 
     p = command("info", "describe a trajectory file", "  potentia info out/hair.h5\n")
     p.add_argument("file", type=Path, help="a trajectory file")
@@ -293,11 +296,13 @@ def cmd_export(args) -> int:
 def cmd_view(args) -> int:
     from ..viz.viewer import TrajectoryViewer
 
+    if args.max_segments < 1:
+        raise UsageError(f"potentia view: --max-segments {args.max_segments} must be >= 1")
     if not 0 <= args.port <= 65535:
         raise UsageError(f"potentia view: --port {args.port} is not a port number (0 … 65535; 0 picks a free one)")
     TrajectoryFile(args.file).close()  # a clear error for a bad file first
     try:
-        viewer = TrajectoryViewer(args.file, port=args.port)
+        viewer = TrajectoryViewer(args.file, port=args.port, max_segments=args.max_segments)
     except ValueError as exc:
         raise UsageError(str(exc)) from None
     print(f"potentia view: {args.file} ({viewer.n_frames} frames) at {viewer.url}", flush=True)

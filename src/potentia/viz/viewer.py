@@ -26,6 +26,9 @@ import numpy as np
 from ..io import TrajectoryFile
 from ..io.topology import grid_triangles, layout
 
+#: Default drawing limits: above them every k-th strand (point) is drawn.
+MAX_SEGMENTS = 200_000
+MAX_POINTS = 200_000
 SPEEDS = ("0.25x", "0.5x", "1x", "2x", "4x")
 STRAND_COLOR = (150, 95, 45)
 CLOTH_COLOR = (70, 130, 220)
@@ -45,7 +48,7 @@ class TrajectoryViewer:
     Use as a context manager, or call :meth:`close`. :attr:`url` is the page.
     """
 
-    def __init__(self, path, *, port: int = 0, max_segments: int = 500_000, max_points: int = 200_000) -> None:
+    def __init__(self, path, *, port: int = 0, max_segments: int = MAX_SEGMENTS, max_points: int = MAX_POINTS) -> None:
         try:
             import viser
         except ImportError as exc:
