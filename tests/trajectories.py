@@ -11,7 +11,7 @@ SCENES = {
     "hair": """[simulation]\ndt = 0.004\nsteps = 12\nrecord_every = 3\n
 [hair]\nstrands = 10\npoints = 6\ncurl = 0.004\n""",
     # a 6 × 5 sheet, 4 frames
-    "cloth": """[simulation]\ndt = 0.005\nsteps = 9\nrecord_every = 3\nintegrator = "symplectic_euler"\n
+    "cloth": """[simulation]\ndt = 0.005\nsteps = 9\nrecord_every = 3\n
 [cloth]\nnx = 6\nny = 5\n""",
     # three bodies: particles on no strand and no grid
     "orbit": """[simulation]\ndt = 0.01\nsteps = 6\nrecord_every = 2\nintegrator = "verlet"\ngravity = [0.0, 0.0, 0.0]\n

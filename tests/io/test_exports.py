@@ -194,3 +194,21 @@ def test_springs_without_strands_export_as_two_point_lines(files, tmp_path):
     poly = _read_vtp(pvd.parent / last.get("file"))
     assert [c.tolist() for c in _cells(poly.GetLines())] == [[0, 1], [1, 2]]
     assert [c.tolist() for c in _cells(poly.GetVerts())] == [[3]]
+
+
+def test_usd_at_another_frame_rate_interpolates_between_recorded_frames(files, tmp_path):
+    """fps=24: time code k is t = k/24 s; USD interpolates the points linearly between recorded frames."""
+    out = pt.export(files["hair"], "usd", tmp_path / "h24.usdc", fps=24)
+    times, frames, conn, _, _ = _frames(files["hair"])
+    stage = Usd.Stage.Open(str(out))
+    assert stage.GetTimeCodesPerSecond() == 24 and stage.GetFramesPerSecond() == 24
+    assert stage.GetEndTimeCode() == pytest.approx(times[-1] * 24, abs=1e-6)
+    curves = UsdGeom.BasisCurves(stage.GetPrimAtPath("/potentia/strands"))
+    order = np.concatenate(strands(conn))
+    t = 1 / 24  # between recorded frames 3 (0.036 s) and 4 (0.048 s)
+    j = int(np.searchsorted(times, t)) - 1
+    w = (t - times[j]) / (times[j + 1] - times[j])
+    expected = (1 - w) * frames[j][0][order] + w * frames[j + 1][0][order]
+    np.testing.assert_allclose(np.array(curves.GetPointsAttr().Get(1.0)), expected, rtol=1e-6, atol=1e-7)
+    with pytest.raises(ExportError, match="fps applies to the USD export only"):
+        pt.export(files["hair"], "vtk", tmp_path / "h.pvd", fps=24)

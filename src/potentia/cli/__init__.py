@@ -112,6 +112,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--frames", metavar="A:B:STEP", help="frames to export, Python slice rules (default: all)")
     p.add_argument("--width", type=float, help="drawn width of strands and points in metres "
                    "(default: 0.2%% of the scene's extent)")  # fmt: skip
+    p.add_argument("--fps", type=float, help="USD: time codes per second (default: the trajectory's frame rate; "
+                   "24 for Blender at its default frame rate)")  # fmt: skip
     p.add_argument("--force", action="store_true", help="replace an existing export")
 
     p = command(
@@ -284,7 +286,8 @@ def cmd_render(args) -> int:
 def cmd_export(args) -> int:
     TrajectoryFile(args.file).close()  # a clear error for a bad file first
     try:
-        written = export(args.file, args.format, args.output, frames=args.frames, width=args.width, force=args.force)
+        written = export(args.file, args.format, args.output, frames=args.frames, width=args.width, fps=args.fps,
+                         force=args.force)  # fmt: skip
     except ExportError as exc:
         raise UsageError(str(exc)) from None
     except OSError as exc:

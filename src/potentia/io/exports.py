@@ -74,6 +74,7 @@ class ExportJob:
     frames: np.ndarray
     out: Path
     width: float  # m, the drawn width of strands and points
+    fps: float | None = None  # USD: time codes per second (default: the trajectory's frame rate)
 
     @property
     def name(self) -> str:
@@ -104,6 +105,7 @@ def export(
     *,
     frames: str | slice | None = None,
     width: float | None = None,
+    fps: float | None = None,
     force: bool = False,
 ) -> Path:
     """Export the trajectory file ``path`` to ``format`` ("usd", "vtk" or "hair").
@@ -117,6 +119,11 @@ def export(
     out : output path; default beside the trajectory: NAME.usdc, NAME.pvd or NAME_hair/
     frames : "A:B:STEP" or one index (Python slice rules), or a slice; default all frames
     width : drawn width of strands and points (m); default 0.2 % of the first frame's extent
+    fps : USD only: the stage's time codes (and frames) per second, default the trajectory's
+        frame rate, so that frame i is time code i. An application that maps time codes to its
+        frames one to one (Blender's importer does) plays the stage at the simulated speed when its
+        frame rate is this; ``fps=24`` suits such an application at its default rate, the points
+        between two recorded frames then interpolated linearly by USD.
     force : replace an existing output
 
     Returns
@@ -132,6 +139,10 @@ def export(
         chosen = parse_frames(frames, f.n_frames)
         if width is not None and not (np.isfinite(width) and width > 0):
             raise ExportError(f"width = {width} must be a positive number of metres")
+        if fps is not None and not (np.isfinite(fps) and fps > 0):
+            raise ExportError(f"fps = {fps} must be a positive number of frames per second")
+        if fps is not None and format != "usd":
+            raise ExportError(f"fps applies to the USD export only, not to {format}")
         default = (
             path.with_name(path.stem + SUFFIX[format]) if format != "hair" else path.with_name(f"{path.stem}_hair")
         )
@@ -146,7 +157,7 @@ def export(
             raise ExportError(f"{existing[0]} exists; pass --force (force=True) to replace it")
         if not target.parent.is_dir():
             raise ExportError(f"{target.parent}: no such folder for the output")
-        job = ExportJob(f, chosen, target, width if width is not None else _default_width(f))
+        job = ExportJob(f, chosen, target, width if width is not None else _default_width(f), fps)
         writer = _writer(format)
         writer(job)
     return target

@@ -1,8 +1,9 @@
 """USD export (``usd-core``): strands as linear BasisCurves, cloth as a Mesh, other particles as Points.
 
-The stage is Z-up with one metre per unit; its time codes are frames of the
-trajectory at ``timeCodesPerSecond`` = 1 / (time between recorded frames), so
-Blender and Houdini import it at the simulated scale and speed. Points,
+The stage is Z-up with one metre per unit. Its ``timeCodesPerSecond`` and
+``framesPerSecond`` are the trajectory's frame rate (1 / the time between
+recorded frames) or the ``fps`` asked for, and the frame at time t has time
+code t · fps, so that time codes map to seconds as the simulation ran. Points,
 widths and velocities carry one time sample per exported frame.
 
 Prims, under the default prim ``/potentia``: ``strands`` (BasisCurves; for a
@@ -33,8 +34,8 @@ def frame_rate(times: np.ndarray) -> float:
 def write_usd(job: ExportJob) -> None:
     """Write ``job.out`` (.usd, .usda or .usdc) with one time sample per chosen frame."""
     f = job.file
-    fps = frame_rate(f.times)
-    codes = np.round(f.times[job.frames] * fps, 6)  # frame i sits at time code t_i · fps
+    fps = job.fps or frame_rate(f.times)
+    codes = np.round(f.times[job.frames] * fps, 6)  # the frame at time t sits at time code t · fps
     stage = Usd.Stage.CreateInMemory()
     UsdGeom.SetStageUpAxis(stage, UsdGeom.Tokens.z)
     UsdGeom.SetStageMetersPerUnit(stage, 1.0)
