@@ -29,6 +29,8 @@ from ..io.topology import grid_triangles, layout
 #: Default drawing limits: above them every k-th strand (point) is drawn.
 MAX_SEGMENTS = 200_000
 MAX_POINTS = 200_000
+#: At most this many frames' energies are plotted (evenly spaced).
+PLOT_POINTS = 2000
 SPEEDS = ("0.25x", "0.5x", "1x", "2x", "4x")
 STRAND_COLOR = (150, 95, 45)
 CLOTH_COLOR = (70, 130, 220)
@@ -150,22 +152,38 @@ class TrajectoryViewer:
                 self._clock = float(f.times[min(int(self._slider.value), self.n_frames - 1)])
             self.show(int(self._slider.value))
 
-        t = np.asarray(f.times, dtype=np.float64)
-        ke, pe = np.asarray(f.kinetic_energy), np.asarray(f.potential_energy)
+        # the energies, at most PLOT_POINTS of them, and a marker at the frame shown
+        self._plotted = np.unique(
+            np.linspace(0, self.n_frames - 1, min(self.n_frames, PLOT_POINTS)).round().astype(int)
+        )
+        t = np.asarray(f.times, dtype=np.float64)[self._plotted]
+        ke = np.asarray(f.kinetic_energy, dtype=np.float64)[self._plotted]
+        pe = np.asarray(f.potential_energy, dtype=np.float64)[self._plotted]
+        self._energies = (t, ke, pe, ke + pe)
         uplot = viser.uplot
-        gui.add_uplot(
-            data=(t, ke, pe, ke + pe),
+        self._plot = gui.add_uplot(
+            data=(*self._energies, self._marker(0)),
             series=(
                 uplot.Series(label="t (s)"),
                 uplot.Series(label="kinetic (J)", stroke="#d62728", width=1.5),
                 uplot.Series(label="potential (J)", stroke="#1f77b4", width=1.5),
                 uplot.Series(label="total (J)", stroke="#222222", width=2),
+                uplot.Series(
+                    label="shown", stroke="#ff7f0e", width=0, auto=False, points=uplot.Series_Points(show=True, size=9)
+                ),
             ),
             title="Energy",
             scales={"x": uplot.Scale(time=False, auto=True), "y": uplot.Scale(auto=True)},
             legend=uplot.Legend(show=True),
             aspect=1.6,
         )
+
+    def _marker(self, i: int) -> np.ndarray:
+        """The "shown" series: NaN but at the plotted frame nearest frame i, on the total energy."""
+        marker = np.full(len(self._plotted), np.nan)
+        k = int(np.argmin(np.abs(self._plotted - i)))
+        marker[k] = self._energies[3][k]
+        return marker
 
     def _segments(self, x: np.ndarray) -> np.ndarray:
         return np.stack([x[self._seg_a], x[self._seg_b]], axis=1).astype(np.float32)
@@ -214,6 +232,7 @@ class TrajectoryViewer:
                 self._status.content = f"frame {i + 1} of {self.n_frames} · t = {t:.4f} s"
                 if int(self._slider.value) != i:
                     self._slider.value = i
+                self._plot.data = (*self._energies, self._marker(i))
             self._frame = i
 
     def _play_loop(self) -> None:
