@@ -64,7 +64,7 @@ class TrajectoryViewer:
         self._lock = threading.RLock()
         self._frame = -1
         self._playing = False
-        self._clock = 0.0  # simulated time that playback has reached (s)
+        self._clock = float(self.file.times[0])  # simulated time that playback has reached (s)
         self._stop = threading.Event()
         self._plan(max_segments, max_points)
         with contextlib.redirect_stdout(io.StringIO()):  # viser prints a banner; the caller prints the URL
