@@ -135,3 +135,47 @@ def test_viewer_draws_cloth_as_a_surface_and_loose_particles_as_points(tmp_path)
         assert viewer._lines is None and viewer._mesh is None
         viewer.show(2)
         np.testing.assert_allclose(viewer._points.points, f.frame(2)[0].astype(np.float32))
+
+
+def test_viewer_follows_a_running_simulation(tmp_path):
+    """Frames that a writer in another process flushes reach the page within about a second."""
+    import textwrap
+
+    path = tmp_path / "live.h5"
+    script = textwrap.dedent(f"""
+        import sys, numpy as np
+        from potentia.io import TrajectoryWriter
+        n = 6
+        w = TrajectoryWriter({str(path)!r}, np.ones(n), np.zeros(n, bool), {{"scene": "x"}},
+                             {{"strands": np.arange(n).reshape(2, 3)}})
+        for i in range(5):
+            if i == 2:
+                print("two", flush=True)
+                sys.stdin.readline()
+            w.append(i, 0.1 * i, np.random.default_rng(i).normal(size=(n, 3)), np.zeros((n, 3)), float(i), 0.0)
+        print("five", flush=True)
+        sys.stdin.readline()
+        w.close()
+    """)
+    writer = subprocess.Popen([sys.executable, "-c", script], stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
+    try:
+        assert writer.stdout.readline().strip() == "two"
+        with TrajectoryViewer(path) as viewer:
+            assert viewer.n_frames == 2 and viewer._slider.max == 1
+            writer.stdin.write("go\n")
+            writer.stdin.flush()
+            assert writer.stdout.readline().strip() == "five"
+            deadline = time.monotonic() + 10
+            while viewer.n_frames < 5 and time.monotonic() < deadline:
+                time.sleep(0.1)
+            assert viewer.n_frames == 5 and viewer._slider.max == 4
+            assert "frame 1 of 5" in viewer._status.content
+            viewer.show(4)
+            np.testing.assert_allclose(
+                viewer._lines.points[0, 0], np.random.default_rng(4).normal(size=(6, 3))[0], rtol=1e-6
+            )
+        writer.stdin.write("done\n")
+        writer.stdin.flush()
+    finally:
+        writer.communicate(timeout=30)
+    assert writer.returncode == 0

@@ -207,19 +207,39 @@ class TrajectoryFile:
             self._f.close()
             raise
         f = self._f
-        self.n_frames = _frame_count(f)
         self.masses = f["particles/all/mass"][()]
         self.fixed = f["particles/all/fixed"][()].astype(bool)
         self.n_particles = len(self.masses)
-        self.steps = f["particles/all/position/step"][: self.n_frames]
-        self.times = f["particles/all/position/time"][: self.n_frames]
-        self.kinetic_energy = f["observables/kinetic_energy/value"][: self.n_frames]
-        self.potential_energy = f["observables/potential_energy/value"][: self.n_frames]
+        self._read_counts()
         p = f["parameters/potentia"]
         self.parameters = {k: _plain(v) for k, v in p.attrs.items()}
         self.scene = p["scene"][()].decode() if "scene" in p else ""
         self.connectivity = {k: ds[()] for k, ds in f["connectivity"].items()}
         self.geometry = {k: ds[()] for k, ds in p["geometry"].items()} if "geometry" in p else {}
+
+    def _read_counts(self) -> None:
+        f = self._f
+        self.n_frames = _frame_count(f)
+        self.steps = f["particles/all/position/step"][: self.n_frames]
+        self.times = f["particles/all/position/time"][: self.n_frames]
+        self.kinetic_energy = f["observables/kinetic_energy/value"][: self.n_frames]
+        self.potential_energy = f["observables/potential_energy/value"][: self.n_frames]
+
+    def refresh(self) -> int:
+        """Take in the frames a running writer has flushed since the file was opened; returns the frame count.
+
+        A file that a writer holds open is read in HDF5's SWMR mode, where new
+        frames appear only after this call. ``steps``, ``times`` and the
+        energies are re-read when the count has grown.
+        """
+        f = self._f
+        if f.swmr_mode:
+            for group, _ in _TIMED.values():
+                for part in ("step", "time", "value"):
+                    f[f"{group}/{part}"].refresh()
+        if _frame_count(f) != self.n_frames:
+            self._read_counts()
+        return self.n_frames
 
     def frame(self, i: int) -> tuple[np.ndarray, np.ndarray]:
         """(positions, velocities) of frame ``i``, each (n, 3); negative i counts from the end."""

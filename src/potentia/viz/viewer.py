@@ -10,7 +10,8 @@ Frames are streamed: the server keeps the file open and reads one frame when
 it is shown, and the page receives only what is drawn for that frame. Above
 ``max_segments`` line segments (or ``max_points`` points) every k-th strand
 (point) is drawn, so a trajectory of millions of particles stays responsive.
-The server listens on 127.0.0.1 only.
+The server listens on 127.0.0.1 only. While a simulation is still writing the
+file, the viewer takes in its new frames about once a second.
 """
 
 from __future__ import annotations
@@ -29,6 +30,8 @@ from ..io.topology import grid_triangles, layout
 #: Default drawing limits: above them every k-th strand (point) is drawn.
 MAX_SEGMENTS = 200_000
 MAX_POINTS = 200_000
+#: Seconds between looks for frames that a running simulation has added.
+REFRESH_S = 1.0
 #: At most this many frames' energies are plotted (evenly spaced).
 PLOT_POINTS = 2000
 SPEEDS = ("0.25x", "0.5x", "1x", "2x", "4x")
@@ -152,14 +155,7 @@ class TrajectoryViewer:
                 self._clock = float(f.times[min(int(self._slider.value), self.n_frames - 1)])
             self.show(int(self._slider.value))
 
-        # the energies, at most PLOT_POINTS of them, and a marker at the frame shown
-        self._plotted = np.unique(
-            np.linspace(0, self.n_frames - 1, min(self.n_frames, PLOT_POINTS)).round().astype(int)
-        )
-        t = np.asarray(f.times, dtype=np.float64)[self._plotted]
-        ke = np.asarray(f.kinetic_energy, dtype=np.float64)[self._plotted]
-        pe = np.asarray(f.potential_energy, dtype=np.float64)[self._plotted]
-        self._energies = (t, ke, pe, ke + pe)
+        self._read_energies()
         uplot = viser.uplot
         self._plot = gui.add_uplot(
             data=(*self._energies, self._marker(0)),
@@ -177,6 +173,34 @@ class TrajectoryViewer:
             legend=uplot.Legend(show=True),
             aspect=1.6,
         )
+
+    def _read_energies(self) -> None:
+        """The energies of at most PLOT_POINTS frames, evenly spread (the plot's data but for the marker)."""
+        f = self.file
+        spread = np.linspace(0, self.n_frames - 1, min(self.n_frames, PLOT_POINTS))
+        self._plotted = np.unique(spread.round().astype(int))
+        t = np.asarray(f.times, dtype=np.float64)[self._plotted]
+        ke = np.asarray(f.kinetic_energy, dtype=np.float64)[self._plotted]
+        pe = np.asarray(f.potential_energy, dtype=np.float64)[self._plotted]
+        self._energies = (t, ke, pe, ke + pe)
+
+    def refresh(self) -> int:
+        """Take in frames that a running simulation has written since; returns the frame count.
+
+        The player calls this about once a second, so the page follows a run
+        in progress (``potentia run`` in one shell, ``potentia view`` in another).
+        """
+        with self._lock:
+            n = self.file.refresh()
+            if n > self.n_frames:
+                self.n_frames = n
+                self._read_energies()
+                with self.server.atomic():
+                    self._slider.max = max(n - 1, 1)
+                    self._slider.disabled = n == 1
+                    shown, self._frame = self._frame, -1
+                    self.show(shown)  # the status and the plot, with the new count
+            return self.n_frames
 
     def _marker(self, i: int) -> np.ndarray:
         """The "shown" series: NaN but at the plotted frame nearest frame i, on the total energy."""
@@ -237,12 +261,18 @@ class TrajectoryViewer:
 
     def _play_loop(self) -> None:
         """Advance the clock by the wall time × speed and show the frame it has reached (≤ 30 per second)."""
-        times = np.asarray(self.file.times, dtype=np.float64)
-        last = time.perf_counter()
+        last = checked = time.perf_counter()
         while not self._stop.wait(1 / 30):
             now = time.perf_counter()
             elapsed, last = now - last, now
+            if now - checked > REFRESH_S:
+                try:
+                    self.refresh()
+                except (OSError, KeyError, ValueError):  # the file went away or is being replaced: keep showing
+                    pass
+                checked = now
             with self._lock:
+                times = self.file.times
                 if not self._playing:
                     continue
                 self._clock += elapsed * float(self._speed.value.rstrip("x"))
