@@ -10,6 +10,7 @@ import textwrap
 import h5py
 import numpy as np
 import pytest
+from trajectories import LiveWriter, frame_positions
 
 from potentia.io import TrajectoryFile, TrajectoryFileError, TrajectoryWriter, load
 
@@ -103,34 +104,14 @@ def test_not_a_potentia_file(tmp_path):
 
 def test_refresh_takes_in_frames_a_running_writer_flushes(tmp_path):
     """A reader opened while another process writes sees new frames after refresh() (SWMR)."""
-    path = tmp_path / "live.h5"
-    script = textwrap.dedent(f"""
-        import sys, numpy as np
-        from potentia.io import TrajectoryWriter
-        w = TrajectoryWriter({str(path)!r}, np.ones({N}), np.zeros({N}, bool), {{"scene": "x"}})
-        for i in range(4):
-            if i == 2:
-                print("two", flush=True)
-                sys.stdin.readline()
-            w.append(i, 0.5 * i, np.full(({N}, 3), float(i)), np.zeros(({N}, 3)), float(i), 0.0)
-        print("four", flush=True)
-        sys.stdin.readline()
-        w.close()
-    """)
-    writer = subprocess.Popen([sys.executable, "-c", script], stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
+    writer = LiveWriter(tmp_path / "live.h5", N, frames=4, pause_at=2)
     try:
-        assert writer.stdout.readline().strip() == "two"
-        with TrajectoryFile(path) as f:
+        with TrajectoryFile(tmp_path / "live.h5") as f:
             assert f.n_frames == 2 and f.refresh() == 2
-            writer.stdin.write("go\n")
-            writer.stdin.flush()
-            assert writer.stdout.readline().strip() == "four"
+            writer.resume()
             assert f.refresh() == 4
             assert f.times.tolist() == [0.0, 0.5, 1.0, 1.5]
             assert f.kinetic_energy.tolist() == [0.0, 1.0, 2.0, 3.0]
-            assert np.all(f.frame(3)[0] == 3.0)
-        writer.stdin.write("done\n")
-        writer.stdin.flush()
+            assert np.array_equal(f.frame(3)[0], frame_positions(3, N))
     finally:
-        writer.communicate(timeout=30)
-    assert writer.returncode == 0
+        assert writer.finish() == 0

@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 from browser import chromium_driver
 from PIL import Image
-from trajectories import trajectory
+from trajectories import LiveWriter, frame_positions, trajectory
 
 from potentia.io import TrajectoryFile
 from potentia.viz.viewer import STRAND_COLOR, TrajectoryViewer
@@ -139,43 +139,18 @@ def test_viewer_draws_cloth_as_a_surface_and_loose_particles_as_points(tmp_path)
 
 def test_viewer_follows_a_running_simulation(tmp_path):
     """Frames that a writer in another process flushes reach the page within about a second."""
-    import textwrap
-
     path = tmp_path / "live.h5"
-    script = textwrap.dedent(f"""
-        import sys, numpy as np
-        from potentia.io import TrajectoryWriter
-        n = 6
-        w = TrajectoryWriter({str(path)!r}, np.ones(n), np.zeros(n, bool), {{"scene": "x"}},
-                             {{"strands": np.arange(n).reshape(2, 3)}})
-        for i in range(5):
-            if i == 2:
-                print("two", flush=True)
-                sys.stdin.readline()
-            w.append(i, 0.1 * i, np.random.default_rng(i).normal(size=(n, 3)), np.zeros((n, 3)), float(i), 0.0)
-        print("five", flush=True)
-        sys.stdin.readline()
-        w.close()
-    """)
-    writer = subprocess.Popen([sys.executable, "-c", script], stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
+    writer = LiveWriter(path, 6, frames=5, pause_at=2, connectivity={"strands": np.arange(6).reshape(2, 3)})
     try:
-        assert writer.stdout.readline().strip() == "two"
         with TrajectoryViewer(path) as viewer:
             assert viewer.n_frames == 2 and viewer._slider.max == 1
-            writer.stdin.write("go\n")
-            writer.stdin.flush()
-            assert writer.stdout.readline().strip() == "five"
+            writer.resume()
             deadline = time.monotonic() + 10
             while viewer.n_frames < 5 and time.monotonic() < deadline:
                 time.sleep(0.1)
             assert viewer.n_frames == 5 and viewer._slider.max == 4
             assert "frame 1 of 5" in viewer._status.content
             viewer.show(4)
-            np.testing.assert_allclose(
-                viewer._lines.points[0, 0], np.random.default_rng(4).normal(size=(6, 3))[0], rtol=1e-6
-            )
-        writer.stdin.write("done\n")
-        writer.stdin.flush()
+            np.testing.assert_allclose(viewer._lines.points[0, 0], frame_positions(4, 6)[0], rtol=1e-6)
     finally:
-        writer.communicate(timeout=30)
-    assert writer.returncode == 0
+        assert writer.finish() == 0
