@@ -287,6 +287,18 @@ def bend_sine(ah, bh):
     return math.sqrt(c0 * c0 + c1 * c1 + c2 * c2)
 
 
+@njit(cache=True)  # not inline="always": Numba's parfor analysis rejects the inlined tuples
+def bend_gradients(la, lb, c, ah, bh):
+    """g_a = ∂c/∂a = (b̂ − c â)/|a| and g_b = ∂c/∂b = (â − c b̂)/|b| of c = â·b̂ (note §4: ∂â/∂a = P_a/|a|)."""
+    ga = ((bh[0] - c * ah[0]) / la, (bh[1] - c * ah[1]) / la, (bh[2] - c * ah[2]) / la)
+    gb = ((ah[0] - c * bh[0]) / lb, (ah[1] - c * bh[1]) / lb, (ah[2] - c * bh[2]) / lb)
+    return ga, gb
+
+
+#: ∂a/∂p_α and ∂b/∂p_α of a bend triple, a = p1 − p0, b = p2 − p1, as signs times I.
+BEND_SA = (-1.0, 1.0, 0.0)
+BEND_SB = (0.0, -1.0, 1.0)
+
 #: sin θ at or below which a bend with a rest angle drops its sin θ0 part (its
 #: gradient direction is undefined at θ = 0 and θ = π; see :func:`bend_weights`).
 SINE_MIN = 1e-8
@@ -332,7 +344,7 @@ def _add_bend(x, i0, i1, i2, k, cos0, sin0, e, f):
         return
     sn = bend_sine(ah, bh) if sin0[e] != 0.0 else 0.0
     w1 = bend_weights(k[e], c, sn, cos0[e], sin0[e])[0]
-    for r in range(3):
+    for r in range(3):  # f0 = −w1 g_a, f2 = w1 g_b (bend_gradients, written out: the call costs 15 % here)
         f0 = -w1 / la * (bh[r] - c * ah[r])
         f2 = w1 / lb * (ah[r] - c * bh[r])
         f[p, r] += f0
@@ -378,8 +390,7 @@ def bend_blocks(x, i0, i1, i2, k, cos0, sin0, K):
         K[α, β] = w1 (s_aα s_aβ H_aa + s_aα s_bβ H_ab + s_bα s_aβ H_ba + s_bα s_bβ H_bb)
                   − w2 ∇_α c ∇_β cᵀ
     """
-    sa = (-1.0, 1.0, 0.0)
-    sb = (0.0, -1.0, 1.0)
+    sa, sb = BEND_SA, BEND_SB
     for e in prange(i0.shape[0]):
         la, lb, c, ah, bh = bend_frame(x, i0[e], i1[e], i2[e])
         if la == 0.0:
@@ -387,8 +398,7 @@ def bend_blocks(x, i0, i1, i2, k, cos0, sin0, K):
             continue
         sn = bend_sine(ah, bh) if sin0[e] != 0.0 else 0.0
         w1, w2 = bend_weights(k[e], c, sn, cos0[e], sin0[e])
-        ga = ((bh[0] - c * ah[0]) / la, (bh[1] - c * ah[1]) / la, (bh[2] - c * ah[2]) / la)
-        gb = ((ah[0] - c * bh[0]) / lb, (ah[1] - c * bh[1]) / lb, (ah[2] - c * bh[2]) / lb)
+        ga, gb = bend_gradients(la, lb, c, ah, bh)
         for r in range(3):
             for t in range(3):
                 delta = 1.0 if r == t else 0.0
@@ -438,8 +448,7 @@ def bend_blocks_gauss_newton(x, i0, i1, i2, k, cos0, sin0, K):
     (−(k/2) ∇θ ∇θᵀ, exact at the rest angle). Where s <= SINE_MIN the
     straight form is used.
     """
-    sa = (-1.0, 1.0, 0.0)
-    sb = (0.0, -1.0, 1.0)
+    sa, sb = BEND_SA, BEND_SB
     for e in prange(i0.shape[0]):
         la, lb, c, ah, bh = bend_frame(x, i0[e], i1[e], i2[e])
         if la == 0.0:
@@ -448,8 +457,7 @@ def bend_blocks_gauss_newton(x, i0, i1, i2, k, cos0, sin0, K):
         sn = bend_sine(ah, bh) if sin0[e] != 0.0 else 0.0
         if sn > SINE_MIN:
             h = -0.5 * k[e] / (sn * sn)
-            ga = ((bh[0] - c * ah[0]) / la, (bh[1] - c * ah[1]) / la, (bh[2] - c * ah[2]) / la)
-            gb = ((ah[0] - c * bh[0]) / lb, (ah[1] - c * bh[1]) / lb, (ah[2] - c * bh[2]) / lb)
+            ga, gb = bend_gradients(la, lb, c, ah, bh)
             for al in range(3):
                 for be in range(3):
                     for r in range(3):
