@@ -284,7 +284,6 @@ def cmd_render(args) -> int:
 
 
 def cmd_export(args) -> int:
-    TrajectoryFile(args.file).close()  # a clear error for a bad file first
     try:
         written = export(args.file, args.format, args.output, frames=args.frames, width=args.width, fps=args.fps,
                          force=args.force)  # fmt: skip
@@ -303,8 +302,7 @@ def cmd_view(args) -> int:
         raise UsageError(f"potentia view: --max-segments {args.max_segments} must be >= 1")
     if not 0 <= args.port <= 65535:
         raise UsageError(f"potentia view: --port {args.port} is not a port number (0 … 65535; 0 picks a free one)")
-    TrajectoryFile(args.file).close()  # a clear error for a bad file first
-    try:
+    try:  # a bad file is a TrajectoryFileError, a ValueError
         viewer = TrajectoryViewer(args.file, port=args.port, max_segments=args.max_segments)
     except ValueError as exc:
         raise UsageError(str(exc)) from None

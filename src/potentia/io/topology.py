@@ -76,4 +76,4 @@ def grid_quads(grid: np.ndarray) -> np.ndarray:
 def grid_triangles(grid: np.ndarray) -> np.ndarray:
     """(2F, 3) triangles of a (rows, cols) grid, each quad cut along one diagonal."""
     q = grid_quads(grid)
-    return np.concatenate([q[:, [0, 1, 2]], q[:, [0, 2, 3]]]).reshape(2, -1, 3).transpose(1, 0, 2).reshape(-1, 3)
+    return np.stack([q[:, [0, 1, 2]], q[:, [0, 2, 3]]], axis=1).reshape(-1, 3)  # the two of quad f at 2f, 2f + 1
