@@ -123,3 +123,40 @@ def indices_in_range(arr: np.ndarray, name: str, n: int) -> None:
     if bad.any():
         where = tuple(int(i) for i in np.argwhere(bad)[0])
         raise ValueError(f"{name}{list(where)} = {arr[where]} is out of range for a system of {n} particles")
+
+
+#: The longest name accepted for an output: file systems take 255 bytes, and
+#: potentia appends suffixes such as ``_energy.png`` to it.
+MAX_NAME_BYTES = 200
+
+
+def file_name(value: str, name: str) -> str:
+    """Return ``value`` if it is a plain file name, one that stays in the folder it is joined to.
+
+    Refused: an empty name, ``.`` and ``..``, path separators (``/``, and ``\\``
+    for portability), control characters, and names longer than
+    :data:`MAX_NAME_BYTES` bytes in UTF-8.
+
+    >>> file_name("hair", "name")
+    'hair'
+    >>> file_name("../x", "name")
+    Traceback (most recent call last):
+    ValueError: name = '../x' is not a plain file name: it contains '/'
+    """
+    if not isinstance(value, str):
+        raise ValueError(f"{name} must be a string, got {value!r}")
+    problem = None
+    if value.strip() == "":
+        problem = "it is empty"
+    elif value in (".", ".."):
+        problem = f"{value!r} names a folder"
+    elif any(sep in value for sep in "/\\"):
+        problem = f"it contains {'/' if '/' in value else chr(92)!r}"
+    elif any(ord(c) < 32 or 127 <= ord(c) < 160 for c in value):
+        c = next(c for c in value if ord(c) < 32 or 127 <= ord(c) < 160)
+        problem = f"it contains the control character {c!r}"
+    elif len(value.encode("utf-8", "surrogatepass")) > MAX_NAME_BYTES:
+        problem = f"it is longer than {MAX_NAME_BYTES} bytes"
+    if problem:
+        raise ValueError(f"{name} = {value!r} is not a plain file name: {problem}")
+    return value

@@ -4,21 +4,33 @@ from __future__ import annotations
 
 
 class SimulationError(RuntimeError):
-    """A simulation whose state became non-finite.
+    """A step that failed: its state became non-finite, or its linear solve could not be done.
 
-    The system is left at the last finite state, so nothing computed before
+    The system is left at the last good state, so nothing computed before
     the failing step is lost.
 
     Attributes
     ----------
     step : int
-        The step (counted from the simulator's start, 1-based) that produced
-        the non-finite state.
+        The step (counted from the simulator's start, 1-based) that failed.
     time : float
         Simulated time at the start of that step, in seconds.
+    cause : str
+        What went wrong, in words (e.g. "the state became non-finite").
     """
 
-    def __init__(self, message: str, step: int, time: float) -> None:
+    def __init__(self, message: str, step: int, time: float, cause: str = "") -> None:
         super().__init__(message)
         self.step = step
         self.time = time
+        self.cause = cause or message
+
+
+class SolverError(ArithmeticError):
+    """A linear solve inside a step that no solver could complete.
+
+    Raised by integrators; :class:`~potentia.Simulator` reports it as a
+    :class:`SimulationError` that names the step. The message says why: a
+    singular matrix, conjugate gradients that did not converge, or a system
+    whose entries are not finite.
+    """

@@ -10,7 +10,7 @@ import numpy as np
 from threadpoolctl import ThreadpoolController
 
 from . import _validate as check
-from .errors import SimulationError
+from .errors import SimulationError, SolverError
 from .integrators import Integrator, make_integrator
 from .system import ParticleSystem
 from .terms._kernels import all_finite
@@ -97,8 +97,9 @@ class Simulator:
         Raises
         ------
         SimulationError
-            If a step produces a non-finite state; the system keeps the last
-            finite one.
+            If a step produces a non-finite state or its linear solve fails
+            (:class:`~potentia.errors.SolverError`); the system keeps the last
+            good state, and the error names the step, the time and the cause.
         """
         n = _count(n, "n")
         threads = numba.get_num_threads()
@@ -112,20 +113,31 @@ class Simulator:
     def _steps(self, n: int) -> None:
         s = self.system
         for _ in range(n):
-            x1, v1 = self.integrator.advance(s, self.dt)
+            try:
+                with np.errstate(all="ignore"):  # overflow shows as a non-finite state, checked below
+                    x1, v1 = self.integrator.advance(s, self.dt)
+            except (SolverError, np.linalg.LinAlgError, FloatingPointError, ZeroDivisionError, OverflowError) as exc:
+                raise self._failure(f"failed: {exc}", "") from None
             if not all_finite(x1, v1):
-                k = self.step_count + 1
-                raise SimulationError(
-                    f"the state became non-finite at step {k} (t = {self.time:.6g} s) with "
-                    f"{self.integrator.name or type(self.integrator).__name__} at dt = {self.dt:g} s; "
-                    f"the system was left at step {k - 1}. Try a smaller dt, or "
-                    f"integrator='implicit_euler' for stiff systems.",
-                    step=k,
-                    time=self.time,
+                raise self._failure(
+                    "made the state non-finite",
+                    " Try a smaller dt, or integrator='implicit_euler' for stiff systems.",
                 )
             s._commit(x1, v1)
             self.step_count += 1
             self.time = self.step_count * self.dt
+
+    def _failure(self, cause: str, hint: str) -> SimulationError:
+        """The error of the step about to be taken, which left the system at the last good state."""
+        k = self.step_count + 1
+        method = self.integrator.name or type(self.integrator).__name__
+        return SimulationError(
+            f"step {k} (t = {self.time:.6g} s, {method}, dt = {self.dt:g} s) {cause}; the system was left at "
+            f"step {k - 1}.{hint}",
+            step=k,
+            time=self.time,
+            cause=cause,
+        )
 
     def run(self, steps: int, record_every: int = 1) -> Trajectory:
         """Take ``steps`` steps, recording every ``record_every``-th state and the last.

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import os
 import signal
 import sys
 import threading
@@ -19,14 +20,23 @@ from ..errors import SimulationError
 from ..integrators import INTEGRATORS
 from ..io import TrajectoryFile, TrajectoryFileError, TrajectoryWriter
 from ..io.exports import FORMATS, ExportError, export
+from ..io.h5md import DiskFullError
 from ..scenes import Scene, SceneError, builtin_names, builtin_text, load_scene, reference, scene_from_text
 from ..simulator import Simulator
-from ..viz.viewer import MAX_SEGMENTS
+from ..viz.viewer import LOOPBACK, MAX_SEGMENTS
 from .progress import Progress
 
 
 class UsageError(ValueError):
     """A mistake on the command line (reported in one line, exit code 2)."""
+
+
+class Failure(RuntimeError):
+    """The simulation, a check or writing the results failed (reported in one line, exit code 1)."""
+
+
+#: Exit codes, as the README documents them.
+EXIT_DONE, EXIT_FAILED, EXIT_BAD_INPUT, EXIT_BUG, EXIT_INTERRUPTED = 0, 1, 2, 70, 130
 
 
 class _Parser(argparse.ArgumentParser):
@@ -123,7 +133,9 @@ def build_parser() -> argparse.ArgumentParser:
         "  potentia view out/cloth.h5 --port 8080 --open\n",
     )
     p.add_argument("file", type=Path, help="a trajectory file")
-    p.add_argument("--port", type=int, default=0, help="port on 127.0.0.1 (default: a free one)")
+    p.add_argument("--port", type=int, default=0, help="port (default: a free one)")
+    p.add_argument("--host", help="address to listen on (default: 127.0.0.1, this machine only; another "
+                   "address makes the page reachable from the network)")  # fmt: skip
     p.add_argument("--open", action="store_true", help="open the page in the default browser")
     p.add_argument("--max-segments", type=int, default=MAX_SEGMENTS, metavar="N",
                    help=f"draw every k-th strand above N line segments (default: {MAX_SEGMENTS:,})")  # fmt: skip
@@ -158,9 +170,16 @@ def cmd_run(args) -> int:
     }  # fmt: skip
     scene = load_scene(args.scene, overrides)  # validates everything before any output exists
     path = args.out / f"{scene.name}.h5"
+    if path.parent != args.out:  # the scene refuses names that are not plain file names
+        raise AssertionError(f"the scene name {scene.name!r} leaves the output folder")
+    if path.is_dir():
+        raise UsageError(f"{path} is a folder; remove it, or choose another --out")
     if path.exists() and not args.force:
         raise UsageError(f"{path} exists; pass --force to overwrite it, or choose another --out")
-    args.out.mkdir(parents=True, exist_ok=True)
+    try:
+        args.out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise UsageError(f"--out {args.out}: cannot create the folder ({exc.strerror or exc})") from None
     s = scene.system
     parameters = {
         "scene": scene.text, "scene_name": scene.name, "scene_label": scene.label,
@@ -168,10 +187,37 @@ def cmd_run(args) -> int:
         "integrator": scene.integrator, "record_every": scene.record_every, "seed": scene.seed,
         "potentia_version": __version__,
     }  # fmt: skip
-    writer = TrajectoryWriter(path, s.masses, s.fixed, parameters, scene.connectivity(), scene.geometry())
+    try:
+        writer = TrajectoryWriter(path, s.masses, s.fixed, parameters, scene.connectivity(), scene.geometry())
+    except DiskFullError as exc:
+        raise Failure(f"{exc}; nothing was written") from None
+    except OSError as exc:
+        raise UsageError(f"cannot write {path}: {exc.strerror or exc}") from None
     sim = Simulator(s, scene.dt, scene.integrator)
-    writer.append(0, 0.0, s.x, s.v, s.kinetic_energy(), s.potential_energy())
+    try:
+        _append(writer, sim)
+    except (DiskFullError, OSError):
+        writer.close()
+        raise Failure(f"{path}: no room for the first frame; nothing was written") from None
     return _record(scene, sim, writer, args)
+
+
+def _append(writer: TrajectoryWriter, sim: Simulator) -> None:
+    s = sim.system
+    writer.append(sim.step_count, sim.time, s.x, s.v, s.kinetic_energy(), s.potential_energy())
+
+
+def _write_failed(writer: TrajectoryWriter, exc: OSError) -> Failure:
+    """The one-line report of a frame that could not be written; closes the writer."""
+    try:
+        writer.close()
+    except (OSError, RuntimeError):
+        pass
+    kept = f"{writer.path} holds the frames recorded before ({writer.frames})"
+    if isinstance(exc, DiskFullError):
+        return Failure(f"{exc}. {kept}; make room, then continue with: potentia resume {writer.path}")
+    return Failure(f"{exc}. {kept} (the file was left as a killed run leaves it); make room, then continue "
+                   f"with: potentia resume {writer.path}")  # fmt: skip
 
 
 def cmd_resume(args) -> int:
@@ -196,7 +242,12 @@ def cmd_resume(args) -> int:
     scene.system.set_state(x, v)
     sim = Simulator(scene.system, scene.dt, scene.integrator)
     sim.step_count, sim.time = step, step * scene.dt
-    writer = TrajectoryWriter.reopen(args.file)
+    try:
+        writer = TrajectoryWriter.reopen(args.file)
+    except DiskFullError as exc:
+        raise Failure(str(exc)) from None
+    except OSError as exc:
+        raise UsageError(f"{args.file}: cannot be opened for writing ({exc.strerror or exc})") from None
     print(f"resuming {args.file} at step {step} of {scene.steps} (t = {sim.time:.6g} s)")
     args.out = args.file.parent
     return _record(scene, sim, writer, args)
@@ -225,11 +276,15 @@ def _record(scene: Scene, sim: Simulator, writer: TrajectoryWriter, args) -> int
                 if pause is not None and sim.step_count >= pause:
                     stop["signal"] = "pause"
             if sim.step_count == target:
-                writer.append(sim.step_count, sim.time, s.x, s.v, s.kinetic_energy(), s.potential_energy())
+                try:
+                    _append(writer, sim)
+                except OSError as exc:  # DiskFullError included
+                    progress.close()
+                    raise _write_failed(writer, exc) from None
     except SimulationError as exc:
         progress.close()
         writer.close()
-        raise UsageError(f"{exc} The frames recorded so far are in {writer.path}.") from None
+        raise Failure(f"{exc} Frames recorded so far: {writer.frames}, in {writer.path}.") from None
     finally:
         for sig, handler in handlers.items():
             signal.signal(sig, handler)
@@ -251,10 +306,16 @@ def _record(scene: Scene, sim: Simulator, writer: TrajectoryWriter, args) -> int
     if not args.no_preview:
         from ..viz import mp4_available, plot_energy, render_animation
 
-        written.append(render_animation(writer.path, writer.path.with_suffix(".gif")))
-        if mp4_available():
-            written.append(render_animation(writer.path, writer.path.with_suffix(".mp4")))
-        written.append(plot_energy(writer.path, writer.path.with_name(writer.path.stem + "_energy.png")))
+        try:
+            written.append(render_animation(writer.path, writer.path.with_suffix(".gif")))
+            if mp4_available():
+                written.append(render_animation(writer.path, writer.path.with_suffix(".mp4")))
+            written.append(plot_energy(writer.path, writer.path.with_name(writer.path.stem + "_energy.png")))
+        except OSError as exc:
+            raise Failure(
+                f"the run is complete in {writer.path}, but its preview could not be written "
+                f"({exc.strerror or exc}); draw it later with: potentia render {writer.path}"
+            ) from None
     steps = sim.step_count - start_step
     drift = (E[-1] - E0) / abs(E0) if E0 != 0 else float("nan")
     print(f"{scene.name}: {s.n} particles ({int(s.fixed.sum())} fixed), {len(s.terms)} terms: "
@@ -279,6 +340,8 @@ def cmd_render(args) -> int:
         raise
     except ValueError as exc:  # a bad output name, or MP4 without ffmpeg
         raise UsageError(str(exc)) from None
+    except OSError as exc:
+        raise Failure(f"cannot write {out}: {exc.strerror or exc}") from None
     print(f"wrote {out}")
     return 0
 
@@ -290,7 +353,7 @@ def cmd_export(args) -> int:
     except ExportError as exc:
         raise UsageError(str(exc)) from None
     except OSError as exc:
-        raise UsageError(f"cannot write the export: {exc}") from None
+        raise Failure(f"cannot write the export: {exc.strerror or exc}") from None
     print(f"wrote {written}")
     return 0
 
@@ -302,10 +365,16 @@ def cmd_view(args) -> int:
         raise UsageError(f"potentia view: --max-segments {args.max_segments} must be >= 1")
     if not 0 <= args.port <= 65535:
         raise UsageError(f"potentia view: --port {args.port} is not a port number (0 … 65535; 0 picks a free one)")
+    host = LOOPBACK if args.host is None else args.host
     try:  # a bad file is a TrajectoryFileError, a ValueError
-        viewer = TrajectoryViewer(args.file, port=args.port, max_segments=args.max_segments)
+        viewer = TrajectoryViewer(args.file, host=host, port=args.port, max_segments=args.max_segments)
     except ValueError as exc:
         raise UsageError(str(exc)) from None
+    except OSError as exc:  # the port is taken, or the address is not this machine's
+        raise UsageError(f"potentia view: cannot listen on {host}:{args.port} ({exc.strerror or exc})") from None
+    if args.host is not None and not _is_loopback(host):
+        print(f"potentia view: warning: listening on {host}: the page, and the trajectory it shows, can be "
+              "reached from the network", file=sys.stderr, flush=True)  # fmt: skip
     print(f"potentia view: {args.file} ({viewer.n_frames} frames) at {viewer.url}", flush=True)
     print("  press Ctrl-C to stop", flush=True)
     if args.open:
@@ -324,6 +393,15 @@ def cmd_view(args) -> int:
         viewer.close()
     print("potentia view: stopped", flush=True)
     return 0
+
+
+def _is_loopback(host: str) -> bool:
+    import ipaddress
+
+    try:
+        return ipaddress.ip_address(host).is_loopback
+    except ValueError:
+        return host == "localhost"
 
 
 def cmd_info(args) -> int:
@@ -401,11 +479,21 @@ def main(argv: list[str] | None = None) -> int:
             return 0
         return COMMANDS[args.command](args)
     except (UsageError, SceneError, TrajectoryFileError) as exc:
-        print(f"potentia: error: {exc}", file=sys.stderr)
-        return 2
+        print(f"potentia: error: {_one_line(exc)}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    except Failure as exc:
+        print(f"potentia: error: {_one_line(exc)}", file=sys.stderr)
+        return EXIT_FAILED
+    except MemoryError:
+        print("potentia: error: out of memory: the scene or file needs more memory than this machine has",
+              file=sys.stderr)  # fmt: skip
+        return EXIT_FAILED
     except KeyboardInterrupt:
         print("potentia: interrupted", file=sys.stderr)
-        return 130
+        return EXIT_INTERRUPTED
+    except BrokenPipeError:  # the reader of the output went away (potentia info ... | head)
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return EXIT_DONE
     except Exception:
         traceback.print_exc()
         print(
@@ -413,7 +501,12 @@ def main(argv: list[str] | None = None) -> int:
             "command you ran and the traceback above.",
             file=sys.stderr,
         )
-        return 70
+        return EXIT_BUG
+
+
+def _one_line(exc: BaseException) -> str:
+    """An error's message on one line (HDF5's and NumPy's messages can hold line breaks)."""
+    return " ".join(str(exc).split())
 
 
 if __name__ == "__main__":

@@ -7,6 +7,7 @@ import scipy.linalg as la
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
+from ..errors import SolverError
 from .base import Integrator
 
 SOLVERS = ("auto", "banded", "direct", "cg")
@@ -52,7 +53,10 @@ class ImplicitEuler(Integrator):
         symmetric and N b² is at most ``BANDED_WORK_LIMIT``, else direct up
         to ``DIRECT_LIMIT`` unknowns, else cg (direct if not symmetric), and
         falls back to direct when Cholesky finds the matrix indefinite or CG
-        does not converge.
+        does not converge. A solve that fails after these fallbacks (a singular
+        matrix, non-finite entries, or CG asked for explicitly that does not
+        converge) raises :class:`~potentia.errors.SolverError`, which the
+        simulator reports as a :class:`~potentia.SimulationError` naming the step.
     rtol : float
         Relative residual ‖b − A Δv‖ / ‖b‖ at which CG stops (default 1e-6:
         the step's own error is O(h), and Baraff & Witkin also stop early).
@@ -150,14 +154,31 @@ class ImplicitEuler(Integrator):
                     choice = "cg"
             elif not symmetric:
                 choice = "direct"
+        if not (np.isfinite(A.data).all() and np.isfinite(b).all()):
+            raise SolverError(
+                "the implicit system M − h D − h² K, h (f0 + h K v0) is not finite: a force or stiffness times "
+                "dt or dt² overflowed; choose a smaller dt or stiffness"
+            )
         y = None
         if choice == "banded":
             y = _banded_cholesky(A, b)
         elif choice == "cg":
             y = self._cg(A, b, A.diagonal() if diagonal is None else diagonal)
+            if y is None and self.solver == "cg":  # asked for explicitly: no silent change of method
+                raise SolverError(
+                    f"conjugate gradients did not reach the relative residual {self.rtol:g} in "
+                    f"{self.last_iterations} iterations; try solver='direct' or a smaller dt"
+                )
         if y is None:
             choice = "direct"
-            y = spla.splu(A.tocsc(), permc_spec="MMD_AT_PLUS_A").solve(b)
+            try:
+                y = spla.splu(A.tocsc(), permc_spec="MMD_AT_PLUS_A").solve(b)
+            except RuntimeError as exc:  # SuperLU: "Factor is exactly singular"
+                raise SolverError(
+                    f"the matrix M − h D − h² K of the implicit step is singular ({exc}): stiffness times dt² so "
+                    "large that rounding loses the masses, or unconstrained free particles; choose a smaller dt "
+                    "or stiffness"
+                ) from None
         self.last_solver = choice
         return y
 

@@ -9,23 +9,24 @@ temporary name first and renames it into place when complete, so an export
 that fails or is interrupted never leaves a half-written file under the final
 name, and an existing output is replaced only with ``force=True``.
 
-Writers (one module per format) take an :class:`ExportJob` and write one
-output; USD needs the extra ``potentia[usd]`` (``usd-core``), VTK ``potentia[vtk]``.
+Writers (one module per format) take an :class:`~potentia.io.export_job.ExportJob`
+and write one output, under the temporary names of :mod:`potentia.io.atomic`;
+USD needs the extra ``potentia[usd]`` (``usd-core``), VTK ``potentia[vtk]``.
 """
 
 from __future__ import annotations
 
 import os
 import shutil
-from collections.abc import Iterator
-from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
+from .atomic import replace_folder, temporary_sibling
+from .export_job import ExportJob
 from .h5md import TrajectoryFile
 from .hair import INFO_SIZE, write_hair
-from .topology import Layout, layout, strands
+from .topology import strands
 
 FORMATS = ("usd", "vtk", "hair")
 SUFFIX = {"usd": ".usdc", "vtk": ".pvd", "hair": "_hair"}  # the default output: NAME + this
@@ -64,32 +65,6 @@ def parse_frames(text: str | slice | None, n_frames: int) -> np.ndarray:
     if len(chosen) == 0:
         raise ExportError(f"--frames {text}: selects no frame of the {n_frames} in the trajectory")
     return chosen
-
-
-@dataclass
-class ExportJob:
-    """What a format writer needs: the open trajectory, the frames, the output and the drawing."""
-
-    file: TrajectoryFile
-    frames: np.ndarray
-    out: Path
-    width: float  # m, the drawn width of strands and points
-    fps: float | None = None  # USD: time codes per second (default: the trajectory's frame rate)
-
-    @property
-    def name(self) -> str:
-        return self.file.path.stem
-
-    @property
-    def layout(self) -> Layout:
-        """Lines (strands, or springs), the grid, and the loose particles (:func:`topology.layout`)."""
-        return layout(self.file.connectivity, self.file.n_particles)
-
-    def frames_read(self) -> Iterator[tuple[int, float, np.ndarray, np.ndarray]]:
-        """(frame index, time in s, x (n, 3), v (n, 3)) of each chosen frame, read one at a time."""
-        for i in self.frames:
-            x, v = self.file.frame(int(i))
-            yield int(i), float(self.file.times[i]), x, v
 
 
 def _default_width(f: TrajectoryFile) -> float:
@@ -177,23 +152,6 @@ def _writer(format: str):
             raise ExportError(f"VTK export needs vtk: pip install 'potentia[vtk]' ({exc})") from None
         return write_vtk
     return write_hair_frames
-
-
-def temporary_sibling(path: Path, suffix: str | None = None) -> Path:
-    """A fresh hidden name beside ``path`` (keeping its suffix, which USD and VTK read the format from)."""
-    suffix = path.suffix if suffix is None else suffix
-    return path.with_name(f".{path.stem}.{os.getpid()}.part{suffix}")
-
-
-def replace_folder(tmp: Path, target: Path) -> None:
-    """Move the finished folder ``tmp`` to ``target``, removing an old ``target`` only after it is complete."""
-    if target.exists():
-        old = target.with_name(f".{target.name}.{os.getpid()}.old")
-        os.replace(target, old)
-        os.replace(tmp, target)
-        shutil.rmtree(old) if old.is_dir() else old.unlink()
-    else:
-        os.replace(tmp, target)
 
 
 def write_hair_frames(job: ExportJob) -> None:

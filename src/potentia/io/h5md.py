@@ -25,9 +25,11 @@ Frames are counted by the ``step`` datasets, which are extended last.
 
 from __future__ import annotations
 
+import contextlib
+import errno
 import os
+import resource
 import stat
-import tempfile
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -35,6 +37,8 @@ import h5py
 import numpy as np
 
 from ..simulator import Trajectory
+from .atomic import fresh_sibling
+from .lock import FileBusyError, WriterLock
 
 H5MD_VERSION = (1, 1)
 _TIMED = {
@@ -49,8 +53,52 @@ class TrajectoryFileError(ValueError):
     """A trajectory file that cannot be read: missing, not HDF5, truncated, or not potentia's."""
 
 
+class WriteFailedError(OSError):
+    """Writing a frame failed; the message names the file, the frame and the cause."""
+
+    def __str__(self) -> str:
+        return str(self.strerror)
+
+
+class DiskFullError(WriteFailedError):
+    """Too little room (free disk space, or the process's file-size limit) to record the next frame.
+
+    Raised *before* anything of that frame is written, so the file stays
+    consistent and holds every frame recorded before it; ``potentia resume``
+    continues it once there is room again.
+    """
+
+
+#: Room kept beyond a frame's own bytes, for the growth of HDF5's chunk indices and
+#: metadata and for closing the file cleanly. Measured: a frame grows the file by at most its
+#: own bytes plus 34 KiB (every 1024 frames four 8 KiB chunks of steps, times and energies).
+METADATA_MARGIN = 64 * 1024
+
+
+def room_left(folder: Path, size: int) -> tuple[int, str]:
+    """Bytes a file of ``size`` bytes in ``folder`` may still grow by, and what limits it.
+
+    The smaller of the disk's free space (``statvfs``) and the process's
+    file-size limit (``RLIMIT_FSIZE``) less ``size``.
+    """
+    st = os.statvfs(folder)
+    disk = st.f_bavail * st.f_frsize
+    soft, _ = resource.getrlimit(resource.RLIMIT_FSIZE)
+    if soft != resource.RLIM_INFINITY and soft - size < disk:
+        return soft - size, f"the file-size limit of {soft:,} bytes"
+    return disk, f"the free space on the disk of {folder}"
+
+
 class TrajectoryWriter:
     """Appends frames to a new H5MD file, flushing each one.
+
+    The file is built under a hidden temporary name beside ``path`` and
+    renamed to ``path`` when its first frame is flushed (or when it is closed
+    without frames), so a run killed while the file is being created leaves no
+    half-made file, and ``path``'s old content (``--force``) stays whole until
+    then. While it writes, the writer holds the file's :class:`~potentia.io.lock.WriterLock`.
+    Before each frame it checks that there is room for it (:func:`room_left`);
+    if not, it raises :class:`DiskFullError` and the file keeps every earlier frame.
 
     Parameters
     ----------
@@ -61,58 +109,41 @@ class TrajectoryWriter:
         as a dataset: the scene's TOML text).
     connectivity : dict of name -> (m, k) int array
     geometry : dict of name -> float array, e.g. ``spheres`` (k, 4): centre and radius
+
+    Raises
+    ------
+    TrajectoryFileError
+        When another process is writing ``path``.
+    DiskFullError
+        When there is no room for the file's layout and a first frame.
     """
 
     def __init__(self, path, masses, fixed, parameters: dict, connectivity: dict | None = None,
                  geometry: dict | None = None) -> None:  # fmt: skip
-        from .. import __version__
-
         self.path = Path(path)
         n = len(masses)
-        f = h5py.File(self.path, "w", libver="latest")
+        self._frame_bytes = 2 * n * 3 * 8 + 4 * 8
+        self._lock = _lock(self.path)
+        self._tmp: Path | None = None
         try:
-            h5 = f.create_group("h5md")
-            h5.attrs["version"] = np.array(H5MD_VERSION, dtype=np.int32)
-            h5.create_group("creator").attrs.update({"name": "potentia", "version": __version__})
-            h5.create_group("author").attrs["name"] = os.environ.get("USER", "potentia user")
-            box = f.create_group("particles/all/box")
-            box.attrs["dimension"] = 3
-            box.attrs["boundary"] = np.array([b"none"] * 3)
-            f["particles/all/mass"] = np.asarray(masses, dtype=np.float64)
-            f["particles/all/fixed"] = np.asarray(fixed, dtype=np.int8)
-            step = time = None
-            for name, (group, width) in _TIMED.items():
-                g = f.create_group(group)
-                shape = (n, 3) if width == 3 else ()
-                g.create_dataset(
-                    "value", shape=(0, *shape), maxshape=(None, *shape), dtype=np.float64,
-                    chunks=(1, *shape) if shape else (1024,),
-                )  # fmt: skip
-                if step is None:
-                    step = g.create_dataset("step", shape=(0,), maxshape=(None,), dtype=np.int64, chunks=(1024,))
-                    time = g.create_dataset("time", shape=(0,), maxshape=(None,), dtype=np.float64, chunks=(1024,))
-                else:  # H5MD: elements sampled together share their step and time (hard links)
-                    g["step"], g["time"] = step, time
-                if name in ("position", "velocity"):
-                    g["value"].attrs["unit"] = "m" if name == "position" else "m s-1"
-                else:
-                    g["value"].attrs["unit"] = "J"
-            conn = f.create_group("connectivity")
-            for cname, idx in (connectivity or {}).items():
-                ds = conn.create_dataset(cname, data=np.asarray(idx, dtype=np.int64))
-                ds.attrs["particles_group"] = f["particles/all"].ref
-            p = f.create_group("parameters/potentia")
-            shapes = p.create_group("geometry")
-            for gname, arr in (geometry or {}).items():
-                shapes.create_dataset(gname, data=np.asarray(arr, dtype=np.float64))
-            for key, value in parameters.items():
-                if key == "scene":
-                    p.create_dataset("scene", data=str(value), dtype=h5py.string_dtype())
-                else:
-                    p.attrs[key] = value
-            f.swmr_mode = True
+            arrays = [np.asarray(a) for a in (*(connectivity or {}).values(), *(geometry or {}).values())]
+            layout_bytes = 9 * n + sum(a.size * 8 for a in arrays) + len(str(parameters.get("scene", ""))) * 4
+            self._require(layout_bytes + self._frame_bytes, 0, "to create the file")
+            self._tmp = fresh_sibling(self.path)
+            try:
+                f = h5py.File(self._tmp, "w", libver="latest")
+            except BaseException:
+                self._tmp.unlink(missing_ok=True)
+                raise
+            try:
+                _write_layout(f, masses, fixed, parameters, connectivity, geometry)
+                f.swmr_mode = True
+            except BaseException:
+                _abandon(f)
+                self._tmp.unlink(missing_ok=True)
+                raise
         except BaseException:
-            f.close()
+            self._lock.release()
             raise
         self._attach(f)
         self._frames, self._last_step = 0, None
@@ -131,22 +162,34 @@ class TrajectoryWriter:
         A file whose writer was killed still carries HDF5's "open for writing"
         mark and cannot be opened for appending. It is then copied, frame by
         frame, to a new file beside it, which replaces it atomically: the
-        original is never modified in place, and never lost.
+        original is never modified in place, and never lost. The file is
+        opened straight into SWMR mode, so that it is consistent on disk at
+        every moment from then on.
         """
         self = cls.__new__(cls)
         self.path = Path(path)
+        self._tmp = None
+        self._lock = _lock(self.path)
         try:
-            f = h5py.File(self.path, "a", libver="latest")
-        except OSError:
-            _rewrite_cleanly(self.path)
-            f = h5py.File(self.path, "a", libver="latest")
-        _check_layout(f, self.path)
-        f.swmr_mode = True
-        self._attach(f)
-        frames = _frame_count(f)
-        for ds in [*self._values, self._step, self._time]:
-            if ds.shape[0] > frames:  # a frame half-written when the writer died
-                ds.resize(frames, axis=0)
+            try:
+                f = _open_swmr_writer(self.path)
+            except OSError:
+                _rewrite_cleanly(self.path)
+                f = _open_swmr_writer(self.path)
+            try:
+                _check_layout(f, self.path)
+                self._attach(f)
+                frames = _frame_count(f)
+                for ds in [*self._values, self._step, self._time]:
+                    if ds.shape[0] > frames:  # a frame half-written when the writer died
+                        ds.resize(frames, axis=0)
+            except BaseException:
+                _abandon(f)
+                raise
+        except BaseException:
+            self._lock.release()
+            raise
+        self._frame_bytes = 2 * f["particles/all/mass"].shape[0] * 3 * 8 + 4 * 8
         self._frames = frames
         self._last_step = int(self._step[frames - 1]) if frames else None
         return self
@@ -161,29 +204,173 @@ class TrajectoryWriter:
         """The step of the last frame written, None before the first."""
         return self._last_step
 
+    def _require(self, nbytes: int, size: int, purpose: str) -> None:
+        """Raise DiskFullError unless a file of ``size`` bytes can grow by ``nbytes`` and the margin."""
+        room, limit = room_left(self.path.parent, size)
+        if room < nbytes + METADATA_MARGIN:
+            raise DiskFullError(
+                errno.ENOSPC,
+                f"{self.path}: no room {purpose}: it needs about {nbytes + METADATA_MARGIN:,} bytes and "
+                f"{limit} leaves {max(room, 0):,}",
+            )
+
     def append(self, step: int, time: float, x, v, kinetic: float, potential: float) -> None:
-        """Append one frame and flush it to disk."""
+        """Append one frame and flush it to disk.
+
+        Raises
+        ------
+        DiskFullError
+            When there is no room for the frame; nothing of it was written.
+        WriteFailedError
+            When writing fails all the same (a disk filled by another
+            process between the check and the write); the file is then left
+            as the failed write left it, and may not open.
+        """
+        f = self._f
+        size = max(f.id.get_filesize(), os.fstat(f.id.get_vfd_handle()).st_size)
+        self._require(self._frame_bytes, size, f"for frame {self._frames} (step {step})")
         i = self._frames
-        for ds, value in zip(self._values, (x, v, kinetic, potential), strict=True):
-            ds.resize(i + 1, axis=0)
-            ds[i] = value
-        self._time.resize(i + 1, axis=0)
-        self._time[i] = time
-        self._step.resize(i + 1, axis=0)  # last: a reader counts frames by step
-        self._step[i] = step
-        self._f.flush()
+        try:
+            for ds, value in zip(self._values, (x, v, kinetic, potential), strict=True):
+                ds.resize(i + 1, axis=0)
+                ds[i] = value
+            self._time.resize(i + 1, axis=0)
+            self._time[i] = time
+            self._step.resize(i + 1, axis=0)  # last: a reader counts frames by step
+            self._step[i] = step
+            f.flush()
+        except (OSError, RuntimeError) as exc:  # h5py reports a failed flush as RuntimeError
+            _abandon(f)
+            self._finish()
+            raise WriteFailedError(
+                getattr(exc, "errno", None) or errno.EIO,
+                f"{self.path}: writing frame {i} (step {step}) failed ({str(exc).splitlines()[0]}); "
+                f"{i} frames were flushed before it",
+            ) from None
         self._frames, self._last_step = i + 1, int(step)
+        if self._tmp is not None:  # the first frame is on disk: the file takes its name
+            os.replace(self._tmp, self.path)
+            self._tmp = None
+
+    def _finish(self) -> None:
+        """Give the name to a file that never got a frame, and the lock up."""
+        if self._tmp is not None:
+            if self._f.id.valid:
+                os.replace(self._tmp, self.path)
+            else:  # abandoned: remove it rather than give it the name
+                self._tmp.unlink(missing_ok=True)
+            self._tmp = None
+        self._lock.release()
 
     def close(self) -> None:
-        """Close the file (idempotent)."""
+        """Close the file and release its lock (idempotent)."""
         if self._f.id.valid:
-            self._f.close()
+            try:
+                if self._tmp is not None:
+                    os.replace(self._tmp, self.path)
+                    self._tmp = None
+                self._f.close()
+            except (OSError, RuntimeError):
+                _abandon(self._f)
+                raise
+            finally:
+                self._finish()
+        else:
+            self._finish()
 
     def __enter__(self) -> TrajectoryWriter:
         return self
 
     def __exit__(self, *exc) -> None:
         self.close()
+
+
+def _lock(path: Path) -> WriterLock:
+    try:
+        return WriterLock(path)
+    except FileBusyError as exc:
+        raise TrajectoryFileError(str(exc)) from None
+
+
+def _write_layout(f: h5py.File, masses, fixed, parameters: dict, connectivity: dict | None,
+                  geometry: dict | None) -> None:  # fmt: skip
+    """Create the H5MD groups and datasets of a new file (see the module docstring)."""
+    from .. import __version__
+
+    n = len(masses)
+    h5 = f.create_group("h5md")
+    h5.attrs["version"] = np.array(H5MD_VERSION, dtype=np.int32)
+    h5.create_group("creator").attrs.update({"name": "potentia", "version": __version__})
+    h5.create_group("author").attrs["name"] = os.environ.get("USER", "potentia user")
+    box = f.create_group("particles/all/box")
+    box.attrs["dimension"] = 3
+    box.attrs["boundary"] = np.array([b"none"] * 3)
+    f["particles/all/mass"] = np.asarray(masses, dtype=np.float64)
+    f["particles/all/fixed"] = np.asarray(fixed, dtype=np.int8)
+    step = time = None
+    for name, (group, width) in _TIMED.items():
+        g = f.create_group(group)
+        shape = (n, 3) if width == 3 else ()
+        g.create_dataset(
+            "value", shape=(0, *shape), maxshape=(None, *shape), dtype=np.float64,
+            chunks=(1, *shape) if shape else (1024,),
+        )  # fmt: skip
+        if step is None:
+            step = g.create_dataset("step", shape=(0,), maxshape=(None,), dtype=np.int64, chunks=(1024,))
+            time = g.create_dataset("time", shape=(0,), maxshape=(None,), dtype=np.float64, chunks=(1024,))
+        else:  # H5MD: elements sampled together share their step and time (hard links)
+            g["step"], g["time"] = step, time
+        if name in ("position", "velocity"):
+            g["value"].attrs["unit"] = "m" if name == "position" else "m s-1"
+        else:
+            g["value"].attrs["unit"] = "J"
+    conn = f.create_group("connectivity")
+    for cname, idx in (connectivity or {}).items():
+        ds = conn.create_dataset(cname, data=np.asarray(idx, dtype=np.int64))
+        ds.attrs["particles_group"] = f["particles/all"].ref
+    p = f.create_group("parameters/potentia")
+    shapes = p.create_group("geometry")
+    for gname, arr in (geometry or {}).items():
+        shapes.create_dataset(gname, data=np.asarray(arr, dtype=np.float64))
+    for key, value in parameters.items():
+        if key == "scene":
+            p.create_dataset("scene", data=str(value), dtype=h5py.string_dtype())
+        else:
+            p.attrs[key] = value
+
+
+def _open_swmr_writer(path: Path) -> h5py.File:
+    """Open an existing file for appending, directly in SWMR-write mode (no non-SWMR moment)."""
+    fapl = h5py.h5p.create(h5py.h5p.FILE_ACCESS)
+    fapl.set_libver_bounds(h5py.h5f.LIBVER_LATEST, h5py.h5f.LIBVER_LATEST)
+    fid = h5py.h5f.open(os.fsencode(path), h5py.h5f.ACC_RDWR | h5py.h5f.ACC_SWMR_WRITE, fapl=fapl)
+    return h5py.File(fid)
+
+
+def _abandon(f: h5py.File) -> None:
+    """Close a file after a failed write without letting HDF5 write to it again.
+
+    After a write error HDF5's cache is in a state it may not flush sanely (it
+    crashed with SIGSEGV on closing such a file under a file-size limit). The
+    file's descriptor is pointed at /dev/null first, so whatever HDF5 writes
+    on closing goes nowhere and the file on disk stays as the failure left it,
+    as a killed writer leaves it.
+    """
+    if not f.id.valid:
+        return
+    try:
+        fd = f.id.get_vfd_handle()
+        null = os.open(os.devnull, os.O_RDWR)
+        try:
+            os.dup2(null, fd)
+        finally:
+            os.close(null)
+    except (OSError, RuntimeError, ValueError):
+        pass
+    try:
+        f.close()
+    except (OSError, RuntimeError):
+        pass
 
 
 class TrajectoryFile:
@@ -202,10 +389,14 @@ class TrajectoryFile:
         self.path = Path(path)
         self._f = _open_for_reading(self.path)
         try:
-            _check_layout(self._f, self.path)
+            with _damage(self.path):
+                _check_layout(self._f, self.path)
+                self._read_header()
         except BaseException:
             self._f.close()
             raise
+
+    def _read_header(self) -> None:
         f = self._f
         self.masses = f["particles/all/mass"][()]
         self.fixed = f["particles/all/fixed"][()].astype(bool)
@@ -213,9 +404,17 @@ class TrajectoryFile:
         self._read_counts()
         p = f["parameters/potentia"]
         self.parameters = {k: _plain(v) for k, v in p.attrs.items()}
-        self.scene = p["scene"][()].decode() if "scene" in p else ""
+        _check_parameters(self.parameters, self.path)
+        self.scene = _text(p["scene"][()], self.path) if "scene" in p else ""
         self.connectivity = {k: ds[()] for k, ds in f["connectivity"].items()}
+        for name, idx in self.connectivity.items():
+            if idx.ndim != 2 or idx.size and (idx.min() < -1 or idx.max() >= self.n_particles):
+                raise TrajectoryFileError(f"{self.path}: inconsistent file: /connectivity/{name} does not index "
+                                          f"{self.n_particles} particles")  # fmt: skip
         self.geometry = {k: ds[()] for k, ds in p["geometry"].items()} if "geometry" in p else {}
+        spheres = self.geometry.get("spheres")
+        if spheres is not None and (spheres.ndim != 2 or spheres.shape[1] != 4):
+            raise TrajectoryFileError(f"{self.path}: inconsistent file: geometry/spheres is not (k, 4)")
 
     def _read_counts(self) -> None:
         f = self._f
@@ -233,12 +432,13 @@ class TrajectoryFile:
         energies are re-read when the count has grown.
         """
         f = self._f
-        if f.swmr_mode:
-            for group, _ in _TIMED.values():
-                for part in ("step", "time", "value"):
-                    f[f"{group}/{part}"].refresh()
-        if _frame_count(f) != self.n_frames:
-            self._read_counts()
+        with _damage(self.path):
+            if f.swmr_mode:
+                for group, _ in _TIMED.values():
+                    for part in ("step", "time", "value"):
+                        f[f"{group}/{part}"].refresh()
+            if _frame_count(f) != self.n_frames:
+                self._read_counts()
         return self.n_frames
 
     def frame(self, i: int) -> tuple[np.ndarray, np.ndarray]:
@@ -246,10 +446,11 @@ class TrajectoryFile:
         if not -self.n_frames <= i < self.n_frames:
             raise IndexError(f"frame {i} out of range: {self.path} holds {self.n_frames} frames")
         i %= self.n_frames
-        return (
-            self._f["particles/all/position/value"][i],
-            self._f["particles/all/velocity/value"][i],
-        )
+        with _damage(self.path, f"frame {i}"):
+            return (
+                self._f["particles/all/position/value"][i],
+                self._f["particles/all/velocity/value"][i],
+            )
 
     def frames(self, start: int = 0, stop: int | None = None, step: int = 1) -> Iterator[tuple]:
         """Yield (time, positions, velocities) for frames start:stop:step, one at a time."""
@@ -260,14 +461,15 @@ class TrajectoryFile:
     def to_trajectory(self) -> Trajectory:
         """Load every frame into a :class:`~potentia.Trajectory`."""
         F = self.n_frames
-        return Trajectory(
-            times=self.times.copy(),
-            steps=self.steps.copy(),
-            positions=self._f["particles/all/position/value"][:F],
-            velocities=self._f["particles/all/velocity/value"][:F],
-            kinetic_energy=self.kinetic_energy.copy(),
-            potential_energy=self.potential_energy.copy(),
-        )
+        with _damage(self.path):
+            return Trajectory(
+                times=self.times.copy(),
+                steps=self.steps.copy(),
+                positions=self._f["particles/all/position/value"][:F],
+                velocities=self._f["particles/all/velocity/value"][:F],
+                kinetic_energy=self.kinetic_energy.copy(),
+                potential_energy=self.potential_energy.copy(),
+            )
 
     def close(self) -> None:
         if self._f.id.valid:
@@ -312,24 +514,80 @@ def _open_for_reading(path: Path) -> h5py.File:
     return f
 
 
-def _check_layout(f: h5py.File, path: Path) -> None:
-    required = [
-        "h5md",
-        "particles/all/mass",
-        "particles/all/fixed",
-        "parameters/potentia",
-        "connectivity",
-        *(f"{group}/{part}" for group, _ in _TIMED.values() for part in ("step", "time", "value")),
-    ]
+@contextlib.contextmanager
+def _damage(path: Path, what: str = "the file"):
+    """Report HDF5's errors on reading a damaged file as one TrajectoryFileError."""
     try:
+        yield
+    except (OSError, RuntimeError, KeyError, TypeError, UnicodeDecodeError) as exc:
+        first = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+        raise TrajectoryFileError(f"{path}: {what} cannot be read, the file is damaged ({first})") from None
+
+
+#: What each dataset must be: (dtype kinds, number of dimensions, shape after the first axis; n: particles).
+_SHAPES = {
+    "particles/all/mass": ("f", 1, ()),
+    "particles/all/fixed": ("biu", 1, ()),
+    "particles/all/position/value": ("f", 3, ("n", 3)),
+    "particles/all/velocity/value": ("f", 3, ("n", 3)),
+    "observables/kinetic_energy/value": ("f", 1, ()),
+    "observables/potential_energy/value": ("f", 1, ()),
+    **{f"{group}/step": ("iu", 1, ()) for group, _ in _TIMED.values()},
+    **{f"{group}/time": ("f", 1, ()) for group, _ in _TIMED.values()},
+}
+#: The run settings that ``info`` and ``resume`` read, and their types.
+_PARAMETERS = {"dt": float, "steps": int, "record_every": int, "seed": int, "integrator": str, "scene_dir": str,
+               "scene_name": str, "scene_label": str, "potentia_version": str}  # fmt: skip
+
+
+def _check_layout(f: h5py.File, path: Path) -> None:
+    required = ["h5md", "parameters/potentia", "connectivity", *_SHAPES]
+    with _damage(path):
         missing = [name for name in required if name not in f]
-    except (OSError, RuntimeError, KeyError) as exc:
-        raise TrajectoryFileError(f"{path}: cannot be read, the file is damaged or truncated ({exc})") from None
-    if missing:
-        raise TrajectoryFileError(f"{path}: not a potentia trajectory (missing {missing[0]})")
-    n = f["particles/all/mass"].shape[0]
-    if f["particles/all/position/value"].shape[1:] != (n, 3):
-        raise TrajectoryFileError(f"{path}: inconsistent file: positions do not match {n} particles")
+        if missing:
+            raise TrajectoryFileError(f"{path}: not a potentia trajectory (missing {missing[0]})")
+        n = f["particles/all/mass"].shape[0] if isinstance(f["particles/all/mass"], h5py.Dataset) else 0
+        for name, (kinds, ndim, rest) in _SHAPES.items():
+            ds = f[name]
+            shape = tuple(n if r == "n" else r for r in rest)
+            dataset = isinstance(ds, h5py.Dataset)
+            if not dataset or ds.dtype.kind not in kinds or ds.ndim != ndim or ds.shape[1:] != shape:
+                what = f"{ds.dtype} {ds.shape}" if dataset else "a group"
+                raise TrajectoryFileError(f"{path}: inconsistent file: {name} is {what}, not as potentia writes it"
+                                          f"{f' for {n} particles' if 'n' in rest else ''}")  # fmt: skip
+        if f["particles/all/fixed"].shape != (n,):
+            raise TrajectoryFileError(f"{path}: inconsistent file: particles/all/fixed does not match {n} particles")
+        for name in ("connectivity", "parameters/potentia"):
+            if not isinstance(f[name], h5py.Group):
+                raise TrajectoryFileError(f"{path}: inconsistent file: {name} is not a group")
+        for name, ds in f["connectivity"].items():
+            if not isinstance(ds, h5py.Dataset) or ds.dtype.kind not in "iu":
+                raise TrajectoryFileError(f"{path}: inconsistent file: /connectivity/{name} is not an index array")
+
+
+def _check_parameters(parameters: dict, path: Path) -> None:
+    for key, kind in _PARAMETERS.items():
+        value = parameters.get(key)
+        if value is None:
+            continue
+        ok = isinstance(value, str) if kind is str else (
+            isinstance(value, int | float) and not isinstance(value, bool) and np.isfinite(value)
+            and (kind is float or float(value).is_integer()))  # fmt: skip
+        if not ok:
+            raise TrajectoryFileError(f"{path}: inconsistent file: the run setting {key} = {value!r} is not "
+                                      f"a {'string' if kind is str else 'finite number'}")  # fmt: skip
+        parameters[key] = kind(value) if kind is not str else value
+
+
+def _text(value, path: Path) -> str:
+    if isinstance(value, bytes):
+        try:
+            return value.decode()
+        except UnicodeDecodeError:
+            raise TrajectoryFileError(f"{path}: inconsistent file: the stored scene is not UTF-8 text") from None
+    if isinstance(value, str):
+        return value
+    raise TrajectoryFileError(f"{path}: inconsistent file: the stored scene is not text")
 
 
 def _frame_count(f: h5py.File) -> int:
@@ -348,29 +606,46 @@ def _plain(value):
 
 
 def _rewrite_cleanly(path: Path) -> None:
-    """Copy a file left open by a killed writer into a fresh file that replaces it."""
+    """Copy a file left open by a killed writer into a fresh file that replaces it.
+
+    The copy needs room for the whole file; without it, :class:`DiskFullError`
+    is raised before anything is written, and the original is untouched.
+    """
     src = _open_for_reading(path)
-    fd, tmp = tempfile.mkstemp(prefix=path.name + ".", suffix=".tmp", dir=path.parent)
-    os.close(fd)
+    try:
+        _check_layout(src, path)
+        room, limit = room_left(path.parent, 0)
+        need = path.stat().st_size + METADATA_MARGIN
+        if room < need:
+            raise DiskFullError(errno.ENOSPC, f"{path}: no room to repair the file of a killed run: it needs "
+                                f"about {need:,} bytes and {limit} leaves {max(room, 0):,}")  # fmt: skip
+        tmp = fresh_sibling(path)
+    except BaseException:
+        src.close()
+        raise
+    dst = None
     try:
         frames = _frame_count(src)
-        with h5py.File(tmp, "w", libver="latest") as dst:
-            for name in src:
-                src.copy(src[name], dst, name=name)
-            first = _TIMED["position"][0]
-            for group, _ in _TIMED.values():
-                if group != first:  # copying broke the shared step and time: link them again
-                    for part in ("step", "time"):
-                        del dst[f"{group}/{part}"]
-                        dst[f"{group}/{part}"] = dst[f"{first}/{part}"]
-                for part in ("value", "step", "time"):
-                    ds = dst[f"{group}/{part}"]
-                    if ds.shape[0] > frames:
-                        ds.resize(frames, axis=0)
+        dst = h5py.File(tmp, "w", libver="latest")
+        for name in src:
+            src.copy(src[name], dst, name=name)
+        first = _TIMED["position"][0]
+        for group, _ in _TIMED.values():
+            if group != first:  # copying broke the shared step and time: link them again
+                for part in ("step", "time"):
+                    del dst[f"{group}/{part}"]
+                    dst[f"{group}/{part}"] = dst[f"{first}/{part}"]
+            for part in ("value", "step", "time"):
+                ds = dst[f"{group}/{part}"]
+                if ds.shape[0] > frames:
+                    ds.resize(frames, axis=0)
+        dst.close()
         src.close()
         os.chmod(tmp, stat.S_IMODE(path.stat().st_mode))
         os.replace(tmp, path)
     except BaseException:
+        if dst is not None:
+            _abandon(dst)
         src.close()
         Path(tmp).unlink(missing_ok=True)
         raise

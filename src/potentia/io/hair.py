@@ -134,13 +134,13 @@ def read_hair(path: str | os.PathLike) -> HairModel:
         raise HairFileError(f"{path}: cannot be read: {exc.strerror or exc}") from None
 
     if "segments" in arrays:
-        segments = arrays["segments"].astype(np.int64)
-    else:
-        segments = np.full(n_hair, d_seg, dtype=np.int64)
-    total = int(segments.sum()) + n_hair
+        total = int(arrays["segments"].sum(dtype=np.int64)) + n_hair
+    else:  # counted before anything is allocated: n_hair is not bounded by the file's size here
+        total = n_hair * (d_seg + 1)
     if total != n_points:
         source = "the segments array" if "segments" in arrays else f"{n_hair} strands × ({d_seg} default segments + 1)"
         raise fail(f"{source} gives {total} points but the header says {n_points}")
+    segments = arrays["segments"].astype(np.int64) if "segments" in arrays else np.full(n_hair, d_seg, np.int64)
     points = arrays["points"].reshape(-1, 3)
     bad = ~np.isfinite(points).all(axis=1)
     if bad.any():

@@ -19,7 +19,8 @@ import os
 import numpy as np
 from pxr import Sdf, Usd, UsdGeom, Vt
 
-from .exports import ExportJob, temporary_sibling
+from .atomic import temporary_sibling
+from .export_job import ExportJob
 from .topology import grid_quads
 
 

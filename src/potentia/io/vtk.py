@@ -20,7 +20,8 @@ from vtkmodules.vtkCommonCore import vtkPoints
 from vtkmodules.vtkCommonDataModel import vtkCellArray, vtkPolyData
 from vtkmodules.vtkIOXML import vtkXMLPolyDataWriter
 
-from .exports import ExportJob, replace_folder, temporary_sibling
+from .atomic import fresh_sibling, replace_folder, temporary_sibling
+from .export_job import ExportJob
 from .topology import grid_quads
 
 
@@ -82,10 +83,20 @@ def write_vtk(job: ExportJob) -> None:
             '<?xml version="1.0"?>\n<VTKFile type="Collection" version="0.1" byte_order="LittleEndian">\n'
             f"  <Collection>\n{body}\n  </Collection>\n</VTKFile>\n"
         )
-        pvd = temporary_sibling(job.out)
-        pvd.write_text(text)
-        replace_folder(tmp, folder)
-        os.replace(pvd, job.out)
+        pvd = fresh_sibling(job.out)
+        try:
+            pvd.write_text(text)
+            # The .pvd is what opens the export: it is taken away first and put back last, so
+            # that an export stopped in between has no .pvd, rather than an old one naming new frames.
+            old = temporary_sibling(job.out, ".old") if job.out.exists() else None
+            if old is not None:
+                os.replace(job.out, old)
+            replace_folder(tmp, folder)
+            os.replace(pvd, job.out)
+            if old is not None:
+                old.unlink()
+        finally:
+            pvd.unlink(missing_ok=True)
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
         raise

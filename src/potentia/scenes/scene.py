@@ -14,6 +14,7 @@ import difflib
 import inspect
 import numbers
 import tomllib
+import zipfile
 from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
@@ -21,6 +22,7 @@ from typing import Any
 
 import numpy as np
 
+from .. import _validate as check
 from .. import terms as term_classes
 from ..integrators import INTEGRATORS
 from ..io.hair import HairFileError, read_hair
@@ -147,6 +149,8 @@ BODY = {
 TERM_TYPES = ("Spring", "ZeroLengthSpring", "DistanceSquared", "Distance", "PowerLaw", "BendSpring",
               "Plane", "Sphere", "Gravity", "Drag")  # fmt: skip
 TOP_LEVEL = (*SCHEMA, "terms")
+#: More steps than this are refused (duration / dt that large is a typo, and overflows step counts).
+MAX_STEPS = 2**53
 
 
 @dataclass
@@ -205,16 +209,21 @@ def load_scene(source: str | Path, overrides: dict | None = None) -> Scene:
     line's options do.
     """
     path = Path(source)
-    if path.suffix == ".toml" or path.exists():
-        if not path.is_file():
+    if not path.is_file():  # a built-in name is a built-in unless a *file* of that name exists
+        if str(source) in builtin_names():
+            text = builtin_text(str(source))
+            return scene_from_text(text, label=f"built-in scene {source}", base_dir=Path.cwd(), overrides=overrides)
+        if path.is_dir():
+            raise SceneError(f"{path}: is a directory, not a scene file (name a .toml file or a built-in scene: "
+                             f"{', '.join(builtin_names())})")  # fmt: skip
+        if path.suffix == ".toml" or path.exists() or len(path.parts) > 1:
             raise SceneError(f"{path}: no such scene file")
-        try:
-            text = path.read_text()
-        except (OSError, UnicodeDecodeError) as exc:
-            raise SceneError(f"{path}: cannot be read ({exc})") from None
-        return scene_from_text(text, label=str(path), base_dir=path.resolve().parent, overrides=overrides)
-    text = builtin_text(str(source))
-    return scene_from_text(text, label=f"built-in scene {source}", base_dir=Path.cwd(), overrides=overrides)
+        builtin_text(str(source))  # says there is no such built-in scene, and lists them
+    try:
+        text = path.read_text()
+    except (OSError, UnicodeDecodeError) as exc:
+        raise SceneError(f"{path}: cannot be read ({exc})") from None
+    return scene_from_text(text, label=str(path), base_dir=path.resolve().parent, overrides=overrides)
 
 
 def scene_from_text(text: str, label: str, base_dir: Path, overrides: dict | None = None) -> Scene:
@@ -225,6 +234,10 @@ def scene_from_text(text: str, label: str, base_dir: Path, overrides: dict | Non
         raise SceneError(f"{label}: not valid TOML: {exc}") from None
     ctx = _Context(label, base_dir)
     _unknown_keys(ctx, data, TOP_LEVEL, "the top level")
+    bad = _non_finite(data)
+    if bad is not None:
+        where, value = bad
+        raise ctx.error(where, f"must be finite, got {value!r}")
     if isinstance(data.get("hair"), list):  # [[hair]]: one table, written as an array of tables
         if len(data["hair"]) != 1:
             raise ctx.error("[[hair]]", f"a scene takes one hair table, got {len(data['hair'])}")
@@ -263,8 +276,17 @@ def scene_from_text(text: str, label: str, base_dir: Path, overrides: dict | Non
     dt = ctx.value(sim, "simulation", "dt")
     steps = ctx.value(sim, "simulation", "steps")
     if steps is None:
-        steps = int(round(ctx.value(sim, "simulation", "duration") / dt))
-    name = ctx.value(info, "scene", "name") or (Path(label).stem if label.endswith(".toml") else label.split()[-1])
+        duration = ctx.value(sim, "simulation", "duration")
+        if dt > duration:
+            raise ctx.error("[simulation] dt", f"dt = {dt:g} s is larger than the duration {duration:g} s, "
+                            "so the run would take no step; choose a smaller dt or a longer duration")  # fmt: skip
+        if duration / dt > MAX_STEPS:
+            raise ctx.error("[simulation] duration", f"duration / dt = {duration / dt:.3g} steps is more than "
+                            f"{MAX_STEPS:.3g}")  # fmt: skip
+        steps = int(round(duration / dt))
+    elif steps > MAX_STEPS:
+        raise ctx.error("[simulation] steps", f"steps = {steps} is more than {MAX_STEPS:.3g}")
+    name = _name(ctx, info, label)
     return Scene(
         name=name,
         description=ctx.value(info, "scene", "description"),
@@ -379,21 +401,84 @@ class _Context:
 
     def load_file(self, name: str, key: str | None, where: str) -> np.ndarray:
         path = self.base_dir / name
-        if not path.is_file():
+        try:
+            found = path.is_file()
+        except (OSError, ValueError):  # a name with a NUL byte, or too long
+            found = False
+        if not found:
             raise self.error(where, f"array file {name!r} not found in {self.base_dir}")
         try:
             loaded = np.load(path, allow_pickle=False)
-        except (OSError, ValueError) as exc:
+            if isinstance(loaded, np.lib.npyio.NpzFile):
+                with loaded:
+                    keys = list(loaded.keys())
+                    if key is None and len(keys) == 1:
+                        key = keys[0]
+                    if key not in keys:
+                        raise self.error(where, f"{name!r} holds {keys}; choose one with key = '...'")
+                    loaded = loaded[key]
+                    name = f"{name}[{key!r}]"
+        except (OSError, ValueError, EOFError, zipfile.BadZipFile) as exc:
+            if isinstance(exc, SceneError):
+                raise
             raise self.error(where, f"cannot read {name!r} as .npy/.npz: {exc}") from None
-        if isinstance(loaded, np.lib.npyio.NpzFile):
-            with loaded:
-                keys = list(loaded.keys())
-                if key is None and len(keys) == 1:
-                    key = keys[0]
-                if key not in keys:
-                    raise self.error(where, f"{name!r} holds {keys}; choose one with key = '...'")
-                return loaded[key]
+        if loaded.dtype.kind not in "biuf":
+            raise self.error(where, f"{name!r} must hold numbers, got dtype {loaded.dtype}")
+        if loaded.dtype.kind == "f" and not np.all(np.isfinite(loaded)):
+            i = tuple(int(j) for j in np.argwhere(~np.isfinite(loaded))[0])
+            raise self.error(where, f"{name!r} holds a non-finite number at {list(i)}: {loaded[i]}")
         return loaded
+
+
+def _name(ctx: _Context, info: dict, label: str) -> str:
+    """The scene's name, which names its output files: ``[scene] name``, else the file's or built-in's name."""
+    given = ctx.value(info, "scene", "name")
+    name = given or (Path(label).stem if label.endswith(".toml") else label.split()[-1])
+    try:
+        return check.file_name(name, "name")
+    except ValueError as exc:
+        hint = "" if given else " (taken from the scene file's name; set [scene] name)"
+        raise ctx.error("[scene] name", f"{exc}{hint}; the trajectory is written as NAME.h5 in the output "
+                        "folder") from None  # fmt: skip
+
+
+def _non_finite(data, where: str = "") -> tuple[str, float] | None:
+    """The place and value of the first infinite or NaN number in parsed TOML, or None.
+
+    Places read as in the other errors: ``[rope] stiffness``, ``[[terms]] #2 (Spring) stiffness``,
+    ``[particles] positions[3][1]``.
+    """
+    if isinstance(data, float):
+        return None if np.isfinite(data) else (where, data)
+    if isinstance(data, dict):
+        for key, value in data.items():
+            if not where and isinstance(value, list) and all(isinstance(v, dict) for v in value) and value:
+                for i, table in enumerate(value):  # [[terms]], [[hair]]
+                    kind = f" ({table['type']})" if isinstance(table.get("type"), str) else ""
+                    found = _non_finite(table, f"[[{key}]] #{i + 1}{kind}")
+                    if found:
+                        return found
+                continue
+            if not where and isinstance(value, dict):
+                place = f"[{key}]"
+            elif isinstance(value, list) and value and all(isinstance(v, dict) for v in value):
+                inner = f"{where[1:-1]}.{key}" if where.startswith("[") and not where.startswith("[[") else key
+                for i, table in enumerate(value):  # [[orbit.bodies]]
+                    found = _non_finite(table, f"[[{inner}]] #{i + 1}")
+                    if found:
+                        return found
+                continue
+            else:
+                place = f"{where} {key}" if where else key
+            found = _non_finite(value, place)
+            if found:
+                return found
+    elif isinstance(data, list):
+        for i, value in enumerate(data):
+            found = _non_finite(value, f"{where}[{i}]")
+            if found:
+                return found
+    return None
 
 
 def _suggest(key: str, allowed) -> str:

@@ -18,6 +18,7 @@ from matplotlib import animation  # noqa: E402
 from mpl_toolkits.mplot3d.art3d import Line3DCollection  # noqa: E402
 
 from ..io import TrajectoryFile  # noqa: E402
+from ..io.atomic import replacing  # noqa: E402
 from ..io.topology import polylines  # noqa: E402
 
 #: At most this many frames go into an animation (evenly spaced).
@@ -45,14 +46,20 @@ def render_animation(path, out, *, max_frames: int = MAX_FRAMES, fps: int | None
     if out.suffix == ".mp4" and not mp4_available():
         raise ValueError(f"{out}: writing MP4 needs ffmpeg on the PATH; write a .gif instead")
     with TrajectoryFile(path) as f:
+        if f.n_frames == 0:
+            raise ValueError(f"{path}: the trajectory has no frames to draw")
         frames = _frame_indices(f.n_frames, max_frames)
         lines = polylines(f.connectivity) or None
         name = f.parameters.get("scene_name", Path(path).stem)
         lo, hi = np.full(3, np.inf), np.full(3, -np.inf)
         for i in frames:
             x, _ = f.frame(int(i))
-            lo, hi = np.minimum(lo, x.min(axis=0)), np.maximum(hi, x.max(axis=0))
-        centre, half = (lo + hi) / 2, max((hi - lo).max() / 2, 1e-9) * 1.05
+            x = x[np.isfinite(x).all(axis=1)]  # a damaged frame: draw what can be drawn
+            if len(x):
+                lo, hi = np.minimum(lo, x.min(axis=0)), np.maximum(hi, x.max(axis=0))
+        if not np.all(np.isfinite(lo) & np.isfinite(hi)):
+            lo, hi = -np.ones(3), np.ones(3)
+        centre, half = (lo + hi) / 2, min(max((hi - lo).max() / 2, 1e-9), 1e300) * 1.05
         fig = plt.figure(figsize=(6, 6), dpi=80)
         ax = fig.add_subplot(projection="3d")
         ax.set_xlim(centre[0] - half, centre[0] + half)
@@ -81,11 +88,11 @@ def render_animation(path, out, *, max_frames: int = MAX_FRAMES, fps: int | None
         )
         clock = ax.text2D(0.02, 0.95, "", transform=ax.transAxes, family="monospace")
         history = []
-        fps = (
-            fps or max(1, min(30, round(len(frames) / max(f.times[-1] - f.times[0], 1e-12)))) if len(frames) > 1 else 10
-        )
+        span = float(f.times[-1] - f.times[0]) if len(frames) > 1 else 0.0
+        rate = len(frames) / span if np.isfinite(span) and span > 1e-12 else 10.0
+        fps = fps or (max(1, min(30, round(rate))) if len(frames) > 1 else 10)
         writer = animation.PillowWriter(fps=fps) if out.suffix == ".gif" else animation.FFMpegWriter(fps=fps)
-        with writer.saving(fig, str(out), dpi=80):
+        with replacing(out) as tmp, writer.saving(fig, str(tmp), dpi=80):
             for i in frames:
                 x, _ = f.frame(int(i))
                 if lines is not None:
@@ -120,6 +127,9 @@ def plot_energy(path, out) -> Path:
     ax.grid(alpha=0.3)
     ax.legend()
     fig.tight_layout()
-    fig.savefig(out)
-    plt.close(fig)
+    try:
+        with replacing(out) as tmp:
+            fig.savefig(tmp)
+    finally:
+        plt.close(fig)
     return out

@@ -10,7 +10,7 @@ Frames are streamed: the server keeps the file open and reads one frame when
 it is shown, and the page receives only what is drawn for that frame. Above
 ``max_segments`` line segments (or ``max_points`` points) every k-th strand
 (point) is drawn, so a trajectory of millions of particles stays responsive.
-The server listens on 127.0.0.1 only. While a simulation is still writing the
+The server listens on 127.0.0.1 only, unless another host is asked for. While a simulation is still writing the
 file, the viewer takes in its new frames about once a second.
 """
 
@@ -27,6 +27,8 @@ import numpy as np
 from ..io import TrajectoryFile
 from ..io.topology import grid_triangles, layout
 
+#: The address the viewer listens on unless told otherwise: this machine only.
+LOOPBACK = "127.0.0.1"
 #: Default drawing limits: above them every k-th strand (point) is drawn.
 MAX_SEGMENTS = 200_000
 MAX_POINTS = 200_000
@@ -41,11 +43,16 @@ POINT_COLOR = (40, 110, 200)
 
 
 class TrajectoryViewer:
-    """Serve the trajectory file ``path`` on http://127.0.0.1:PORT (``port=0``: a free port).
+    """Serve the trajectory file ``path`` on http://HOST:PORT (``port=0``: a free port).
+
+    What the server sends is viser's page (its own client files, which viser
+    serves from its package, refusing paths with ``..``) and the drawn data of
+    the frames; nothing else of the file system is reachable.
 
     Parameters
     ----------
     path : trajectory file
+    host : str, default ``LOOPBACK`` (127.0.0.1: reachable from this machine only)
     port : int, default 0 (the system picks a free port)
     max_segments, max_points : int
         Drawing limits; above them every k-th strand or point is drawn.
@@ -53,12 +60,14 @@ class TrajectoryViewer:
     Use as a context manager, or call :meth:`close`. :attr:`url` is the page.
     """
 
-    def __init__(self, path, *, port: int = 0, max_segments: int = MAX_SEGMENTS, max_points: int = MAX_POINTS) -> None:
+    def __init__(self, path, *, host: str = LOOPBACK, port: int = 0, max_segments: int = MAX_SEGMENTS,
+                 max_points: int = MAX_POINTS) -> None:  # fmt: skip
         try:
             import viser
         except ImportError as exc:
             raise ValueError(f"the viewer needs viser: pip install 'potentia[view]' ({exc})") from None
         self.path = Path(path)
+        self.host = host
         self.file = TrajectoryFile(self.path)
         self.n_frames = self.file.n_frames
         if self.n_frames == 0:
@@ -71,7 +80,7 @@ class TrajectoryViewer:
         self._stop = threading.Event()
         self._plan(max_segments, max_points)
         with contextlib.redirect_stdout(io.StringIO()):  # viser prints a banner; the caller prints the URL
-            self.server = viser.ViserServer(host="127.0.0.1", port=port, label="potentia", verbose=False)
+            self.server = viser.ViserServer(host=host, port=port, label="potentia", verbose=False)
         self._build(viser)
         self.show(0)
         self._player = threading.Thread(target=self._play_loop, name="potentia-view-player", daemon=True)
@@ -216,7 +225,8 @@ class TrajectoryViewer:
     @property
     def url(self) -> str:
         """The page's address."""
-        return f"http://127.0.0.1:{self.server.get_port()}"
+        host = f"[{self.host}]" if ":" in self.host else self.host
+        return f"http://{host}:{self.server.get_port()}"
 
     @property
     def frame(self) -> int:
