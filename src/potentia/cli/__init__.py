@@ -20,7 +20,7 @@ from ..errors import SimulationError
 from ..integrators import INTEGRATORS
 from ..io import TrajectoryFile, TrajectoryFileError, TrajectoryWriter
 from ..io.exports import FORMATS, ExportError, export
-from ..io.h5md import DiskFullError
+from ..io.h5md import DiskFullError, acquire_lock
 from ..scenes import Scene, SceneError, builtin_names, builtin_text, load_scene, reference, scene_from_text
 from ..simulator import Simulator
 from ..viz.viewer import LOOPBACK, MAX_SEGMENTS
@@ -188,7 +188,15 @@ def cmd_run(args) -> int:
         "potentia_version": __version__,
     }  # fmt: skip
     try:
-        writer = TrajectoryWriter(path, s.masses, s.fixed, parameters, scene.connectivity(), scene.geometry())
+        lock = acquire_lock(path)  # before looking at the file: another run may be about to create it
+    except OSError as exc:
+        raise UsageError(f"cannot write {path}: {exc.strerror or exc}") from None
+    if path.exists() and not args.force:
+        lock.release()
+        raise UsageError(f"{path} exists; pass --force to overwrite it, or choose another --out")
+    try:
+        writer = TrajectoryWriter(path, s.masses, s.fixed, parameters, scene.connectivity(), scene.geometry(),
+                                  lock=lock)  # fmt: skip
     except DiskFullError as exc:
         raise Failure(f"{exc}; nothing was written") from None
     except OSError as exc:
@@ -221,6 +229,19 @@ def _write_failed(writer: TrajectoryWriter, exc: OSError) -> Failure:
 
 
 def cmd_resume(args) -> int:
+    if not args.file.is_file():
+        TrajectoryFile(args.file)  # says what the path is instead
+    try:
+        lock = acquire_lock(args.file)  # first: another process may be writing it
+    except OSError as exc:
+        raise UsageError(f"{args.file}: cannot be opened for writing ({exc.strerror or exc})") from None
+    try:
+        return _resume(args, lock)
+    finally:
+        lock.release()  # the writer releases it when it closes; this is for an error before
+
+
+def _resume(args, lock) -> int:
     with TrajectoryFile(args.file) as f:
         p = f.parameters
         missing = [k for k in ("dt", "steps", "integrator", "record_every", "seed", "scene_dir") if k not in p]
@@ -243,7 +264,7 @@ def cmd_resume(args) -> int:
     sim = Simulator(scene.system, scene.dt, scene.integrator)
     sim.step_count, sim.time = step, step * scene.dt
     try:
-        writer = TrajectoryWriter.reopen(args.file)
+        writer = TrajectoryWriter.reopen(args.file, lock=lock)
     except DiskFullError as exc:
         raise Failure(str(exc)) from None
     except OSError as exc:
@@ -366,33 +387,47 @@ def cmd_view(args) -> int:
     if not 0 <= args.port <= 65535:
         raise UsageError(f"potentia view: --port {args.port} is not a port number (0 … 65535; 0 picks a free one)")
     host = LOOPBACK if args.host is None else args.host
+    _check_bindable(host, args.port)
     try:  # a bad file is a TrajectoryFileError, a ValueError
         viewer = TrajectoryViewer(args.file, host=host, port=args.port, max_segments=args.max_segments)
     except ValueError as exc:
         raise UsageError(str(exc)) from None
     except OSError as exc:  # the port is taken, or the address is not this machine's
         raise UsageError(f"potentia view: cannot listen on {host}:{args.port} ({exc.strerror or exc})") from None
-    if args.host is not None and not _is_loopback(host):
-        print(f"potentia view: warning: listening on {host}: the page, and the trajectory it shows, can be "
-              "reached from the network", file=sys.stderr, flush=True)  # fmt: skip
-    print(f"potentia view: {args.file} ({viewer.n_frames} frames) at {viewer.url}", flush=True)
-    print("  press Ctrl-C to stop", flush=True)
-    if args.open:
-        import webbrowser
-
-        webbrowser.open(viewer.url)
-    stop = threading.Event()
-    previous = signal.signal(signal.SIGTERM, lambda *_: stop.set())
+    stop = threading.Event()  # Ctrl-C and SIGTERM end the loop below, from the moment the server runs
+    previous = {sig: signal.signal(sig, lambda *_: stop.set()) for sig in (signal.SIGINT, signal.SIGTERM)}
     try:
+        if args.host is not None and not _is_loopback(host):
+            print(f"potentia view: warning: listening on {host}: the page, and the trajectory it shows, can be "
+                  "reached from the network", file=sys.stderr, flush=True)  # fmt: skip
+        print(f"potentia view: {args.file} ({viewer.n_frames} frames) at {viewer.url}", flush=True)
+        print("  press Ctrl-C to stop", flush=True)
+        if args.open:
+            import webbrowser
+
+            webbrowser.open(viewer.url)
         while not stop.wait(0.5):
             pass
-    except KeyboardInterrupt:
-        pass
     finally:
-        signal.signal(signal.SIGTERM, previous)
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
         viewer.close()
     print("potentia view: stopped", flush=True)
     return 0
+
+
+def _check_bindable(host: str, port: int) -> None:
+    """Refuse an address this machine cannot listen on (viser would retry it without end)."""
+    import socket
+
+    try:
+        family, kind, proto, _, address = socket.getaddrinfo(host, port, type=socket.SOCK_STREAM)[0]
+        with socket.socket(family, kind, proto) as probe:
+            probe.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+            probe.bind(address)
+    except (OSError, UnicodeError) as exc:
+        reason = exc.strerror if isinstance(exc, OSError) and exc.strerror else str(exc)
+        raise UsageError(f"potentia view: cannot listen on {host}:{port} ({reason})") from None
 
 
 def _is_loopback(host: str) -> bool:

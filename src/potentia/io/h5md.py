@@ -109,6 +109,9 @@ class TrajectoryWriter:
         as a dataset: the scene's TOML text).
     connectivity : dict of name -> (m, k) int array
     geometry : dict of name -> float array, e.g. ``spheres`` (k, 4): centre and radius
+    lock : WriterLock, optional
+        The file's lock, if the caller took it already (:func:`acquire_lock`);
+        the writer releases it on closing.
 
     Raises
     ------
@@ -119,11 +122,11 @@ class TrajectoryWriter:
     """
 
     def __init__(self, path, masses, fixed, parameters: dict, connectivity: dict | None = None,
-                 geometry: dict | None = None) -> None:  # fmt: skip
+                 geometry: dict | None = None, *, lock: WriterLock | None = None) -> None:  # fmt: skip
         self.path = Path(path)
         n = len(masses)
         self._frame_bytes = 2 * n * 3 * 8 + 4 * 8
-        self._lock = _lock(self.path)
+        self._lock = lock if lock is not None else acquire_lock(self.path)
         self._tmp: Path | None = None
         try:
             arrays = [np.asarray(a) for a in (*(connectivity or {}).values(), *(geometry or {}).values())]
@@ -156,7 +159,7 @@ class TrajectoryWriter:
         self._values = [f[f"{group}/value"] for group, _ in _TIMED.values()]
 
     @classmethod
-    def reopen(cls, path) -> TrajectoryWriter:
+    def reopen(cls, path, *, lock: WriterLock | None = None) -> TrajectoryWriter:
         """Open an existing potentia file to append more frames (for ``resume``).
 
         A file whose writer was killed still carries HDF5's "open for writing"
@@ -164,12 +167,13 @@ class TrajectoryWriter:
         frame, to a new file beside it, which replaces it atomically: the
         original is never modified in place, and never lost. The file is
         opened straight into SWMR mode, so that it is consistent on disk at
-        every moment from then on.
+        every moment from then on. ``lock``: the file's lock, if the caller
+        took it already (:func:`acquire_lock`); the writer releases it on closing.
         """
         self = cls.__new__(cls)
         self.path = Path(path)
         self._tmp = None
-        self._lock = _lock(self.path)
+        self._lock = lock if lock is not None else acquire_lock(self.path)
         try:
             try:
                 f = _open_swmr_writer(self.path)
@@ -285,9 +289,10 @@ class TrajectoryWriter:
         self.close()
 
 
-def _lock(path: Path) -> WriterLock:
+def acquire_lock(path: str | os.PathLike) -> WriterLock:
+    """The lock on writing the trajectory ``path``; TrajectoryFileError if another process writes it."""
     try:
-        return WriterLock(path)
+        return WriterLock(Path(path))
     except FileBusyError as exc:
         raise TrajectoryFileError(str(exc)) from None
 

@@ -59,7 +59,13 @@ def _i(default, doc, **kw):
 
 SCHEMA: dict[str, dict[str, Field]] = {
     "scene": {
-        "name": Field("str", "", "", "name shown in summaries and file names"),
+        "name": Field(
+            "str",
+            "",
+            "",
+            "name shown in summaries and file names (NAME.h5 in --out): a plain file "
+            "name, without / or \\ or control characters; empty: the scene file's name",
+        ),
         "description": Field("str", "", "", "one line about the scene"),
     },
     "simulation": {
@@ -407,6 +413,7 @@ class _Context:
             found = False
         if not found:
             raise self.error(where, f"array file {name!r} not found in {self.base_dir}")
+        label = repr(name)
         try:
             loaded = np.load(path, allow_pickle=False)
             if isinstance(loaded, np.lib.npyio.NpzFile):
@@ -417,16 +424,16 @@ class _Context:
                     if key not in keys:
                         raise self.error(where, f"{name!r} holds {keys}; choose one with key = '...'")
                     loaded = loaded[key]
-                    name = f"{name}[{key!r}]"
+                    label = f"{name!r}[{key!r}]"
         except (OSError, ValueError, EOFError, zipfile.BadZipFile) as exc:
             if isinstance(exc, SceneError):
                 raise
             raise self.error(where, f"cannot read {name!r} as .npy/.npz: {exc}") from None
         if loaded.dtype.kind not in "biuf":
-            raise self.error(where, f"{name!r} must hold numbers, got dtype {loaded.dtype}")
+            raise self.error(where, f"{label} must hold numbers, got dtype {loaded.dtype}")
         if loaded.dtype.kind == "f" and not np.all(np.isfinite(loaded)):
             i = tuple(int(j) for j in np.argwhere(~np.isfinite(loaded))[0])
-            raise self.error(where, f"{name!r} holds a non-finite number at {list(i)}: {loaded[i]}")
+            raise self.error(where, f"{label} holds a non-finite number at {list(i)}: {loaded[i]}")
         return loaded
 
 
