@@ -90,10 +90,10 @@ def test_a_write_that_fails_anyway_is_one_line_and_exit_1_not_a_crash(tmp_path):
 
 @pytest.fixture
 def small_disk(tmp_path):
-    """A 600 KiB tmpfs: a real ENOSPC. Needs the right to mount (root here and in CI)."""
+    """A 1200 KiB tmpfs: a real ENOSPC. Needs the right to mount (root here and in CI)."""
     mount = tmp_path / "disk"
     mount.mkdir()
-    done = subprocess.run(["mount", "-t", "tmpfs", "-o", "size=600k", "tmpfs", str(mount)], capture_output=True)
+    done = subprocess.run(["mount", "-t", "tmpfs", "-o", "size=1200k", "tmpfs", str(mount)], capture_output=True)
     if done.returncode != 0:
         pytest.skip(f"cannot mount a small tmpfs here: {done.stderr.decode().strip()}")
     yield mount
@@ -102,7 +102,9 @@ def small_disk(tmp_path):
 
 def test_a_full_disk_stops_the_run_with_every_frame_kept(small_disk, tmp_path):
     filler = small_disk / "other.bin"
-    filler.write_bytes(b"\0" * 300_000)  # someone else's data, which must survive
+    st = os.statvfs(small_disk)
+    size = st.f_bavail * st.f_frsize - 300_000  # someone else's data, which must survive
+    filler.write_bytes(b"\0" * size)
     result = potentia_limited([*ROPE, "--out", str(small_disk / "out")], tmp_path)
     assert result.returncode == 1, result.stderr
     assert "free space on the disk" in one_line(result.stderr)
@@ -110,7 +112,7 @@ def test_a_full_disk_stops_the_run_with_every_frame_kept(small_disk, tmp_path):
     with TrajectoryFile(path) as f:
         kept = f.n_frames
         assert kept > 1 and f.steps.tolist() == list(range(kept))
-    assert filler.stat().st_size == 300_000
+    assert filler.stat().st_size == size
     filler.unlink()  # room again
     resumed = potentia_limited(["resume", str(path), "--quiet", "--no-preview"], tmp_path)
     assert resumed.returncode == 0, resumed.stderr
