@@ -54,33 +54,30 @@ def test_the_server_serves_the_page_and_no_other_file(hair_file, tmp_path):
             assert b"root:" not in body and b"not for the network" not in body and b"HDF" not in body, target
 
 
-def _view(*args):
-    return subprocess.Popen([sys.executable, "-m", "potentia", "view", *args], stdout=subprocess.PIPE,
+def _view_and_stop(*args) -> tuple[str, int, str]:
+    """Start ``potentia view ARGS``, read its address line, stop it with Ctrl-C: (line, exit code, stderr)."""
+    proc = subprocess.Popen([sys.executable, "-m", "potentia", "view", *args], stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE, text=True)  # fmt: skip
-
-
-def test_view_warns_in_one_line_when_listening_beyond_loopback(hair_file):
-    proc = _view(str(hair_file), "--host", "0.0.0.0")
     try:
         line = proc.stdout.readline()
-        assert re.search(r"at http://0\.0\.0\.0:\d+", line), line
     finally:
         proc.send_signal(signal.SIGINT)
         _, err = proc.communicate(timeout=60)
-    assert proc.returncode == 0
+    return line, proc.returncode, err
+
+
+def test_view_warns_in_one_line_when_listening_beyond_loopback(hair_file):
+    line, code, err = _view_and_stop(str(hair_file), "--host", "0.0.0.0")
+    assert re.search(r"at http://0\.0\.0\.0:\d+", line), line
+    assert code == 0
     lines = err.strip().splitlines()
     assert len(lines) == 1 and "warning: listening on 0.0.0.0" in lines[0] and "from the network" in lines[0], err
 
 
 def test_view_on_loopback_says_nothing_and_refuses_a_foreign_address(hair_file):
-    proc = _view(str(hair_file))
-    try:
-        line = proc.stdout.readline()
-        assert re.search(r"at http://127\.0\.0\.1:\d+", line), line
-    finally:
-        proc.send_signal(signal.SIGINT)
-        _, err = proc.communicate(timeout=60)
-    assert proc.returncode == 0 and err == ""
+    line, code, err = _view_and_stop(str(hair_file))
+    assert re.search(r"at http://127\.0\.0\.1:\d+", line), line
+    assert code == 0 and err == ""
     bad = subprocess.run([sys.executable, "-m", "potentia", "view", str(hair_file), "--host", "192.0.2.1"],
                          capture_output=True, text=True, timeout=60)  # fmt: skip
     assert bad.returncode == 2
