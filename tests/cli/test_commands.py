@@ -130,8 +130,10 @@ def test_check_exits_1_when_a_term_fails(tmp_path, capsys, monkeypatch):
 
     monkeypatch.setattr(_kernels, "bend_blocks", wrong)
     assert main(["check", "rope"]) == 1
-    out = capsys.readouterr().out
-    assert "FAIL" in out and "BendSpring" in out
+    captured = capsys.readouterr()
+    assert "FAIL" in captured.out and "BendSpring" in captured.out
+    err = captured.err.strip().splitlines()
+    assert len(err) == 1 and "rope: derivative check failed for BendSpring (initial state)" in err[0], err
 
 
 def test_every_command_has_help_with_examples(capsys):

@@ -10,6 +10,7 @@ import threading
 import time
 import tomllib
 import traceback
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -463,21 +464,27 @@ def cmd_info(args) -> int:
 
 
 def cmd_check(args) -> int:
-    scene = load_scene(args.scene, {"seed": args.seed})
+    scene = load_scene(args.scene, {"seed": args.seed})  # validates the seed with the scene's
     s = scene.system
-    rng = np.random.default_rng(args.seed)
+    rng = np.random.default_rng(scene.seed)
     extent = float(np.ptp(s.x, axis=0).max()) or 1.0
     perturbed = s.x + 1e-3 * extent * rng.standard_normal(s.x.shape)
     velocities = 0.1 * rng.standard_normal(s.x.shape)
     velocities[s.fixed] = 0.0
-    ok = True
+    ok, failed = True, []
     for title, x, v in (("initial state", None, None), ("perturbed state", perturbed, velocities)):
-        report = check_derivatives(s, x=x, v=v, seed=args.seed)
+        try:
+            report = check_derivatives(s, x=x, v=v, seed=scene.seed)
+        except ValueError as exc:  # a term that cannot be evaluated at all there (an overflowing constant)
+            raise Failure(f"{scene.name}, {title}: the derivatives cannot be checked: {exc}") from None
         print(f"{scene.name}, {title}:")
         print("  " + str(report).replace("\n", "\n  "))
         ok &= report.ok
+        failed += [f"{r.term} ({title})" for r in report.rows if not r.ok]
     print("all terms pass" if ok else "some terms FAIL")
-    return 0 if ok else 1
+    if not ok:
+        raise Failure(f"{scene.name}: derivative check failed for {', '.join(failed)}; the report is above")
+    return 0
 
 
 def cmd_scenes(args) -> int:
@@ -512,7 +519,11 @@ def main(argv: list[str] | None = None) -> int:
         if args.command is None:
             parser.print_help()
             return 0
-        return COMMANDS[args.command](args)
+        with np.errstate(all="ignore"), warnings.catch_warnings():
+            # Floating-point trouble in the user's numbers shows up as the non-finite values that
+            # validation and the simulator report in one line; NumPy's warnings would only add lines.
+            warnings.simplefilter("ignore", RuntimeWarning)
+            return COMMANDS[args.command](args)
     except (UsageError, SceneError, TrajectoryFileError) as exc:
         print(f"potentia: error: {_one_line(exc)}", file=sys.stderr)
         return EXIT_BAD_INPUT

@@ -175,6 +175,8 @@ class TrajectoryWriter:
         self._tmp = None
         self._lock = lock if lock is not None else acquire_lock(self.path)
         try:
+            if not os.access(self.path, os.W_OK):  # not to be replaced by a rewritten copy either
+                raise PermissionError(errno.EACCES, "Permission denied", str(self.path))
             try:
                 f = _open_swmr_writer(self.path)
             except OSError:
@@ -182,6 +184,11 @@ class TrajectoryWriter:
                 f = _open_swmr_writer(self.path)
             try:
                 _check_layout(f, self.path)
+                extensible = [name for name in _SHAPES if "/" in name and name.rsplit("/", 1)[1] in _EXTENDED]
+                fixed_size = [name for name in extensible if f[name].chunks is None or f[name].maxshape[0] is not None]
+                if fixed_size:
+                    raise TrajectoryFileError(f"{self.path}: inconsistent file: {fixed_size[0]} cannot grow, so no "
+                                              "frame can be appended (it is not as potentia writes it)")  # fmt: skip
                 self._attach(f)
                 frames = _frame_count(f)
                 for ds in [*self._values, self._step, self._time]:
@@ -540,6 +547,8 @@ _SHAPES = {
     **{f"{group}/step": ("iu", 1, ()) for group, _ in _TIMED.values()},
     **{f"{group}/time": ("f", 1, ()) for group, _ in _TIMED.values()},
 }
+#: The datasets that every frame extends.
+_EXTENDED = ("value", "step", "time")
 #: The run settings that ``info`` and ``resume`` read, and their types.
 _PARAMETERS = {"dt": float, "steps": int, "record_every": int, "seed": int, "integrator": str, "scene_dir": str,
                "scene_name": str, "scene_label": str, "potentia_version": str}  # fmt: skip
@@ -551,7 +560,8 @@ def _check_layout(f: h5py.File, path: Path) -> None:
         missing = [name for name in required if name not in f]
         if missing:
             raise TrajectoryFileError(f"{path}: not a potentia trajectory (missing {missing[0]})")
-        n = f["particles/all/mass"].shape[0] if isinstance(f["particles/all/mass"], h5py.Dataset) else 0
+        mass = f["particles/all/mass"]
+        n = mass.shape[0] if isinstance(mass, h5py.Dataset) and mass.ndim == 1 else 0
         for name, (kinds, ndim, rest) in _SHAPES.items():
             ds = f[name]
             shape = tuple(n if r == "n" else r for r in rest)

@@ -14,10 +14,11 @@ vertex primvar ``fixed``.
 
 from __future__ import annotations
 
+import errno
 import os
 
 import numpy as np
-from pxr import Sdf, Usd, UsdGeom, Vt
+from pxr import Sdf, Tf, Usd, UsdGeom, Vt
 
 from .atomic import temporary_sibling
 from .export_job import ExportJob
@@ -94,8 +95,13 @@ def write_usd(job: ExportJob) -> None:
                 geom.GetWidthsAttr().Set(Vt.FloatArray.FromNumpy(np.full(len(idx), job.width, np.float32)), t)
     tmp = temporary_sibling(job.out)
     try:
-        if not stage.GetRootLayer().Export(str(tmp)):
-            raise OSError(f"USD could not write {tmp}")
+        try:
+            written = stage.GetRootLayer().Export(str(tmp))
+        except Tf.ErrorException as exc:  # a full disk, say: USD raises its own error
+            message = " ".join(str(exc).split())
+            raise OSError(errno.EIO, f"USD could not write {job.out} ({message[:300]})") from None
+        if not written:
+            raise OSError(errno.EIO, f"USD could not write {job.out}")
         os.replace(tmp, job.out)
     finally:
         tmp.unlink(missing_ok=True)

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import difflib
 import inspect
+import math
 import numbers
 import tomllib
 import zipfile
@@ -76,7 +77,7 @@ SCHEMA: dict[str, dict[str, Field]] = {
         "record_every": _i(1, "record a frame every this many steps", minimum=1),
         "gravity": Field("vec3", (0.0, 0.0, -9.81), "m/s²", "uniform gravitational acceleration ([0, 0, 0]: none)"),
         "drag": _f(0.0, "kg/s", "linear air drag on every particle", minimum=0.0),
-        "seed": _i(0, "seed of the random parts of generators"),
+        "seed": _i(0, "seed of the random parts of generators", minimum=0),
     },
     "particles": {
         "positions": Field("array", None, "m", "(n, 3) positions", required=True),
@@ -361,7 +362,9 @@ class _Context:
                 ok = ok and isinstance(value, numbers.Integral)
             if not ok:
                 raise self.error(where, f"must be {'an integer' if kind == 'int' else 'a number'}, got {value!r}")
-            if not np.isfinite(value):
+            if kind == "int" and not -(2**63) <= value < 2**63:
+                raise self.error(where, f"must be a 64-bit integer, got {value!r}")
+            if not math.isfinite(value):
                 raise self.error(where, f"must be finite, got {value!r}")
             if fld.positive and value <= 0:
                 raise self.error(where, f"must be > 0, got {value!r}")
