@@ -4,7 +4,7 @@ VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed-stamp
 
-.PHONY: test demo bench lint format clean
+.PHONY: test demo bench fuzz kills lint format clean
 
 $(STAMP): pyproject.toml
 	@$(PYTHON) -c 'import sys; sys.exit(0 if sys.version_info >= (3, 11) else "potentia needs Python >= 3.11; set PYTHON=python3.11")'
@@ -18,6 +18,16 @@ test: $(STAMP)
 
 demo: $(STAMP)
 	$(BIN)/potentia run hair --out out --force
+
+# A long fuzzing run (make test runs a bounded one): POTENTIA_FUZZ_FACTOR=N scales it further.
+fuzz: $(STAMP)
+	POTENTIA_FUZZ=long $(BIN)/python -m pytest tests/fuzz -q
+
+# A long SIGKILL campaign (make test kills 22 times): KILLS=N SEED=S.
+KILLS ?= 200
+SEED ?= 1
+kills: $(STAMP)
+	$(BIN)/python benchmarks/kills.py --kills $(KILLS) --seed $(SEED)
 
 bench: $(STAMP)
 	$(BIN)/python -m pip install --quiet -e '.[bench]'

@@ -29,6 +29,8 @@ from .hair import INFO_SIZE, write_hair
 from .topology import strands
 
 FORMATS = ("usd", "vtk", "hair")
+#: The widest drawn width (m): the formats store widths as float32.
+MAX_WIDTH = 1e30
 SUFFIX = {"usd": ".usdc", "vtk": ".pvd", "hair": "_hair"}  # the default output: NAME + this
 
 
@@ -70,7 +72,7 @@ def parse_frames(text: str | slice | None, n_frames: int) -> np.ndarray:
 def _default_width(f: TrajectoryFile) -> float:
     x, _ = f.frame(0)
     size = float(np.linalg.norm(np.ptp(x, axis=0))) if len(x) > 1 else 1.0
-    return 0.002 * size if size > 0 else 1e-3
+    return min(0.002 * size, MAX_WIDTH) if 0 < size < np.inf else 1e-3  # NaN or inf in a damaged file: 1 mm
 
 
 def export(
@@ -112,8 +114,8 @@ def export(
         if f.n_frames == 0:
             raise ExportError(f"{path}: the trajectory has no frames to export")
         chosen = parse_frames(frames, f.n_frames)
-        if width is not None and not (np.isfinite(width) and width > 0):
-            raise ExportError(f"width = {width} must be a positive number of metres")
+        if width is not None and not (np.isfinite(width) and 0 < width <= MAX_WIDTH):
+            raise ExportError(f"width = {width} must be a positive number of metres, at most {MAX_WIDTH:g}")
         if fps is not None and not (np.isfinite(fps) and fps > 0):
             raise ExportError(f"fps = {fps} must be a positive number of frames per second")
         if fps is not None and format != "usd":

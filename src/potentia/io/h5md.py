@@ -30,7 +30,7 @@ import errno
 import os
 import resource
 import stat
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from pathlib import Path
 
 import h5py
@@ -177,6 +177,9 @@ class TrajectoryWriter:
         try:
             if not os.access(self.path, os.W_OK):  # not to be replaced by a rewritten copy either
                 raise PermissionError(errno.EACCES, "Permission denied", str(self.path))
+            # Opening for writing already writes (the truncation of a half-written frame, HDF5's
+            # marks): with no room for that, HDF5 would fail half-way, so refuse before opening.
+            self._require(0, self.path.stat().st_size, "to open the file for appending")
             try:
                 f = _open_swmr_writer(self.path)
             except OSError:
@@ -251,7 +254,7 @@ class TrajectoryWriter:
             self._step[i] = step
             f.flush()
         except (OSError, RuntimeError) as exc:  # h5py reports a failed flush as RuntimeError
-            _abandon(f)
+            self._abandon()
             self._finish()
             raise WriteFailedError(
                 getattr(exc, "errno", None) or errno.EIO,
@@ -274,20 +277,38 @@ class TrajectoryWriter:
         self._lock.release()
 
     def close(self) -> None:
-        """Close the file and release its lock (idempotent)."""
-        if self._f.id.valid:
+        """Close the file and release its lock (idempotent).
+
+        Closing writes HDF5's last metadata. Without room for it, the file is
+        left as it is on disk instead (every frame flushed, in SWMR order), as a
+        killed writer leaves it, which every reader and ``resume`` accept.
+        """
+        if not self._f.id.valid:
+            self._finish()
+            return
+        try:
+            if self._tmp is not None:
+                os.replace(self._tmp, self.path)
+                self._tmp = None
+            size = max(self._f.id.get_filesize(), os.fstat(self._f.id.get_vfd_handle()).st_size)
             try:
-                if self._tmp is not None:
-                    os.replace(self._tmp, self.path)
-                    self._tmp = None
+                self._require(0, size, "to close the file")
+            except DiskFullError:
+                self._abandon()
+                return
+            try:
                 self._f.close()
             except (OSError, RuntimeError):
-                _abandon(self._f)
+                self._abandon()
                 raise
-            finally:
-                self._finish()
-        else:
+        finally:
             self._finish()
+
+    def _abandon(self) -> None:
+        def release():
+            self._values, self._step, self._time = [], None, None
+
+        _abandon(self._f, release)
 
     def __enter__(self) -> TrajectoryWriter:
         return self
@@ -359,14 +380,15 @@ def _open_swmr_writer(path: Path) -> h5py.File:
     return h5py.File(fid)
 
 
-def _abandon(f: h5py.File) -> None:
-    """Close a file after a failed write without letting HDF5 write to it again.
+def _abandon(f: h5py.File, release: Callable[[], None] | None = None) -> None:
+    """Close a file without letting HDF5 write to it again (after a failed write, or with no room).
 
     After a write error HDF5's cache is in a state it may not flush sanely (it
     crashed with SIGSEGV on closing such a file under a file-size limit). The
     file's descriptor is pointed at /dev/null first, so whatever HDF5 writes
-    on closing goes nowhere and the file on disk stays as the failure left it,
-    as a killed writer leaves it.
+    on closing goes nowhere and the file on disk stays as it was, as a killed
+    writer leaves it. ``release`` drops the caller's dataset handles, after
+    that and before the file is closed (closing a dataset writes too).
     """
     if not f.id.valid:
         return
@@ -379,6 +401,8 @@ def _abandon(f: h5py.File) -> None:
             os.close(null)
     except (OSError, RuntimeError, ValueError):
         pass
+    if release is not None:
+        release()
     try:
         f.close()
     except (OSError, RuntimeError):
