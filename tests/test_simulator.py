@@ -67,7 +67,9 @@ def test_blow_up_raises_simulation_error_naming_the_step_and_keeps_the_last_fini
     s = pt.ParticleSystem([[0.0, 0.0, 0.0], [1.5, 0.0, 0.0]])
     s.add(pt.Spring([[0, 1]], 1e4, rest_length=1.0))
     sim = pt.Simulator(s, 0.5, integrator="explicit_euler")
-    with pytest.raises(pt.SimulationError, match=r"step \d+ \(t = .*\) made the state non-finite.*smaller dt.*implicit_euler") as err:
+    with pytest.raises(
+        pt.SimulationError, match=r"step \d+ \(t = .*\) made the state non-finite.*smaller dt.*implicit_euler"
+    ) as err:
         sim.step(2000)
     assert err.value.step == sim.step_count + 1
     assert np.all(np.isfinite(s.x)) and np.all(np.isfinite(s.v))

@@ -630,10 +630,8 @@ def _text(value, path: Path) -> str:
 
 
 def _frame_count(f: h5py.File) -> int:
-    return min(
-        f["particles/all/position/step"].shape[0],
-        *(f[f"{group}/value"].shape[0] for group, _ in _TIMED.values()),
-    )
+    """Frames that every timed dataset holds (a writer extends them one after the other)."""
+    return min(f[name].shape[0] for group, _ in _TIMED.values() for name in (f"{group}/{p}" for p in _EXTENDED))
 
 
 def _plain(value):

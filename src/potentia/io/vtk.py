@@ -10,13 +10,14 @@ ParaView opens the animation at once with the right time axis.
 
 from __future__ import annotations
 
+import errno
 import os
 import shutil
 from xml.sax.saxutils import quoteattr
 
 import numpy as np
 from vtkmodules.util.numpy_support import numpy_to_vtk, numpy_to_vtkIdTypeArray
-from vtkmodules.vtkCommonCore import vtkPoints
+from vtkmodules.vtkCommonCore import vtkObject, vtkPoints
 from vtkmodules.vtkCommonDataModel import vtkCellArray, vtkPolyData
 from vtkmodules.vtkIOXML import vtkXMLPolyDataWriter
 
@@ -52,6 +53,8 @@ def write_vtk(job: ExportJob) -> None:
     tmp = temporary_sibling(folder, "")
     tmp.mkdir()
     entries = []
+    warnings = vtkObject.GetGlobalWarningDisplay()
+    vtkObject.GlobalWarningDisplayOff()  # VTK prints its errors itself; a failed Write() is reported below
     try:
         writer = vtkXMLPolyDataWriter()
         writer.SetDataModeToAppended()
@@ -74,7 +77,7 @@ def write_vtk(job: ExportJob) -> None:
             writer.SetFileName(str(tmp / name))
             writer.SetInputData(poly)
             if writer.Write() != 1:
-                raise OSError(f"VTK could not write {tmp / name}")
+                raise OSError(errno.EIO, f"VTK could not write {folder / name}")
             entries.append((t, f"{folder.name}/{name}"))
         body = "\n".join(
             f'    <DataSet timestep="{t!r}" group="" part="0" file={quoteattr(name)}/>' for t, name in entries
@@ -100,3 +103,5 @@ def write_vtk(job: ExportJob) -> None:
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
         raise
+    finally:
+        vtkObject.SetGlobalWarningDisplay(warnings)
