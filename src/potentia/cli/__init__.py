@@ -253,6 +253,9 @@ def _resume(args, lock) -> int:
         x, v = f.frame(-1)
         step = int(f.steps[-1])
         n = f.n_particles
+        if not (np.isfinite(x).all() and np.isfinite(v).all()):
+            raise TrajectoryFileError(f"{args.file}: its last frame (step {step}) holds non-finite positions or "
+                                      "velocities, so the run cannot continue from it")  # fmt: skip
     overrides = {k: p[k] for k in ("dt", "steps", "integrator", "record_every", "seed")}
     scene = scene_from_text(f.scene, label=p.get("scene_label", str(args.file)), base_dir=Path(p["scene_dir"]),
                             overrides=overrides)  # fmt: skip
