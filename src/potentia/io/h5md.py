@@ -434,7 +434,7 @@ class TrajectoryFile:
 
     def _read_header(self) -> None:
         f = self._f
-        self.masses = f["particles/all/mass"][()]
+        self.masses = f["particles/all/mass"][()].astype(np.float64, copy=False)
         self.fixed = f["particles/all/fixed"][()].astype(bool)
         self.n_particles = len(self.masses)
         self._read_counts()
@@ -455,10 +455,11 @@ class TrajectoryFile:
     def _read_counts(self) -> None:
         f = self._f
         self.n_frames = _frame_count(f)
-        self.steps = f["particles/all/position/step"][: self.n_frames]
-        self.times = f["particles/all/position/time"][: self.n_frames]
-        self.kinetic_energy = f["observables/kinetic_energy/value"][: self.n_frames]
-        self.potential_energy = f["observables/potential_energy/value"][: self.n_frames]
+        F = self.n_frames
+        self.steps = f["particles/all/position/step"][:F].astype(np.int64, copy=False)
+        self.times = f["particles/all/position/time"][:F].astype(np.float64, copy=False)
+        self.kinetic_energy = f["observables/kinetic_energy/value"][:F].astype(np.float64, copy=False)
+        self.potential_energy = f["observables/potential_energy/value"][:F].astype(np.float64, copy=False)
 
     def refresh(self) -> int:
         """Take in the frames a running writer has flushed since the file was opened; returns the frame count.
@@ -483,9 +484,9 @@ class TrajectoryFile:
             raise IndexError(f"frame {i} out of range: {self.path} holds {self.n_frames} frames")
         i %= self.n_frames
         with _damage(self.path, f"frame {i}"):
-            return (
-                self._f["particles/all/position/value"][i],
-                self._f["particles/all/velocity/value"][i],
+            return (  # float64 whatever the file stores (another writer may use float32)
+                self._f["particles/all/position/value"][i].astype(np.float64, copy=False),
+                self._f["particles/all/velocity/value"][i].astype(np.float64, copy=False),
             )
 
     def frames(self, start: int = 0, stop: int | None = None, step: int = 1) -> Iterator[tuple]:
@@ -501,8 +502,8 @@ class TrajectoryFile:
             return Trajectory(
                 times=self.times.copy(),
                 steps=self.steps.copy(),
-                positions=self._f["particles/all/position/value"][:F],
-                velocities=self._f["particles/all/velocity/value"][:F],
+                positions=self._f["particles/all/position/value"][:F].astype(np.float64, copy=False),
+                velocities=self._f["particles/all/velocity/value"][:F].astype(np.float64, copy=False),
                 kinetic_energy=self.kinetic_energy.copy(),
                 potential_energy=self.potential_energy.copy(),
             )
