@@ -99,3 +99,16 @@ def test_a_step_count_past_any_run_is_refused(tmp_path):
     text = "[simulation]\ndt = 1e-300\nduration = 1e300\n\n[rope]\npoints = 5\n"
     with pytest.raises(SceneError, match=r"\[simulation\] duration: duration / dt = inf steps is more than"):
         load_scene(scene_file(tmp_path, text))
+
+
+def test_absurd_generator_sizes_are_refused_before_anything_is_allocated(tmp_path, monkeypatch):
+    with pytest.raises(SceneError, match=r"\[rope\]: points 9223372036854775807 is 9\.22e\+18 particles, more than"):
+        load_scene(scene_file(tmp_path, ROPE.replace("points = 5", "points = 9223372036854775807")))
+    import potentia.scenes.scene as scene_module
+
+    monkeypatch.setattr(scene_module, "_memory_available", lambda: 64 * 2**20)  # a 64 MiB machine
+    text = "[simulation]\nsteps = 1\n\n[cloth]\nnx = 300\nny = 300\n"
+    with pytest.raises(SceneError, match=r"\[cloth\]: nx 300 × ny 300 is 9e\+04 particles, which need at least "
+                                         r"0\.0858 GiB of memory; this machine has 0\.0625 GiB available"):  # fmt: skip
+        load_scene(scene_file(tmp_path, text))
+    assert load_scene(scene_file(tmp_path, text.replace("300", "30"))).system.n == 900

@@ -156,6 +156,14 @@ BODY = {
 TERM_TYPES = ("Spring", "ZeroLengthSpring", "DistanceSquared", "Distance", "PowerLaw", "BendSpring",
               "Plane", "Sphere", "Gravity", "Drag")  # fmt: skip
 TOP_LEVEL = (*SCHEMA, "terms")
+#: More particles than this are refused: 10⁹ particles need 24 GB for their positions alone.
+MAX_PARTICLES = 10**9
+#: A lower bound on the memory a generated particle takes (its state, mass, elements and
+#: Jacobian blocks; an implicit step needs about 3 KiB): scenes that cannot fit are refused
+#: when loaded, rather than killed by the kernel part-way.
+BYTES_PER_PARTICLE = 1024
+#: The keys whose product is a generator's particle count.
+COUNTS = {"rope": ("points",), "cloth": ("nx", "ny"), "hair": ("strands", "points")}
 #: More steps than this are refused (duration / dt that large is a typo, and overflows step counts).
 MAX_STEPS = 2**53
 
@@ -531,11 +539,36 @@ def _hair_file(ctx: _Context, data: dict) -> Structure:
         raise ctx.error("[hair]", str(exc)) from None
 
 
+def _memory_available() -> int | None:
+    """Bytes of memory available to a new allocation (Linux's MemAvailable), None where unknown."""
+    try:
+        with open("/proc/meminfo") as fh:
+            for line in fh:
+                if line.startswith("MemAvailable:"):
+                    return int(line.split()[1]) * 1024
+    except (OSError, ValueError, IndexError):
+        pass
+    return None
+
+
 def _generate(ctx: _Context, data: dict, name: str, seed: int) -> Structure:
     if name == "hair" and isinstance(data["hair"], dict) and "file" in data["hair"]:
         return _hair_file(ctx, data)
     t = ctx.table(data, name)
     kwargs = {key: ctx.value(t, name, key) for key in SCHEMA[name] if key in t}
+    if name in COUNTS:  # refuse absurd sizes before anything is allocated
+        keys = COUNTS[name]
+        sizes = [kwargs.get(key, SCHEMA[name][key].default) for key in keys]
+        n = math.prod(sizes)
+        given = " × ".join(f"{key} {size}" for key, size in zip(keys, sizes, strict=True))
+        if n > MAX_PARTICLES:
+            raise ctx.error(f"[{name}]", f"{given} is {n:.3g} particles, more than the {MAX_PARTICLES:.0e} a scene "
+                            "may have")  # fmt: skip
+        available = _memory_available()
+        if available is not None and n * BYTES_PER_PARTICLE > available:
+            raise ctx.error(f"[{name}]", f"{given} is {n:.3g} particles, which need at least "
+                            f"{n * BYTES_PER_PARTICLE / 2**30:.3g} GiB of memory; this machine has "
+                            f"{available / 2**30:.3g} GiB available")  # fmt: skip
     if name == "orbit":
         bodies = ctx.value(t, name, "bodies")  # required: a missing table is reported here
         kwargs["bodies"] = []
