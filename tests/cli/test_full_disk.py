@@ -73,10 +73,12 @@ def test_a_file_size_limit_stops_the_run_with_every_frame_kept_and_resume_comple
         assert np.array_equal(getattr(got, name), getattr(expected, name)), name
 
 
-def test_no_room_even_for_the_file_writes_nothing(tmp_path):
-    result = potentia_limited([*ROPE, "--out", "out"], tmp_path, fsize=20_000)
+@pytest.mark.parametrize("limit, what", [(20_000, "no room to create the file"), (75_000, "no room for frame 0")])
+def test_no_room_for_the_file_or_its_first_frame_writes_nothing(tmp_path, limit, what):
+    result = potentia_limited([*ROPE, "--out", "out"], tmp_path, fsize=limit)
     assert result.returncode == 1
-    assert "no room to create the file" in one_line(result.stderr)
+    line = one_line(result.stderr)
+    assert what in line and line.endswith("nothing was written"), line
     assert list((tmp_path / "out").iterdir()) == []
 
 

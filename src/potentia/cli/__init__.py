@@ -175,8 +175,6 @@ def cmd_run(args) -> int:
         raise AssertionError(f"the scene name {scene.name!r} leaves the output folder")
     if path.is_dir():
         raise UsageError(f"{path} is a folder; remove it, or choose another --out")
-    if path.exists() and not args.force:
-        raise UsageError(f"{path} exists; pass --force to overwrite it, or choose another --out")
     try:
         args.out.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
@@ -205,9 +203,9 @@ def cmd_run(args) -> int:
     sim = Simulator(s, scene.dt, scene.integrator)
     try:
         _append(writer, sim)
-    except (DiskFullError, OSError):
-        writer.close()
-        raise Failure(f"{path}: no room for the first frame; nothing was written") from None
+    except OSError as exc:  # DiskFullError included
+        writer.discard()
+        raise Failure(f"{exc}; nothing was written") from None
     return _record(scene, sim, writer, args)
 
 

@@ -128,6 +128,7 @@ class TrajectoryWriter:
         self._frame_bytes = 2 * n * 3 * 8 + 4 * 8
         self._lock = lock if lock is not None else acquire_lock(self.path)
         self._tmp: Path | None = None
+        self._abandoned = False
         try:
             arrays = [np.asarray(a) for a in (*(connectivity or {}).values(), *(geometry or {}).values())]
             layout_bytes = 9 * n + sum(a.size * 8 for a in arrays) + len(str(parameters.get("scene", ""))) * 4
@@ -172,7 +173,7 @@ class TrajectoryWriter:
         """
         self = cls.__new__(cls)
         self.path = Path(path)
-        self._tmp = None
+        self._tmp, self._abandoned = None, False
         self._lock = lock if lock is not None else acquire_lock(self.path)
         try:
             if not os.access(self.path, os.W_OK):  # not to be replaced by a rewritten copy either
@@ -267,12 +268,9 @@ class TrajectoryWriter:
             self._tmp = None
 
     def _finish(self) -> None:
-        """Give the name to a file that never got a frame, and the lock up."""
+        """Remove a temporary file that never took its name (the writer was abandoned), and give the lock up."""
         if self._tmp is not None:
-            if self._f.id.valid:
-                os.replace(self._tmp, self.path)
-            else:  # abandoned: remove it rather than give it the name
-                self._tmp.unlink(missing_ok=True)
+            self._tmp.unlink(missing_ok=True)
             self._tmp = None
         self._lock.release()
 
@@ -283,7 +281,7 @@ class TrajectoryWriter:
         left as it is on disk instead (every frame flushed, in SWMR order), as a
         killed writer leaves it, which every reader and ``resume`` accept.
         """
-        if not self._f.id.valid:
+        if self._abandoned or not self._f.id.valid:
             self._finish()
             return
         try:
@@ -304,7 +302,17 @@ class TrajectoryWriter:
         finally:
             self._finish()
 
+    def discard(self) -> None:
+        """Close and remove a file that never got a frame (and so never took its name); else :meth:`close`."""
+        if self._tmp is None:
+            self.close()
+            return
+        self._abandon()
+        self._finish()  # removes the temporary file, as the file is no longer open
+
     def _abandon(self) -> None:
+        self._abandoned = True
+
         def release():
             self._values, self._step, self._time = [], None, None
 
