@@ -389,13 +389,10 @@ def cmd_view(args) -> int:
     if not 0 <= args.port <= 65535:
         raise UsageError(f"potentia view: --port {args.port} is not a port number (0 … 65535; 0 picks a free one)")
     host = LOOPBACK if args.host is None else args.host
-    _check_bindable(host, args.port)
     try:  # a bad file is a TrajectoryFileError, a ValueError
         viewer = TrajectoryViewer(args.file, host=host, port=args.port, max_segments=args.max_segments)
-    except ValueError as exc:
+    except ValueError as exc:  # also an address or port this machine cannot listen on
         raise UsageError(str(exc)) from None
-    except OSError as exc:  # the port is taken, or the address is not this machine's
-        raise UsageError(f"potentia view: cannot listen on {host}:{args.port} ({exc.strerror or exc})") from None
     stop = threading.Event()  # Ctrl-C and SIGTERM end the loop below, from the moment the server runs
     previous = {sig: signal.signal(sig, lambda *_: stop.set()) for sig in (signal.SIGINT, signal.SIGTERM)}
     try:
@@ -416,20 +413,6 @@ def cmd_view(args) -> int:
         viewer.close()
     print("potentia view: stopped", flush=True)
     return 0
-
-
-def _check_bindable(host: str, port: int) -> None:
-    """Refuse an address this machine cannot listen on (viser would retry it without end)."""
-    import socket
-
-    try:
-        family, kind, proto, _, address = socket.getaddrinfo(host, port, type=socket.SOCK_STREAM)[0]
-        with socket.socket(family, kind, proto) as probe:
-            probe.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
-            probe.bind(address)
-    except (OSError, UnicodeError) as exc:
-        reason = exc.strerror if isinstance(exc, OSError) and exc.strerror else str(exc)
-        raise UsageError(f"potentia view: cannot listen on {host}:{port} ({reason})") from None
 
 
 def _is_loopback(host: str) -> bool:

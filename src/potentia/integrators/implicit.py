@@ -154,11 +154,6 @@ class ImplicitEuler(Integrator):
                     choice = "cg"
             elif not symmetric:
                 choice = "direct"
-        if not (np.isfinite(A.data).all() and np.isfinite(b).all()):
-            raise SolverError(
-                "the implicit system M − h D − h² K, h (f0 + h K v0) is not finite: a force or stiffness times "
-                "dt or dt² overflowed; choose a smaller dt or stiffness"
-            )
         y = None
         if choice == "banded":
             y = _banded_cholesky(A, b)
@@ -174,11 +169,14 @@ class ImplicitEuler(Integrator):
             try:
                 y = spla.splu(A.tocsc(), permc_spec="MMD_AT_PLUS_A").solve(b)
             except RuntimeError as exc:  # SuperLU: "Factor is exactly singular"
+                _refuse_non_finite(A, b)
                 raise SolverError(
                     f"the matrix M − h D − h² K of the implicit step is singular ({exc}): stiffness times dt² so "
                     "large that rounding loses the masses, or unconstrained free particles; choose a smaller dt "
                     "or stiffness"
                 ) from None
+        if not np.isfinite(y).all():  # the cause is found only then, to keep the O(nnz) scan off every step
+            _refuse_non_finite(A, b)
         self.last_solver = choice
         return y
 
@@ -198,6 +196,15 @@ class ImplicitEuler(Integrator):
             return None
         self._guess = y
         return y
+
+
+def _refuse_non_finite(A: sp.csr_array, b: np.ndarray) -> None:
+    """Raise SolverError if the system's entries are not finite (its solve could not mean anything)."""
+    if not (np.isfinite(A.data).all() and np.isfinite(b).all()):
+        raise SolverError(
+            "the implicit system M − h D − h² K, h (f0 + h K v0) is not finite: a force or stiffness times "
+            "dt or dt² overflowed; choose a smaller dt or stiffness"
+        )
 
 
 def _is_symmetric(A: sp.csr_array) -> bool:

@@ -89,6 +89,22 @@ def room_left(folder: Path, size: int) -> tuple[int, str]:
     return disk, f"the free space on the disk of {folder}"
 
 
+def require_room(path: Path, nbytes: int, size: int, purpose: str) -> None:
+    """Raise DiskFullError unless the file ``path`` of ``size`` bytes can grow by ``nbytes`` and the margin."""
+    room, limit = room_left(path.parent, size)
+    if room < nbytes + METADATA_MARGIN:
+        raise DiskFullError(
+            errno.ENOSPC,
+            f"{path}: no room {purpose}: it needs about {nbytes + METADATA_MARGIN:,} bytes and "
+            f"{limit} leaves {max(room, 0):,}",
+        )
+
+
+def _frame_bytes(n: int) -> int:
+    """Bytes of one frame of n particles: positions and velocities, step, time and two energies."""
+    return 2 * n * 3 * 8 + 4 * 8
+
+
 class TrajectoryWriter:
     """Appends frames to a new H5MD file, flushing each one.
 
@@ -125,7 +141,7 @@ class TrajectoryWriter:
                  geometry: dict | None = None, *, lock: WriterLock | None = None) -> None:  # fmt: skip
         self.path = Path(path)
         n = len(masses)
-        self._frame_bytes = 2 * n * 3 * 8 + 4 * 8
+        self._frame_bytes = _frame_bytes(n)
         self._lock = lock if lock is not None else acquire_lock(self.path)
         self._tmp: Path | None = None
         self._abandoned = False
@@ -188,8 +204,7 @@ class TrajectoryWriter:
                 f = _open_swmr_writer(self.path)
             try:
                 _check_layout(f, self.path)
-                extensible = [name for name in _SHAPES if "/" in name and name.rsplit("/", 1)[1] in _EXTENDED]
-                fixed_size = [name for name in extensible if f[name].chunks is None or f[name].maxshape[0] is not None]
+                fixed_size = [name for name in _EXTENDED if f[name].chunks is None or f[name].maxshape[0] is not None]
                 if fixed_size:
                     raise TrajectoryFileError(f"{self.path}: inconsistent file: {fixed_size[0]} cannot grow, so no "
                                               "frame can be appended (it is not as potentia writes it)")  # fmt: skip
@@ -204,7 +219,7 @@ class TrajectoryWriter:
         except BaseException:
             self._lock.release()
             raise
-        self._frame_bytes = 2 * f["particles/all/mass"].shape[0] * 3 * 8 + 4 * 8
+        self._frame_bytes = _frame_bytes(f["particles/all/mass"].shape[0])
         self._frames = frames
         self._last_step = int(self._step[frames - 1]) if frames else None
         return self
@@ -220,14 +235,11 @@ class TrajectoryWriter:
         return self._last_step
 
     def _require(self, nbytes: int, size: int, purpose: str) -> None:
-        """Raise DiskFullError unless a file of ``size`` bytes can grow by ``nbytes`` and the margin."""
-        room, limit = room_left(self.path.parent, size)
-        if room < nbytes + METADATA_MARGIN:
-            raise DiskFullError(
-                errno.ENOSPC,
-                f"{self.path}: no room {purpose}: it needs about {nbytes + METADATA_MARGIN:,} bytes and "
-                f"{limit} leaves {max(room, 0):,}",
-            )
+        require_room(self.path, nbytes, size, purpose)
+
+    def _size(self) -> int:
+        """The file's size: HDF5's end of file, or the bytes on disk if more."""
+        return max(self._f.id.get_filesize(), os.fstat(self._f.id.get_vfd_handle()).st_size)
 
     def append(self, step: int, time: float, x, v, kinetic: float, potential: float) -> None:
         """Append one frame and flush it to disk.
@@ -242,8 +254,7 @@ class TrajectoryWriter:
             as the failed write left it, and may not open.
         """
         f = self._f
-        size = max(f.id.get_filesize(), os.fstat(f.id.get_vfd_handle()).st_size)
-        self._require(self._frame_bytes, size, f"for frame {self._frames} (step {step})")
+        self._require(self._frame_bytes, self._size(), f"for frame {self._frames} (step {step})")
         i = self._frames
         try:
             for ds, value in zip(self._values, (x, v, kinetic, potential), strict=True):
@@ -288,9 +299,8 @@ class TrajectoryWriter:
             if self._tmp is not None:
                 os.replace(self._tmp, self.path)
                 self._tmp = None
-            size = max(self._f.id.get_filesize(), os.fstat(self._f.id.get_vfd_handle()).st_size)
             try:
-                self._require(0, size, "to close the file")
+                self._require(0, self._size(), "to close the file")
             except DiskFullError:
                 self._abandon()
                 return
@@ -479,9 +489,8 @@ class TrajectoryFile:
         f = self._f
         with _damage(self.path):
             if f.swmr_mode:
-                for group, _ in _TIMED.values():
-                    for part in ("step", "time", "value"):
-                        f[f"{group}/{part}"].refresh()
+                for name in _EXTENDED:
+                    f[name].refresh()
             if _frame_count(f) != self.n_frames:
                 self._read_counts()
         return self.n_frames
@@ -580,8 +589,8 @@ _SHAPES = {
     **{f"{group}/step": ("iu", 1, ()) for group, _ in _TIMED.values()},
     **{f"{group}/time": ("f", 1, ()) for group, _ in _TIMED.values()},
 }
-#: The datasets that every frame extends.
-_EXTENDED = ("value", "step", "time")
+#: The datasets that every frame extends (step and time are shared by the groups, as hard links).
+_EXTENDED = tuple(f"{group}/{part}" for group, _ in _TIMED.values() for part in ("step", "time", "value"))
 #: The run settings that ``info`` and ``resume`` read, and their types.
 _PARAMETERS = {"dt": float, "steps": int, "record_every": int, "seed": int, "integrator": str, "scene_dir": str,
                "scene_name": str, "scene_label": str, "potentia_version": str}  # fmt: skip
@@ -640,7 +649,7 @@ def _text(value, path: Path) -> str:
 
 def _frame_count(f: h5py.File) -> int:
     """Frames that every timed dataset holds (a writer extends them one after the other)."""
-    return min(f[name].shape[0] for group, _ in _TIMED.values() for name in (f"{group}/{p}" for p in _EXTENDED))
+    return min(f[name].shape[0] for name in _EXTENDED)
 
 
 def _plain(value):
@@ -660,11 +669,7 @@ def _rewrite_cleanly(path: Path) -> None:
     src = _open_for_reading(path)
     try:
         _check_layout(src, path)
-        room, limit = room_left(path.parent, 0)
-        need = path.stat().st_size + METADATA_MARGIN
-        if room < need:
-            raise DiskFullError(errno.ENOSPC, f"{path}: no room to repair the file of a killed run: it needs "
-                                f"about {need:,} bytes and {limit} leaves {max(room, 0):,}")  # fmt: skip
+        require_room(path, path.stat().st_size, 0, "to repair the file of a killed run")
         tmp = fresh_sibling(path)
     except BaseException:
         src.close()
@@ -681,10 +686,9 @@ def _rewrite_cleanly(path: Path) -> None:
                 for part in ("step", "time"):
                     del dst[f"{group}/{part}"]
                     dst[f"{group}/{part}"] = dst[f"{first}/{part}"]
-            for part in ("value", "step", "time"):
-                ds = dst[f"{group}/{part}"]
-                if ds.shape[0] > frames:
-                    ds.resize(frames, axis=0)
+        for name in _EXTENDED:
+            if dst[name].shape[0] > frames:
+                dst[name].resize(frames, axis=0)
         dst.close()
         src.close()
         os.chmod(tmp, stat.S_IMODE(path.stat().st_mode))

@@ -460,43 +460,28 @@ def _name(ctx: _Context, info: dict, label: str) -> str:
                         "folder") from None  # fmt: skip
 
 
-def _non_finite(data, where: str = "") -> tuple[str, float] | None:
+def _non_finite(data, where: str = "", table: str = "") -> tuple[str, float] | None:
     """The place and value of the first infinite or NaN number in parsed TOML, or None.
 
     Places read as in the other errors: ``[rope] stiffness``, ``[[terms]] #2 (Spring) stiffness``,
-    ``[particles] positions[3][1]``.
+    ``[[orbit.bodies]] #2 mass``, ``[particles] positions[3][1]``. ``table`` is the dotted name of
+    the table ``data`` belongs to, which names its arrays of tables.
     """
     if isinstance(data, float):
-        return None if np.isfinite(data) else (where, data)
-    if isinstance(data, dict):
-        for key, value in data.items():
-            if not where and isinstance(value, list) and all(isinstance(v, dict) for v in value) and value:
-                for i, table in enumerate(value):  # [[terms]], [[hair]]
-                    kind = f" ({table['type']})" if isinstance(table.get("type"), str) else ""
-                    found = _non_finite(table, f"[[{key}]] #{i + 1}{kind}")
-                    if found:
-                        return found
-                continue
-            if not where and isinstance(value, dict):
-                place = f"[{key}]"
-            elif isinstance(value, list) and value and all(isinstance(v, dict) for v in value):
-                inner = f"{where[1:-1]}.{key}" if where.startswith("[") and not where.startswith("[[") else key
-                for i, table in enumerate(value):  # [[orbit.bodies]]
-                    found = _non_finite(table, f"[[{inner}]] #{i + 1}")
-                    if found:
-                        return found
-                continue
-            else:
-                place = f"{where} {key}" if where else key
-            found = _non_finite(value, place)
-            if found:
-                return found
+        return None if math.isfinite(data) else (where, data)
+    found = None
+    if isinstance(data, list) and data and all(isinstance(v, dict) for v in data):  # [[terms]], [[orbit.bodies]]
+        for i, entry in enumerate(data):
+            kind = f" ({entry['type']})" if isinstance(entry.get("type"), str) else ""
+            found = found or _non_finite(entry, f"[[{table}]] #{i + 1}{kind}", table)
     elif isinstance(data, list):
         for i, value in enumerate(data):
-            found = _non_finite(value, f"{where}[{i}]")
-            if found:
-                return found
-    return None
+            found = found or _non_finite(value, f"{where}[{i}]", table)
+    elif isinstance(data, dict):
+        for key, value in data.items():
+            place = f"[{key}]" if not where and isinstance(value, dict) else f"{where} {key}".strip()
+            found = found or _non_finite(value, place, f"{table}.{key}" if table else key)
+    return found
 
 
 def _suggest(key: str, allowed) -> str:

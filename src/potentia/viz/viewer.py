@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import contextlib
 import io
+import socket
 import threading
 import time
 from pathlib import Path
@@ -66,6 +67,7 @@ class TrajectoryViewer:
             import viser
         except ImportError as exc:
             raise ValueError(f"the viewer needs viser: pip install 'potentia[view]' ({exc})") from None
+        _check_bindable(host, port)
         self.path = Path(path)
         self.host = host
         self.file = TrajectoryFile(self.path)
@@ -308,3 +310,15 @@ class TrajectoryViewer:
 
     def __exit__(self, *exc) -> None:
         self.close()
+
+
+def _check_bindable(host: str, port: int) -> None:
+    """Refuse, with ValueError, an address this machine cannot listen on (viser would retry it without end)."""
+    try:
+        family, kind, proto, _, address = socket.getaddrinfo(host, port, type=socket.SOCK_STREAM)[0]
+        with socket.socket(family, kind, proto) as probe:
+            probe.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+            probe.bind(address)
+    except (OSError, UnicodeError) as exc:
+        reason = exc.strerror if isinstance(exc, OSError) and exc.strerror else str(exc)
+        raise ValueError(f"cannot listen on {host}:{port} ({reason})") from None
