@@ -99,6 +99,15 @@ class JacobianAccumulator:
             if blocks is not None:
                 self._parts[key].append(_Part(particles, blocks, pair=False))
 
+    def parts(self) -> list[tuple[str, np.ndarray, np.ndarray, bool]]:
+        """The blocks added so far, as (key, elements, blocks, pair) in the order they were added.
+
+        ``key`` is "dfdx" or "dfdv"; ``elements`` (m, q) the particles of each
+        element (q = 1 for single-particle blocks); ``blocks`` as passed (see
+        the ``add_*`` methods); ``pair`` True for the B of :meth:`add_pair_blocks`.
+        """
+        return [(key, p.elements, p.blocks, p.pair) for key in ("dfdx", "dfdv") for p in self._parts[key]]
+
     # -- assembly -----------------------------------------------------------
     def assemble(self, cache: dict | None = None) -> tuple[sp.csr_array, sp.csr_array]:
         """Return (∂f/∂x, ∂f/∂v) as CSR arrays of shape (3n, 3n).

@@ -69,9 +69,9 @@ def test_linear_solvers_agree(build):
         np.testing.assert_allclose(results[solver], results["direct"], rtol=0, atol=1e-9)
 
 
-def test_auto_solver_picks_banded_for_chains_and_small_sheets_and_direct_for_wider_ones():
+def test_auto_solver_picks_strands_for_chains_banded_for_small_sheets_and_direct_for_wider_ones():
     for system, expected in (
-        (hanging_chain(20)[0], "banded"),
+        (hanging_chain(20)[0], "strands"),  # one strand (integrators/strands.py)
         (_sheet(20), "banded"),  # N b² = 1200 · 65² < BANDED_WORK_LIMIT
         (_sheet(60), "direct"),  # N b² = 10800 · 185² above it, and N <= DIRECT_LIMIT
     ):

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import warnings
+
 import numpy as np
 import scipy.linalg as la
 import scipy.sparse as sp
@@ -9,8 +11,9 @@ import scipy.sparse.linalg as spla
 
 from ..errors import SolverError
 from .base import Integrator
+from .strands import NotStrandShaped, StrandPlan, plan_signature
 
-SOLVERS = ("auto", "banded", "direct", "cg")
+SOLVERS = ("auto", "strands", "banded", "direct", "cg")
 
 #: "auto" uses the banded Cholesky solver while N b², its operation count for
 #: N unknowns and half-bandwidth b, stays below this (about 0.05 s here).
@@ -39,8 +42,22 @@ class ImplicitEuler(Integrator):
         Use the negative semi-definite Jacobians (default True: compressed
         springs clamped, see ``ParticleSystem.jacobians``). With all built-in
         terms the matrix is then symmetric positive definite.
-    solver : {"auto", "banded", "direct", "cg"}
-        How the linear system is solved. Its matrix has the sparsity of the
+    solver : {"auto", "strands", "banded", "direct", "cg"}
+        How the linear system is solved. "strands" is the strand solver of
+        :mod:`potentia.integrators.strands`: when every element couples
+        particles of one strand (hair, ropes: consecutive particles, springs,
+        bend triples, per-particle colliders and fields, fixed roots), the
+        matrix is one band per strand, and one compiled pass per strand
+        evaluates the terms' blocks into its band, factors and solves it, in
+        parallel over strands, with no sparse matrix. "auto" uses it whenever
+        it applies (``definite=True`` and a strand-shaped system), and
+        otherwise the general path below; a term of the user's own that keeps
+        it from applying is named in a one-time warning. "strands" asks for it
+        and raises a ValueError naming the first term and element that couples
+        two strands, and a SolverError naming the strand whose matrix is not
+        positive definite (where "auto" solves that step on the general path).
+
+        The general path assembles K and D as sparse matrices. Its matrix has the sparsity of the
         connectivity. For chains and strands (the hair scenes) it is banded:
         "banded" is LAPACK's banded Cholesky (``pbtrf``), O(N b²) for
         half-bandwidth b, linear in the particle count. For sheets the band is
@@ -74,11 +91,19 @@ class ImplicitEuler(Integrator):
         self.last_solver: str | None = None
         self.last_iterations: int = 0
         self._guess: np.ndarray | None = None
+        self._plan: StrandPlan | None = None  # the strand solver's plan for the last system
+        self._declined: tuple | None = None  # the system for which it does not apply
+        self._warned = False
         # (indptr and fixed mask it belongs to, diagonal positions, entries in fixed rows or
         # columns, diagonal positions of fixed unknowns, half-bandwidth)
         self._pattern: tuple | None = None
 
     def advance(self, system, dt):
+        if self.solver in ("auto", "strands"):
+            out = self._strand_step(system, dt)
+            if out is not None:
+                self.last_solver = "strands"
+                return out
         x0, v0 = system.x, system.v
         f0 = system.forces(x0, v0).ravel()
         K, D = system.jacobians(x0, v0, definite=self.definite)
@@ -96,6 +121,43 @@ class ImplicitEuler(Integrator):
             dv[free] = self.solve(A[free][:, free], b[free])
         v1 = v0 + dv.reshape(-1, 3)
         return x0 + dt * v1, v1
+
+    def reset(self) -> None:
+        """Forget the strand solver's plan (made on the first step), e.g. after changing terms' arrays in place."""
+        self._plan = None
+        self._declined = None
+
+    def _strand_step(self, system, dt):
+        """(x1, v1) by the strand solver, or None where the general path is to take this step."""
+        signature = plan_signature(system, self.definite)
+        try:
+            if self._plan is None or self._plan.signature != signature:
+                if self._declined == signature:
+                    return None
+                self._plan = StrandPlan(system, self.definite)
+            out = self._plan.step(system, dt)
+        except NotStrandShaped as exc:
+            self._plan = None
+            if self.solver == "strands":
+                raise ValueError(f"ImplicitEuler(solver='strands'): the system is not strand-shaped: {exc}") from None
+            self._declined = signature
+            if exc.user_term and not self._warned:
+                self._warned = True
+                warnings.warn(
+                    f"ImplicitEuler: the strand solver does not apply ({exc}); using the general sparse solve",
+                    RuntimeWarning,
+                    stacklevel=4,
+                )
+            return None
+        if isinstance(out, int):  # a strand whose matrix is not positive definite
+            if self.solver == "strands":
+                raise SolverError(
+                    f"{self._plan.strand_name(out)}: the matrix M − h D − h² K of the implicit step is not positive "
+                    "definite (definite=False with a strongly bent or compressed strand?); use solver='auto', which "
+                    "solves such a step on the general path, or definite=True"
+                )
+            return None
+        return out
 
     def _matrix(self, m3, K, D, dt, fixed_particles) -> tuple[sp.csr_array, np.ndarray | None, int | None]:
         """M − h D − h² K with the fixed degrees of freedom decoupled, its diagonal and half-bandwidth.

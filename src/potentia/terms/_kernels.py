@@ -120,6 +120,15 @@ def radial_profile(kind, l, p0, p1):
     return p0, p1, 1.0
 
 
+@njit(cache=True, inline="always")
+def contact_free(xa, i, xb, j, radius):
+    """Whether l = |xa[i] − xb[j]| >= radius, where the CONTACT profile gives no force and zero blocks."""
+    d0 = xa[i, 0] - xb[j, 0]
+    d1 = xa[i, 1] - xb[j, 1]
+    d2 = xa[i, 2] - xb[j, 2]
+    return math.sqrt(d0 * d0 + d1 * d1 + d2 * d2) >= radius
+
+
 @njit(cache=True)
 def radial_energy(xa, ia, xb, ib, kind, p0, p1):
     """U = Σ_e φ(l_e) for the SPRING, POWER and CONTACT profiles (serial: a fixed summation order)."""
@@ -189,9 +198,9 @@ def axial_forces(xa, va, ia, xb, vb, ib, kind, p0, p1, kd, order, starts, fa, fb
         _add_axial(xa, va, ia, xb, vb, ib, kind, p0, p1, kd, order[k], fa, fb, both)
 
 
-@njit(cache=True, parallel=True)
-def axial_blocks(xa, va, ia, xb, vb, ib, kind, p0, p1, kd, definite, K, D):
-    """Blocks B = ∂f_k/∂p_k (K) and ∂f_k/∂v_k (D) of :func:`axial_forces`.
+@njit(cache=True, inline="always")
+def axial_element_blocks(xa, va, i, xb, vb, j, kind, p0, p1, kd, definite, K, D, e):
+    """K[e] = ∂f_k/∂p_k and D[e] = ∂f_k/∂v_k of one element of :func:`axial_forces` (xa[i] against xb[j]).
 
     Elastic part (∂u/∂p_k = P / l, note §4)::
 
@@ -204,37 +213,48 @@ def axial_blocks(xa, va, ia, xb, vb, ib, kind, p0, p1, kd, definite, K, D):
 
     With ``definite`` the coefficients φ'' and φ'/l are clamped at 0 (for a
     spring, (1 − L/l) clamped at 0: Choi & Ko 2002) and the non-symmetric
-    damping block is dropped (Baraff & Witkin 1998), so B is negative
-    semi-definite. The other blocks of the element are ±B (PAIR_SIGNS).
+    damping block is dropped (Baraff & Witkin 1998), so the block is negative
+    semi-definite. The other blocks of the element are ±K[e] (PAIR_SIGNS).
+    Zero blocks for coincident points.
     """
-    for e in prange(ia.shape[0]):
-        i, j = ia[e], ib[e]
-        d0 = xa[i, 0] - xb[j, 0]
-        d1 = xa[i, 1] - xb[j, 1]
-        d2 = xa[i, 2] - xb[j, 2]
-        l = math.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
-        if l <= COINCIDENT:
-            K[e] = 0.0
-            D[e] = 0.0
-            continue
-        u = (d0 / l, d1 / l, d2 / l)
-        dv = (va[i, 0] - vb[j, 0], va[i, 1] - vb[j, 1], va[i, 2] - vb[j, 2])
-        udv = u[0] * dv[0] + u[1] * dv[1] + u[2] * dv[2]
-        w = (dv[0] - udv * u[0], dv[1] - udv * u[1], dv[2] - udv * u[2])  # P Δv
-        dphi, a, on = radial_profile(kind, l, p0[e], p1[e])
-        b = dphi / l
-        damping = kd[e] * on
-        c = damping / l
-        if definite:
-            a = max(a, 0.0)
-            b = max(b, 0.0)
-            c = 0.0
+    d0 = xa[i, 0] - xb[j, 0]
+    d1 = xa[i, 1] - xb[j, 1]
+    d2 = xa[i, 2] - xb[j, 2]
+    l = math.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
+    if l <= COINCIDENT:
         for r in range(3):
             for t in range(3):
-                uu = u[r] * u[t]
-                P = (1.0 if r == t else 0.0) - uu
-                K[e, r, t] = -(a * uu + b * P) - c * (udv * P + u[r] * w[t])
-                D[e, r, t] = -damping * uu
+                K[e, r, t] = 0.0
+                D[e, r, t] = 0.0
+        return
+    u = (d0 / l, d1 / l, d2 / l)
+    dv = (va[i, 0] - vb[j, 0], va[i, 1] - vb[j, 1], va[i, 2] - vb[j, 2])
+    udv = u[0] * dv[0] + u[1] * dv[1] + u[2] * dv[2]
+    w = (dv[0] - udv * u[0], dv[1] - udv * u[1], dv[2] - udv * u[2])  # P Δv
+    dphi, a, on = radial_profile(kind, l, p0, p1)
+    b = dphi / l
+    damping = kd * on
+    c = damping / l
+    if definite:
+        a = max(a, 0.0)
+        b = max(b, 0.0)
+        c = 0.0
+    for r in range(3):
+        for t in range(3):
+            uu = u[r] * u[t]
+            P = (1.0 if r == t else 0.0) - uu
+            K[e, r, t] = -(a * uu + b * P) - c * (udv * P + u[r] * w[t])
+            D[e, r, t] = -damping * uu
+
+
+@njit(cache=True, parallel=True)
+def axial_blocks(xa, va, ia, xb, vb, ib, kind, p0, p1, kd, definite, K, D):
+    """Blocks K[e] = ∂f_k/∂p_k and D[e] = ∂f_k/∂v_k of every element of :func:`axial_forces`.
+
+    Each is :func:`axial_element_blocks`; the other blocks of an element are ±B (PAIR_SIGNS).
+    """
+    for e in prange(ia.shape[0]):
+        axial_element_blocks(xa, va, ia[e], xb, vb, ib[e], kind, p0[e], p1[e], kd[e], definite, K, D, e)
 
 
 @njit(cache=True, inline="always")
@@ -337,7 +357,8 @@ def bend_angles(x, i0, i1, i2, cos_out, sin_out):
 
 
 @njit(cache=True, inline="always")
-def _add_bend(x, i0, i1, i2, k, cos0, sin0, e, f):
+def bend_element_forces(x, i0, i1, i2, k, cos0, sin0, e, f):
+    """Add the forces of triple e of :func:`bend_forces` into f."""
     p, q, s = i0[e], i1[e], i2[e]
     la, lb, c, ah, bh = bend_frame(x, p, q, s)
     if la == 0.0:
@@ -367,13 +388,13 @@ def bend_forces(x, i0, i1, i2, k, cos0, sin0, order, starts, f):
     B = starts.shape[0] - 2
     for b in prange(B):
         for j in range(starts[b], starts[b + 1]):
-            _add_bend(x, i0, i1, i2, k, cos0, sin0, order[j], f)
+            bend_element_forces(x, i0, i1, i2, k, cos0, sin0, order[j], f)
     for j in range(starts[B], starts[B + 1]):
-        _add_bend(x, i0, i1, i2, k, cos0, sin0, order[j], f)
+        bend_element_forces(x, i0, i1, i2, k, cos0, sin0, order[j], f)
 
 
-@njit(cache=True, parallel=True)
-def bend_blocks(x, i0, i1, i2, k, cos0, sin0, K):
+@njit(cache=True)
+def bend_element_blocks(x, p, q, s, k, cos0, sin0, K, e):
     """Blocks K[e, α, β] = ∂f_α/∂p_β (3x3 each) of the bend spring, exactly.
 
     With c = â·b̂, its gradients g_a = (b̂ − c â)/|a| and g_b = (â − c b̂)/|b|,
@@ -391,39 +412,38 @@ def bend_blocks(x, i0, i1, i2, k, cos0, sin0, K):
                   − w2 ∇_α c ∇_β cᵀ
     """
     sa, sb = BEND_SA, BEND_SB
-    for e in prange(i0.shape[0]):
-        la, lb, c, ah, bh = bend_frame(x, i0[e], i1[e], i2[e])
-        if la == 0.0:
-            K[e] = 0.0
-            continue
-        sn = bend_sine(ah, bh) if sin0[e] != 0.0 else 0.0
-        w1, w2 = bend_weights(k[e], c, sn, cos0[e], sin0[e])
-        ga, gb = bend_gradients(la, lb, c, ah, bh)
-        for r in range(3):
-            for t in range(3):
-                delta = 1.0 if r == t else 0.0
-                Haa = -(ah[r] * ga[t] + ga[r] * ah[t]) / la - c * (delta - ah[r] * ah[t]) / (la * la)
-                Hbb = -(bh[r] * gb[t] + gb[r] * bh[t]) / lb - c * (delta - bh[r] * bh[t]) / (lb * lb)
-                Hab = (delta - ah[r] * ah[t] - bh[r] * bh[t] + c * ah[r] * bh[t]) / (la * lb)
-                Hba = (delta - ah[t] * ah[r] - bh[t] * bh[r] + c * ah[t] * bh[r]) / (la * lb)  # H_ab[t, r]
-                for al in range(3):
-                    for be in range(3):
-                        gr = sa[al] * ga[r] + sb[al] * gb[r]  # (∇_α c)_r
-                        gt = sa[be] * ga[t] + sb[be] * gb[t]  # (∇_β c)_t
-                        K[e, al, be, r, t] = (
-                            w1
-                            * (
-                                sa[al] * sa[be] * Haa
-                                + sa[al] * sb[be] * Hab
-                                + sb[al] * sa[be] * Hba
-                                + sb[al] * sb[be] * Hbb
-                            )
-                            - w2 * gr * gt
+    la, lb, c, ah, bh = bend_frame(x, p, q, s)
+    if la == 0.0:
+        K[e] = 0.0
+        return
+    sn = bend_sine(ah, bh) if sin0 != 0.0 else 0.0
+    w1, w2 = bend_weights(k, c, sn, cos0, sin0)
+    ga, gb = bend_gradients(la, lb, c, ah, bh)
+    for r in range(3):
+        for t in range(3):
+            delta = 1.0 if r == t else 0.0
+            Haa = -(ah[r] * ga[t] + ga[r] * ah[t]) / la - c * (delta - ah[r] * ah[t]) / (la * la)
+            Hbb = -(bh[r] * gb[t] + gb[r] * bh[t]) / lb - c * (delta - bh[r] * bh[t]) / (lb * lb)
+            Hab = (delta - ah[r] * ah[t] - bh[r] * bh[t] + c * ah[r] * bh[t]) / (la * lb)
+            Hba = (delta - ah[t] * ah[r] - bh[t] * bh[r] + c * ah[t] * bh[r]) / (la * lb)  # H_ab[t, r]
+            for al in range(3):
+                for be in range(3):
+                    gr = sa[al] * ga[r] + sb[al] * gb[r]  # (∇_α c)_r
+                    gt = sa[be] * ga[t] + sb[be] * gb[t]  # (∇_β c)_t
+                    K[e, al, be, r, t] = (
+                        w1
+                        * (
+                            sa[al] * sa[be] * Haa
+                            + sa[al] * sb[be] * Hab
+                            + sb[al] * sa[be] * Hba
+                            + sb[al] * sb[be] * Hbb
                         )
+                        - w2 * gr * gt
+                    )
 
 
-@njit(cache=True, parallel=True)
-def bend_blocks_gauss_newton(x, i0, i1, i2, k, cos0, sin0, K):
+@njit(cache=True)
+def bend_element_blocks_gauss_newton(x, p, q, s, k, cos0, sin0, K, e):
     """Negative semi-definite blocks of the bend spring: its Gauss–Newton part.
 
     Straight at rest (θ0 = 0): since |â − b̂|² = 2 (1 − â·b̂), the energy is a
@@ -449,41 +469,55 @@ def bend_blocks_gauss_newton(x, i0, i1, i2, k, cos0, sin0, K):
     straight form is used.
     """
     sa, sb = BEND_SA, BEND_SB
+    la, lb, c, ah, bh = bend_frame(x, p, q, s)
+    if la == 0.0:
+        K[e] = 0.0
+        return
+    sn = bend_sine(ah, bh) if sin0 != 0.0 else 0.0
+    if sn > SINE_MIN:
+        h = -0.5 * k / (sn * sn)
+        ga, gb = bend_gradients(la, lb, c, ah, bh)
+        for al in range(3):
+            for be in range(3):
+                for r in range(3):
+                    for t in range(3):
+                        gr = sa[al] * ga[r] + sb[al] * gb[r]
+                        gt = sa[be] * ga[t] + sb[be] * gb[t]
+                        K[e, al, be, r, t] = h * gr * gt
+        return
+    h = -0.5 * k
+    iaa, ibb, iab = 1.0 / (la * la), 1.0 / (lb * lb), 1.0 / (la * lb)
+    for r in range(3):
+        for t in range(3):
+            delta = 1.0 if r == t else 0.0
+            A = (delta - ah[r] * ah[t]) * iaa
+            B = (delta - bh[r] * bh[t]) * ibb
+            # P_a P_b [r, t] = δ − â_r â_t − b̂_r b̂_t + c â_r b̂_t, and its transpose
+            X = (delta - ah[r] * ah[t] - bh[r] * bh[t] + c * ah[r] * bh[t]) * iab
+            Xt = (delta - ah[r] * ah[t] - bh[r] * bh[t] + c * bh[r] * ah[t]) * iab
+            K[e, 0, 0, r, t] = h * A
+            K[e, 0, 2, r, t] = h * X
+            K[e, 2, 0, r, t] = h * Xt
+            K[e, 2, 2, r, t] = h * B
+            K[e, 0, 1, r, t] = h * (-A - X)
+            K[e, 1, 0, r, t] = h * (-A - Xt)
+            K[e, 2, 1, r, t] = h * (-Xt - B)
+            K[e, 1, 2, r, t] = h * (-X - B)
+            K[e, 1, 1, r, t] = h * (A + X + Xt + B)
+
+
+@njit(cache=True, parallel=True)
+def bend_blocks(x, i0, i1, i2, k, cos0, sin0, K):
+    """Exact blocks K[e] (m, 3, 3, 3, 3) of every triple: :func:`bend_element_blocks`."""
     for e in prange(i0.shape[0]):
-        la, lb, c, ah, bh = bend_frame(x, i0[e], i1[e], i2[e])
-        if la == 0.0:
-            K[e] = 0.0
-            continue
-        sn = bend_sine(ah, bh) if sin0[e] != 0.0 else 0.0
-        if sn > SINE_MIN:
-            h = -0.5 * k[e] / (sn * sn)
-            ga, gb = bend_gradients(la, lb, c, ah, bh)
-            for al in range(3):
-                for be in range(3):
-                    for r in range(3):
-                        for t in range(3):
-                            gr = sa[al] * ga[r] + sb[al] * gb[r]
-                            gt = sa[be] * ga[t] + sb[be] * gb[t]
-                            K[e, al, be, r, t] = h * gr * gt
-            continue
-        h = -0.5 * k[e]
-        for r in range(3):
-            for t in range(3):
-                delta = 1.0 if r == t else 0.0
-                A = (delta - ah[r] * ah[t]) / (la * la)
-                B = (delta - bh[r] * bh[t]) / (lb * lb)
-                # P_a P_b [r, t] = δ − â_r â_t − b̂_r b̂_t + c â_r b̂_t, and its transpose
-                X = (delta - ah[r] * ah[t] - bh[r] * bh[t] + c * ah[r] * bh[t]) / (la * lb)
-                Xt = (delta - ah[r] * ah[t] - bh[r] * bh[t] + c * bh[r] * ah[t]) / (la * lb)
-                K[e, 0, 0, r, t] = h * A
-                K[e, 0, 2, r, t] = h * X
-                K[e, 2, 0, r, t] = h * Xt
-                K[e, 2, 2, r, t] = h * B
-                K[e, 0, 1, r, t] = h * (-A - X)
-                K[e, 1, 0, r, t] = h * (-A - Xt)
-                K[e, 2, 1, r, t] = h * (-Xt - B)
-                K[e, 1, 2, r, t] = h * (-X - B)
-                K[e, 1, 1, r, t] = h * (A + X + Xt + B)
+        bend_element_blocks(x, i0[e], i1[e], i2[e], k[e], cos0[e], sin0[e], K, e)
+
+
+@njit(cache=True, parallel=True)
+def bend_blocks_gauss_newton(x, i0, i1, i2, k, cos0, sin0, K):
+    """Negative semi-definite blocks K[e] of every triple: :func:`bend_element_blocks_gauss_newton`."""
+    for e in prange(i0.shape[0]):
+        bend_element_blocks_gauss_newton(x, i0[e], i1[e], i2[e], k[e], cos0[e], sin0[e], K, e)
 
 
 @njit(cache=True, parallel=True)
@@ -572,12 +606,40 @@ def all_pairs_power_energy(x, w, k, alpha):
     return U
 
 
+@njit(cache=True, inline="always")
+def plane_penalty(x, v, i, q, nrm, ks, kd):
+    """(λ, on) of particle i against the half-space C = n·(p − q) >= 0 (note §5, one-sided).
+
+    While C < 0: λ = ks C + kd n·v and on = 1, and the force is f = −λ n; else (0, 0).
+    """
+    C = nrm[0] * (x[i, 0] - q[0]) + nrm[1] * (x[i, 1] - q[1]) + nrm[2] * (x[i, 2] - q[2])
+    if C < 0.0:
+        return ks * C + kd * (nrm[0] * v[i, 0] + nrm[1] * v[i, 1] + nrm[2] * v[i, 2]), 1.0
+    return 0.0, 0.0
+
+
+@njit(cache=True, inline="always")
+def plane_element_blocks(x, v, i, q, nrm, ks, kd, K, D, e):
+    """K[e] = ∂f/∂p = −ks n nᵀ and D[e] = ∂f/∂v = −kd n nᵀ of particle i while C < 0, else 0."""
+    _, on = plane_penalty(x, v, i, q, nrm, ks, kd)
+    for r in range(3):
+        for t in range(3):
+            nn = on * nrm[r] * nrm[t]
+            K[e, r, t] = -ks * nn
+            D[e, r, t] = -kd * nn
+
+
 @njit(cache=True, parallel=True)
 def plane_forces(x, v, q, nrm, ks, kd, f):
-    """Half-space penalty, C = n·(p − q): f = −(ks C + kd n·v) n while C < 0 (note §5, one-sided)."""
+    """Half-space penalty f = −λ n of every particle (:func:`plane_penalty`), added into f."""
     for i in prange(x.shape[0]):
-        C = nrm[0] * (x[i, 0] - q[0]) + nrm[1] * (x[i, 1] - q[1]) + nrm[2] * (x[i, 2] - q[2])
-        if C < 0.0:
-            lam = ks * C + kd * (nrm[0] * v[i, 0] + nrm[1] * v[i, 1] + nrm[2] * v[i, 2])
-            for r in range(3):
-                f[i, r] -= lam * nrm[r]
+        lam, _ = plane_penalty(x, v, i, q, nrm, ks, kd)
+        for r in range(3):
+            f[i, r] -= lam * nrm[r]
+
+
+@njit(cache=True, parallel=True)
+def plane_blocks(x, v, q, nrm, ks, kd, K, D):
+    """Blocks K[i], D[i] (n, 3, 3) of every particle: :func:`plane_element_blocks`."""
+    for i in prange(x.shape[0]):
+        plane_element_blocks(x, v, i, q, nrm, ks, kd, K, D, i)

@@ -42,7 +42,6 @@ class Plane(Term):
         for name in ("stiffness", "damping"):
             if getattr(self, name) < 0:
                 raise ValueError(f"Plane: {name} = {getattr(self, name):g} must be >= 0")
-        self._nn = np.outer(self.normal, self.normal)
 
     def bind(self, system) -> None:
         self._all = np.arange(system.n)
@@ -59,12 +58,10 @@ class Plane(Term):
         kern.plane_forces(x, v, self.point, self.normal, self.stiffness, self.damping, f)
 
     def add_jacobians(self, x, v, jac, definite) -> None:
-        on = (self.gap(x) < 0.0).astype(float)[:, None, None]
-        jac.add_particle_blocks(
-            self._all,
-            dfdx=-self.stiffness * on * self._nn,
-            dfdv=-self.damping * on * self._nn if self.damping else None,
-        )
+        K = np.empty((len(x), 3, 3))
+        D = np.empty((len(x), 3, 3))
+        kern.plane_blocks(x, v, self.point, self.normal, self.stiffness, self.damping, K, D)
+        jac.add_particle_blocks(self._all, dfdx=K, dfdv=D if self.damping else None)
 
 
 class Sphere(Term):

@@ -1,0 +1,596 @@
+"""The strand solver: implicit Euler for systems that fall apart into independent chains.
+
+Hair strands, ropes and chains number their particles along themselves, and
+every element (a stretch spring, a bend triple, a collider acting on one
+particle) joins particles of one strand. The implicit system
+(M − h D − h² K) Δv = h (f0 + h K v0) of :class:`~.implicit.ImplicitEuler`
+is then block diagonal, one block per strand, and each block is a band of
+half-bandwidth w = 3 s + 2 for elements that span s particles (w = 8 with
+bend triples). This module solves it strand by strand:
+
+* one compiled pass per strand evaluates the built-in terms' forces and
+  Jacobian blocks with the element kernels the general path uses
+  (``terms/_kernels.py``: ``axial_force``, ``axial_element_blocks``,
+  ``bend_element_forces``, ``bend_element_blocks*``, ``plane_penalty``,
+  ``plane_element_blocks``) and adds them straight into the strand's band
+  (``_band.add_block``), with the right-hand side;
+* it factors the band (``_band.cholesky``) and solves it, still in cache;
+* strands are cut into one block per thread, with no element shared between
+  blocks, so the threads never write the same particle, and each strand is
+  computed serially: the same bits on every run and on any number of threads.
+
+No sparse matrix is formed, and a step allocates nothing proportional to the
+scene: the band of one strand per thread is kept between steps.
+
+A term that is not one of the built-in families (a :class:`~potentia.Term`
+of the user's own, say) keeps working: its forces are added by its own
+``add_forces`` before the pass, and its Jacobian blocks, from its
+``add_jacobians``, are sorted by strand once per pattern and added into the
+band in the pass.
+
+**When it applies.** Strands are found from the elements: two neighbouring
+particles i and i + 1 belong to one strand when an element that spans at most
+``MAX_SPAN`` places along the numbering joins particles on both sides of the
+cut between them. The system is *strand-shaped* when every element then lies
+within one strand. The matrix must also be symmetric: with
+``definite=False`` damped springs and colliders are not.
+"""
+
+from __future__ import annotations
+
+import numba
+import numpy as np
+from numba import njit, prange
+
+from ..assembly import JacobianAccumulator
+from ..terms import _kernels as kern
+from ..terms.base import Term
+from ..terms.bend import BendSpring
+from ..terms.colliders import Plane, Sphere
+from ..terms.fields import Drag, Gravity
+from ..terms.pair import RadialPair
+from ._band import add_block, cholesky, cholesky_solve, symv
+
+#: An element joining particles at most this many places apart along the
+#: numbering holds them on one strand (bend triples span 2).
+MAX_SPAN = 3
+#: Elements of a term of the user's own whose blocks are not symmetric to this
+#: relative tolerance make the strand solver decline (Cholesky needs A = Aᵀ).
+SYMMETRY_TOLERANCE = 1e-10
+
+
+class NotStrandShaped(ValueError):
+    """The system's implicit matrix does not decouple into strands (the message says where)."""
+
+    def __init__(self, message: str, user_term: bool = False) -> None:
+        super().__init__(message)
+        #: Whether a term of the user's own is the cause.
+        self.user_term = user_term
+
+
+def _overrides(term: Term, cls: type, *methods: str) -> bool:
+    """Whether ``term`` replaces any of ``methods`` of the built-in class ``cls``."""
+    return any(getattr(type(term), m) is not getattr(cls, m) for m in methods)
+
+
+def _native(term: Term, cls: type) -> bool:
+    return isinstance(term, cls) and not _overrides(term, cls, "add_forces", "add_jacobians")
+
+
+def _is_builtin(term: Term) -> bool:
+    return type(term).__module__.startswith("potentia.")
+
+
+def _bounds(elements: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(lowest, highest) particle of every element (m, q), ignoring negative entries (no particle)."""
+    e = np.asarray(elements)
+    if e.ndim == 1:
+        e = e[:, None]
+    hi = e.max(axis=1)
+    lo = np.where(e < 0, np.iinfo(np.int64).max, e).min(axis=1)
+    return lo.astype(np.int64), hi.astype(np.int64)
+
+
+def find_strands(n: int, elements: list[np.ndarray]) -> np.ndarray:
+    """Strand offsets (S + 1,): strand s holds particles offsets[s] … offsets[s + 1] − 1.
+
+    A cut between particles i and i + 1 is kept unless an element of span at
+    most ``MAX_SPAN`` (its highest minus its lowest particle) crosses it.
+    """
+    cover = np.zeros(n + 1, dtype=np.int64)
+    for e in elements:
+        lo, hi = _bounds(e)
+        short = (hi - lo <= MAX_SPAN) & (hi > lo)
+        np.add.at(cover, lo[short], 1)
+        np.add.at(cover, hi[short], -1)
+    crossing = np.cumsum(cover[:-1])  # elements crossing the cut after particle i
+    cuts = np.flatnonzero(crossing[:-1] == 0) + 1
+    return np.concatenate([[0], cuts, [n]]).astype(np.int64)
+
+
+def _strand_of(offsets: np.ndarray, particles: np.ndarray) -> np.ndarray:
+    return np.searchsorted(offsets, particles, side="right") - 1
+
+
+def _describe(offsets: np.ndarray, s: int) -> str:
+    return f"strand {s} (particles {offsets[s]}–{offsets[s + 1] - 1})"
+
+
+def _first_crossing(label: str, elements: np.ndarray, offsets: np.ndarray) -> str | None:
+    """A sentence naming the first element of a term that joins two strands, or None."""
+    lo, hi = _bounds(elements)
+    a, b = _strand_of(offsets, lo), _strand_of(offsets, hi)
+    bad = np.flatnonzero(a != b)
+    if not len(bad):
+        return None
+    e = int(bad[0])
+    row = np.asarray(elements)[e]
+    particles = ", ".join(str(int(i)) for i in np.atleast_1d(row) if i >= 0)
+    return (
+        f"{label} element {e} (particles {particles}) couples {_describe(offsets, int(a[e]))} and "
+        f"{_describe(offsets, int(b[e]))}"
+    )
+
+
+def _sorted_by_strand(offsets: np.ndarray, elements: np.ndarray) -> tuple[np.ndarray | None, np.ndarray]:
+    """(permutation or None if already in strand order, starts (S + 1,)) of elements grouped by strand."""
+    lo, _ = _bounds(elements)
+    strand = _strand_of(offsets, lo)
+    order = None
+    if len(strand) > 1 and (np.diff(strand) < 0).any():
+        order = np.argsort(strand, kind="stable")
+        strand = strand[order]
+    starts = np.searchsorted(strand, np.arange(len(offsets)), side="left").astype(np.int64)
+    return order, starts
+
+
+class _Family:
+    """Elements of several terms of one kind, concatenated in strand order.
+
+    With one term whose elements are already in strand order (every generator),
+    the arrays are the term's own (no copy, read afresh every step); otherwise
+    they are gathered into arrays kept by the plan.
+    """
+
+    def __init__(self, offsets, terms, elements) -> None:
+        self.terms = terms
+        elements = np.concatenate(elements) if len(elements) > 1 else elements[0]
+        self.order, self.starts = _sorted_by_strand(offsets, elements)
+        self.copied = len(terms) > 1 or self.order is not None
+
+    def arrays(self, per_term: list[tuple[np.ndarray, ...]]) -> tuple[np.ndarray, ...]:
+        if not self.copied:
+            return tuple(np.ascontiguousarray(a) for a in per_term[0])
+        out = []
+        for column in zip(*per_term, strict=True):
+            a = np.concatenate(column)
+            out.append(np.ascontiguousarray(a if self.order is None else a[self.order]))
+        return tuple(out)
+
+
+_EMPTY_I = np.zeros(0, dtype=np.int64)
+_EMPTY_F = np.zeros(0)
+_EMPTY_V = np.zeros((0, 3))
+
+
+class StrandPlan:
+    """How one system's implicit step is solved strand by strand; built once, reused every step.
+
+    Parameters
+    ----------
+    system : ParticleSystem
+    definite : bool
+        The ``definite`` of the integrator (negative semi-definite Jacobians).
+
+    Raises
+    ------
+    NotStrandShaped
+        If an element couples two strands, or the matrix would not be symmetric.
+    """
+
+    def __init__(self, system, definite: bool) -> None:
+        self.signature = plan_signature(system, definite)
+        self.definite = bool(definite)
+        n = system.n
+        pairs, bends, spheres, planes, drags, gravities, others = [], [], [], [], [], [], []
+        for t in system.terms:
+            if _native(t, RadialPair):
+                pairs.append(t)
+            elif _native(t, BendSpring):
+                bends.append(t)
+            elif _native(t, Sphere):
+                spheres.append(t)
+            elif _native(t, Plane):
+                planes.append(t)
+            elif _native(t, Drag):
+                drags.append(t)
+            elif _native(t, Gravity) and not gravities:  # a second field is one of the others
+                gravities.append(t)
+            else:
+                others.append(t)
+        if not definite:
+            for t in pairs + spheres:
+                if np.any(t.damping):
+                    raise NotStrandShaped(
+                        f"{t.label} has damping, whose exact Jacobian (definite=False) is not symmetric; the strand "
+                        "solver needs a symmetric matrix: use definite=True"
+                    )
+        self.pairs, self.bends, self.others = pairs, bends, others
+        self.with_jacobians = [t for t in others if type(t).add_jacobians is not Term.add_jacobians]
+        # the user's terms' blocks, evaluated once here to learn their elements
+        extra = _user_parts(self.with_jacobians, system.x, system.v, definite)
+        labelled = [(t, t.pairs) for t in pairs] + [(t, t.triples) for t in bends]
+        labelled += [(t, e) for t, _, e, _, _ in extra]
+        self.offsets = find_strands(n, [e for _, e in labelled])
+        for t, e in labelled:
+            problem = _first_crossing(t.label, e, self.offsets)
+            if problem:
+                raise NotStrandShaped(problem, user_term=not _is_builtin(t))
+        span = max([int((hi - lo).max(initial=0)) for lo, hi in (_bounds(e) for _, e in labelled if len(e))] + [0])
+        self.q = max(span, 1)  # half-bandwidth in particles
+        S = len(self.offsets) - 1
+        # families, in strand order
+        self._pairs = _Family(self.offsets, pairs, [t.pairs for t in pairs]) if pairs else None
+        self._bends = _Family(self.offsets, bends, [t.triples for t in bends]) if bends else None
+        self._pair_kinds = None
+        if self._pairs is not None:
+            kinds = [np.full(t.size, t.kind, dtype=np.int64) for t in pairs]
+            self._pair_kinds = self._pairs.arrays([(k,) for k in kinds])[0]
+        self._static_bends = None
+        if bends:
+            self._static_bends = self._bends.arrays([(*t._i, t.stiffness, t._cos0, t._sin0) for t in bends])
+        self.spheres = (
+            np.array([t.center for t in spheres]).reshape(-1, 3),
+            np.array([t.radius for t in spheres], dtype=float),
+            np.array([t.stiffness for t in spheres], dtype=float),
+            np.array([t.damping for t in spheres], dtype=float),
+            np.zeros((len(spheres), 3)),
+        )
+        self.planes = (
+            np.array([t.point for t in planes]).reshape(-1, 3),
+            np.array([t.normal for t in planes]).reshape(-1, 3),
+            np.array([t.stiffness for t in planes], dtype=float),
+            np.array([t.damping for t in planes], dtype=float),
+        )
+        if len(drags) == 1:
+            self.drag = drags[0].coefficient
+        elif drags:
+            self.drag = np.sum([t.coefficient for t in drags], axis=0)
+        else:
+            self.drag = _EMPTY_F
+        self.gravity = gravities[0] if gravities else None
+        # the user's blocks, by strand
+        self._extra_signature = None
+        self._extra = (_EMPTY_I, _EMPTY_I, _EMPTY_I, np.zeros((0, 3, 3)), np.zeros(S + 1, dtype=np.int64))
+        if extra:
+            self._layout_extra(extra)
+        # blocks of strands per thread, balanced by particle count
+        B = max(1, min(numba.config.NUMBA_NUM_THREADS, S))
+        cut = np.searchsorted(self.offsets, n * np.arange(1, B) / B, side="left")
+        self.blocks = np.unique(np.concatenate([[0], cut, [S]])).astype(np.int64)
+        B = len(self.blocks) - 1
+        P = int(np.diff(self.offsets).max())
+        self._band = np.zeros((2, B, P, self.q + 1, 3, 3))
+        self._rhs = np.zeros((B, 2, 3 * P))  # the right-hand side, and the factor's reciprocal pivots
+        self._t3 = np.zeros((2, B, 3, 3))
+        self._t9 = np.zeros((B, 3, 3, 3, 3))
+        self._failed = np.full(B, -1, dtype=np.int64)
+        self.f = np.zeros((n, 3))
+        self.fext = np.zeros((n, 3)) if others else _EMPTY_V
+        self.x1 = np.zeros((n, 3))
+        self.v1 = np.zeros((n, 3))
+
+    @property
+    def strands(self) -> int:
+        """Number of strands S."""
+        return len(self.offsets) - 1
+
+    def strand_name(self, s: int) -> str:
+        return _describe(self.offsets, s)
+
+    # -- the user's blocks ------------------------------------------------------------
+    def _layout_extra(self, parts) -> None:
+        """Sort the entries of the user's blocks by strand: where each block of each element goes."""
+        self._extra_signature = _parts_signature(parts)
+        rows, cols, kinds, which = [], [], [], []
+        for p, (_, key, e, _, _) in enumerate(parts):
+            q = e.shape[1]
+            r = np.repeat(e, q, axis=1).reshape(-1, q, q)
+            c = np.tile(e, (1, q)).reshape(-1, q, q)
+            rows.append(r.ravel())
+            cols.append(c.ravel())
+            kinds.append(np.full(r.size, 0 if key == "dfdx" else 1, dtype=np.int64))
+            which.append(np.full(r.size, p, dtype=np.int64))
+        rows, cols, kinds, which = (np.concatenate(a) for a in (rows, cols, kinds, which))
+        lower = rows >= cols
+        strand = _strand_of(self.offsets, rows)
+        kept = np.flatnonzero(lower)
+        order = kept[np.argsort(strand[kept], kind="stable")]
+        slot = np.full(len(rows), -1, dtype=np.int64)
+        slot[order] = np.arange(len(order))
+        sizes = np.cumsum([0] + [e.shape[0] * e.shape[1] ** 2 for _, _, e, _, _ in parts])
+        self._extra_slots = [slot[a:b].reshape(e.shape[0], e.shape[1], e.shape[1])
+                             for a, b, (_, _, e, _, _) in zip(sizes[:-1], sizes[1:], parts, strict=True)]  # fmt: skip
+        starts = np.searchsorted(strand[order], np.arange(self.strands + 1), side="left").astype(np.int64)
+        self._extra = (rows[order], cols[order], kinds[order], np.zeros((len(order), 3, 3)), starts)
+
+    def _gather_extra(self, x, v) -> None:
+        """The user's blocks at (x, v) into their places, checked for symmetry and strand locality."""
+        parts = _user_parts(self.with_jacobians, x, v, self.definite)
+        if _parts_signature(parts) != self._extra_signature:
+            for t, _, e, _, _ in parts:
+                problem = _first_crossing(t.label, e, self.offsets)
+                if problem:
+                    raise NotStrandShaped(problem, user_term=not _is_builtin(t))
+                lo, hi = _bounds(e)
+                if int((hi - lo).max(initial=0)) > self.q:
+                    raise NotStrandShaped(f"{t.label}'s elements now span more particles than when the plan was made")
+            self._layout_extra(parts)
+        out = self._extra[3]
+        for (t, _, e, blocks, pair), slots in zip(parts, self._extra_slots, strict=True):
+            blocks = np.ascontiguousarray(blocks, dtype=np.float64)
+            if pair:
+                asym = _gather_pair(blocks, slots, out)
+            else:
+                asym = _gather_elements(blocks.reshape(e.shape[0], e.shape[1], e.shape[1], 3, 3), slots, out)
+            if asym > SYMMETRY_TOLERANCE:
+                raise NotStrandShaped(
+                    f"the Jacobian blocks of {t.label} are not symmetric (relative asymmetry {asym:.1e}); the "
+                    "strand solver needs a symmetric matrix",
+                    user_term=not _is_builtin(t),
+                )
+
+    # -- the step ----------------------------------------------------------------------
+    def step(self, system, h: float) -> tuple[np.ndarray, np.ndarray] | int:
+        """(x1, v1) of one linearised backward Euler step, or the first strand whose matrix is not definite.
+
+        The arrays are the plan's buffers, overwritten by the next step.
+        """
+        x, v = system.x, system.v
+        if self.others:
+            self.fext.fill(0.0)
+            for t in self.others:
+                t.add_forces(x, v, self.fext)
+            if self.with_jacobians:
+                self._gather_extra(x, v)
+        if self._pairs is not None:
+            per_term = [(t._k, t._l, *t._profile(x), t.damping) for t in self.pairs]
+            pk, pl, p0, p1, kd = self._pairs.arrays(per_term)
+            kinds, pstart = self._pair_kinds, self._pairs.starts
+        else:
+            pk = pl = kinds = _EMPTY_I
+            p0 = p1 = kd = _EMPTY_F
+            pstart = np.zeros(self.strands + 1, dtype=np.int64)
+        if self._bends is not None:
+            if self._bends.copied:
+                b = self._static_bends
+            else:
+                t = self.bends[0]
+                b = (*t._i, t.stiffness, t._cos0, t._sin0)
+            bstart = self._bends.starts
+        else:
+            b = (_EMPTY_I, _EMPTY_I, _EMPTY_I, _EMPTY_F, _EMPTY_F, _EMPTY_F)
+            bstart = np.zeros(self.strands + 1, dtype=np.int64)
+        strand_step(
+            float(h), self.definite, x, v, v.reshape(-1), system.masses, system.fixed,
+            self.offsets, self.blocks, self.q,
+            pk, pl, kinds, p0, p1, kd, pstart,
+            *b, bstart,
+            *self.spheres, *self.planes, self.drag, _EMPTY_V if self.gravity is None else self.gravity._weights,
+            self.fext,
+            *self._extra,
+            self._band[0], self._band[1], self._rhs, self._t3[0], self._t3[1], self._t9,
+            self.f, self.x1, self.v1, self._failed,
+        )  # fmt: skip
+        failed = self._failed[self._failed >= 0]
+        if len(failed):
+            return int(failed.min())
+        return self.x1, self.v1
+
+
+def plan_signature(system, definite: bool) -> tuple:
+    """What a plan depends on: the system, its particle count and terms, and ``definite``."""
+    return (id(system), system.n, tuple(id(t) for t in system.terms), bool(definite))
+
+
+def _user_parts(terms, x, v, definite: bool) -> list[tuple]:
+    """Every block contribution of ``terms`` at (x, v), as (term, key, elements, blocks, pair), term by term."""
+    out = []
+    for t in terms:
+        jac = JacobianAccumulator(x.shape[0])
+        t.add_jacobians(x, v, jac, definite)
+        out += [(t, *part) for part in jac.parts()]
+    return out
+
+
+def _parts_signature(parts) -> tuple:
+    return tuple((id(t), key, id(e), e.shape, pair) for t, key, e, _, pair in parts)
+
+
+@njit(cache=True)
+def _gather_elements(blocks, slots, out):
+    """out[slots[e, a, b]] = blocks[e, a, b] where the slot is >= 0; the largest relative asymmetry.
+
+    The asymmetry of an element is max |B_ab − B_baᵀ| over max |B|.
+    """
+    worst = 0.0
+    for e in range(blocks.shape[0]):
+        q = blocks.shape[1]
+        big = 0.0
+        diff = 0.0
+        for a in range(q):
+            for b in range(q):
+                for r in range(3):
+                    for t in range(3):
+                        big = max(big, abs(blocks[e, a, b, r, t]))
+                        diff = max(diff, abs(blocks[e, a, b, r, t] - blocks[e, b, a, t, r]))
+                k = slots[e, a, b]
+                if k >= 0:
+                    out[k] = blocks[e, a, b]
+        if big > 0.0:
+            worst = max(worst, diff / big)
+    return worst
+
+
+@njit(cache=True)
+def _gather_pair(B, slots, out):
+    """The four blocks ±B[e] (PAIR_SIGNS) of each pair into out[slots[e, a, b]]; the largest asymmetry of B."""
+    worst = 0.0
+    for e in range(B.shape[0]):
+        big = 0.0
+        diff = 0.0
+        for r in range(3):
+            for t in range(3):
+                big = max(big, abs(B[e, r, t]))
+                diff = max(diff, abs(B[e, r, t] - B[e, t, r]))
+        for a in range(2):
+            for b in range(2):
+                k = slots[e, a, b]
+                if k >= 0:
+                    sign = 1.0 if a == b else -1.0
+                    for r in range(3):
+                        for t in range(3):
+                            out[k, r, t] = sign * B[e, r, t]
+        if big > 0.0:
+            worst = max(worst, diff / big)
+    return worst
+
+
+@njit(cache=True, parallel=True)
+def strand_step(
+    h, definite, x, v, vflat, m, fixed, offsets, blocks, q,
+    pk, pl, pkind, pp0, pp1, pkd, pstart,
+    bi0, bi1, bi2, bk, bcos0, bsin0, bstart,
+    centers, radii, sks, skd, vzero,
+    qpoints, qnormals, qks, qkd,
+    drag, weights, fext,
+    er, ec, ekind, eblocks, estart,
+    Kb, Db, rhs, tK, tD, t9,
+    f, x1, v1, failed,
+):  # fmt: skip
+    """One linearised backward Euler step of every strand (see the module docstring).
+
+    For strand s, particles a0 … a0 + P − 1 and N = 3P unknowns::
+
+        f = Σ_terms f_e,   K = Σ ∂f_e/∂x,   D = Σ ∂f_e/∂v         (element kernels, into the band)
+        A = M − h D − h² K,   b = h (f + h K v0)                  (fixed unknowns: A_ii = 1, b_i = 0)
+        A Δv = b (band Cholesky),   v1 = v0 + Δv,   x1 = x0 + h v1
+
+    ``failed[block]`` receives the first strand of the block whose A is not
+    positive definite (its x1, v1 are then not written), or −1.
+    """
+    nb = blocks.shape[0] - 1
+    for blk in prange(nb):
+        failed[blk] = -1
+        K = Kb[blk]
+        D = Db[blk]
+        Kf = K.reshape(K.size)  # the same, flat: block row p is Kf[p·9(q + 1) : (p + 1)·9(q + 1)]
+        Df = D.reshape(D.size)
+        y = rhs[blk, 0]
+        inv = rhs[blk, 1]
+        for s in range(blocks[blk], blocks[blk + 1]):
+            a0 = offsets[s]
+            P = offsets[s + 1] - a0
+            size = 9 * (q + 1) * P
+            for k in range(size):
+                Kf[k] = 0.0
+                Df[k] = 0.0
+            # per-particle forces: gravity's weights m g, the user's terms, drag −c v (∂f/∂v = −c I)
+            for i in range(a0, a0 + P):
+                li = i - a0
+                for r in range(3):
+                    fr = weights[i, r] if weights.shape[0] > 0 else 0.0
+                    if fext.shape[0] > 0:
+                        fr += fext[i, r]
+                    if drag.shape[0] > 0:
+                        fr -= drag[i] * v[i, r]
+                        D[li, q, r, r] -= drag[i]
+                    f[i, r] = fr
+            # radial pairs: springs (note §5) and power laws (note §4)
+            for e in range(pstart[s], pstart[s + 1]):
+                i, j = pk[e], pl[e]
+                F0, F1, F2 = kern.axial_force(x, v, i, x, v, j, pkind[e], pp0[e], pp1[e], pkd[e])
+                f[i, 0] -= F0
+                f[i, 1] -= F1
+                f[i, 2] -= F2
+                f[j, 0] += F0
+                f[j, 1] += F1
+                f[j, 2] += F2
+                kern.axial_element_blocks(x, v, i, x, v, j, pkind[e], pp0[e], pp1[e], pkd[e], definite, tK, tD, blk)
+                li, lj = i - a0, j - a0
+                for L, B in ((K, tK[blk]), (D, tD[blk])):  # the pair's blocks ±B (PAIR_SIGNS)
+                    add_block(L, q, li, li, B, 1.0)
+                    add_block(L, q, lj, lj, B, 1.0)
+                    add_block(L, q, li, lj, B, -1.0)
+                    add_block(L, q, lj, li, B, -1.0)
+            # bend triples (note §6)
+            for e in range(bstart[s], bstart[s + 1]):
+                kern.bend_element_forces(x, bi0, bi1, bi2, bk, bcos0, bsin0, e, f)
+                if definite:
+                    kern.bend_element_blocks_gauss_newton(x, bi0[e], bi1[e], bi2[e], bk[e], bcos0[e], bsin0[e], t9, blk)
+                else:
+                    kern.bend_element_blocks(x, bi0[e], bi1[e], bi2[e], bk[e], bcos0[e], bsin0[e], t9, blk)
+                tri = (bi0[e] - a0, bi1[e] - a0, bi2[e] - a0)
+                for al in range(3):
+                    for be in range(3):
+                        add_block(K, q, tri[al], tri[be], t9[blk, al, be], 1.0)
+            # sphere colliders: the CONTACT profile against the centre
+            for c in range(radii.shape[0]):
+                for i in range(a0, a0 + P):
+                    if kern.contact_free(x, i, centers, c, radii[c]):
+                        continue  # outside: no force and zero blocks (the CONTACT profile)
+                    F0, F1, F2 = kern.axial_force(x, v, i, centers, vzero, c, kern.CONTACT, sks[c], radii[c], skd[c])
+                    f[i, 0] -= F0
+                    f[i, 1] -= F1
+                    f[i, 2] -= F2
+                    kern.axial_element_blocks(
+                        x, v, i, centers, vzero, c, kern.CONTACT, sks[c], radii[c], skd[c], definite, tK, tD, blk
+                    )
+                    add_block(K, q, i - a0, i - a0, tK[blk], 1.0)
+                    add_block(D, q, i - a0, i - a0, tD[blk], 1.0)
+            # planes
+            for c in range(qks.shape[0]):
+                for i in range(a0, a0 + P):
+                    lam, _ = kern.plane_penalty(x, v, i, qpoints[c], qnormals[c], qks[c], qkd[c])
+                    for r in range(3):
+                        f[i, r] -= lam * qnormals[c, r]
+                    kern.plane_element_blocks(x, v, i, qpoints[c], qnormals[c], qks[c], qkd[c], tK, tD, blk)
+                    add_block(K, q, i - a0, i - a0, tK[blk], 1.0)
+                    add_block(D, q, i - a0, i - a0, tD[blk], 1.0)
+            # the user's blocks, sorted by strand
+            for e in range(estart[s], estart[s + 1]):
+                L = K if ekind[e] == 0 else D
+                add_block(L, q, er[e] - a0, ec[e] - a0, eblocks[e], 1.0)
+            # b = h (f + h K v0), A = M − h D − h² K
+            symv(K, q, P, vflat, 3 * a0, y)
+            for k in range(size):
+                Kf[k] = -h * h * Kf[k] - h * Df[k]
+            for p in range(P):
+                for a in range(3):
+                    y[3 * p + a] = h * (f[a0 + p, a] + h * y[3 * p + a])
+                    K[p, q, a, a] += m[a0 + p]
+            # fixed particles: Δv = 0, decoupled from the others (their block row and column cleared)
+            for p in range(P):
+                if fixed[a0 + p]:
+                    for t in range(q + 1):
+                        for a in range(3):
+                            for b in range(3):
+                                K[p, t, a, b] = 0.0
+                    for k in range(p + 1, min(P, p + q + 1)):
+                        for a in range(3):
+                            for b in range(3):
+                                K[k, p - k + q, a, b] = 0.0
+                    for a in range(3):
+                        K[p, q, a, a] = 1.0
+                        y[3 * p + a] = 0.0
+            if cholesky(K, q, P, inv) >= 0:
+                if failed[blk] < 0:
+                    failed[blk] = s
+                continue
+            cholesky_solve(K, q, P, inv, y)
+            for li in range(P):
+                i = a0 + li
+                for r in range(3):
+                    dv = 0.0 if fixed[i] else y[3 * li + r]
+                    v1[i, r] = v[i, r] + dv
+                    x1[i, r] = x[i, r] + h * v1[i, r]
