@@ -26,6 +26,7 @@ import numpy as np
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE))
 
+import strands as strand_bench  # noqa: E402
 import yardsticks  # noqa: E402
 
 import potentia as pt  # noqa: E402
@@ -286,7 +287,8 @@ def table(results: dict) -> str:
     return "\n".join(lines)
 
 
-ALL = ("cloth-100", "cloth-1000", "hair-10k", "sheet-100k", "scaling", "nbody", "memory", "startup")
+STRAND_CASES = ("hair-100k", "hair-16", "hair-scene", "strand-scaling")
+ALL = ("cloth-100", "cloth-1000", "hair-10k", "sheet-100k", "scaling", "nbody", "memory", "startup", *STRAND_CASES)
 
 
 def main(argv=None) -> int:
@@ -314,7 +316,16 @@ def main(argv=None) -> int:
             results[case] = case_memory()
         elif case == "startup":
             results[case] = case_startup()
-        print(table({case: results[case]}), f"\n  [{time.perf_counter() - t:.0f} s]", flush=True)
+        elif case == "hair-100k":
+            results[case] = strand_bench.case_hair_100k()
+        elif case == "hair-16":
+            results[case] = strand_bench.case_hair_16()
+        elif case == "hair-scene":
+            results[case] = strand_bench.case_hair_scene()
+        elif case == "strand-scaling":
+            results[case] = strand_bench.case_scaling(results.get("hair-100k"))
+        text = strand_bench.table(case, results[case]) if case in STRAND_CASES else table({case: results[case]})
+        print(text, f"\n  [{time.perf_counter() - t:.0f} s]", flush=True)
     meta = {"machine": platform.machine(), "cpus": os.cpu_count(), "python": platform.python_version(),
             "potentia": pt.__version__, "numpy": np.__version__, "date": time.strftime("%Y-%m-%d %H:%M")}  # fmt: skip
     args.out.write_text(json.dumps({"meta": meta, "results": results}, indent=2))

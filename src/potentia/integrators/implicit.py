@@ -13,7 +13,7 @@ from ..errors import SolverError
 from .base import Integrator
 from .strands import NotStrandShaped, StrandPlan, plan_signature
 
-SOLVERS = ("auto", "strands", "banded", "direct", "cg")
+SOLVERS = ("auto", "strands", "general", "banded", "direct", "cg")
 
 #: "auto" uses the banded Cholesky solver while N b², its operation count for
 #: N unknowns and half-bandwidth b, stays below this (about 0.05 s here).
@@ -42,7 +42,7 @@ class ImplicitEuler(Integrator):
         Use the negative semi-definite Jacobians (default True: compressed
         springs clamped, see ``ParticleSystem.jacobians``). With all built-in
         terms the matrix is then symmetric positive definite.
-    solver : {"auto", "strands", "banded", "direct", "cg"}
+    solver : {"auto", "strands", "general", "banded", "direct", "cg"}
         How the linear system is solved. "strands" is the strand solver of
         :mod:`potentia.integrators.strands`: when every element couples
         particles of one strand (hair, ropes: consecutive particles, springs,
@@ -57,7 +57,8 @@ class ImplicitEuler(Integrator):
         two strands, and a SolverError naming the strand whose matrix is not
         positive definite (where "auto" solves that step on the general path).
 
-        The general path assembles K and D as sparse matrices. Its matrix has the sparsity of the
+        The general path assembles K and D as sparse matrices ("general" is
+        "auto" without the strand solver). Its matrix has the sparsity of the
         connectivity. For chains and strands (the hair scenes) it is banded:
         "banded" is LAPACK's banded Cholesky (``pbtrf``), O(N b²) for
         half-bandwidth b, linear in the particle count. For sheets the band is
@@ -204,9 +205,9 @@ class ImplicitEuler(Integrator):
         if A.shape[0] == 0:
             return np.zeros(0)
         choice = self.solver
-        if choice in ("auto", "banded", "cg"):
+        if choice in ("auto", "strands", "general", "banded", "cg"):
             symmetric = _is_symmetric(A)
-            if choice == "auto":
+            if choice in ("auto", "strands", "general"):
                 band = _half_bandwidth(A) if half_bandwidth is None else half_bandwidth
                 if symmetric and A.shape[0] * band**2 <= BANDED_WORK_LIMIT:
                     choice = "banded"

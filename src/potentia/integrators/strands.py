@@ -84,11 +84,21 @@ def _is_builtin(term: Term) -> bool:
 def _bounds(elements: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """(lowest, highest) particle of every element (m, q), ignoring negative entries (no particle)."""
     e = np.asarray(elements)
-    if e.ndim == 1:
-        e = e[:, None]
-    hi = e.max(axis=1)
-    lo = np.where(e < 0, np.iinfo(np.int64).max, e).min(axis=1)
-    return lo.astype(np.int64), hi.astype(np.int64)
+    e = np.ascontiguousarray(e.reshape(len(e), -1), dtype=np.int64)
+    lo, hi = np.empty(len(e), dtype=np.int64), np.empty(len(e), dtype=np.int64)
+    _element_bounds(e, lo, hi)
+    return lo, hi
+
+
+@njit(cache=True)
+def _element_bounds(e, lo, hi):
+    for k in range(e.shape[0]):
+        a, b = np.iinfo(np.int64).max, -1
+        for i in e[k]:
+            if i >= 0:
+                a = min(a, i)
+                b = max(b, i)
+        lo[k], hi[k] = a, b
 
 
 def find_strands(n: int, elements: list[np.ndarray]) -> np.ndarray:
@@ -101,8 +111,8 @@ def find_strands(n: int, elements: list[np.ndarray]) -> np.ndarray:
     for e in elements:
         lo, hi = _bounds(e)
         short = (hi - lo <= MAX_SPAN) & (hi > lo)
-        np.add.at(cover, lo[short], 1)
-        np.add.at(cover, hi[short], -1)
+        cover += np.bincount(lo[short], minlength=n + 1)
+        cover -= np.bincount(hi[short], minlength=n + 1)
     crossing = np.cumsum(cover[:-1])  # elements crossing the cut after particle i
     cuts = np.flatnonzero(crossing[:-1] == 0) + 1
     return np.concatenate([[0], cuts, [n]]).astype(np.int64)

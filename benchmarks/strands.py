@@ -1,0 +1,176 @@
+"""The strand solver of implicit Euler, side by side with the general path (issue: a full head of hair).
+
+    .venv/bin/python benchmarks/strands.py                    # every case, as JSON
+    .venv/bin/python benchmarks/bench.py --cases hair-100k hair-16 hair-scene strand-scaling
+
+Each hair-system measurement runs in a fresh process, so that its peak
+resident set (VmHWM) is its own: hair strands of P points from
+``generators.hair`` (curl 4 mm, a sphere head collider, fixed roots) with
+gravity and drag, implicit Euler at dt = 1/240 s. ``solver="strands"`` is the
+strand solver; ``solver="general"`` is the path every implicit step took
+before it (sparse assembly, then banded Cholesky, SuperLU or CG as "auto"
+chose them). The first step (plan, compilation from the cache, sparsity
+pattern) is timed apart; the step time is the median of the steps after it.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+HERE = Path(__file__).resolve().parent
+DT = 1.0 / 240.0
+
+
+def _peak_kib() -> int:
+    """VmHWM, this process's peak resident set (ru_maxrss would carry a parent's over exec)."""
+    for line in open("/proc/self/status"):
+        if line.startswith("VmHWM:"):
+            return int(line.split()[1])
+    return 0
+
+
+def child(strands: int, points: int, solver: str, steps: int) -> dict:
+    """One hair system stepped ``steps`` + 1 times in this process (see the module docstring)."""
+    import potentia as pt
+    from potentia.scenes import generators
+
+    t = time.perf_counter()
+    st = generators.hair(strands=strands, points=points, curl=0.004)
+    s = st.system()
+    del st
+    s.add(pt.Gravity())
+    s.add(pt.Drag(2e-5))
+    build = time.perf_counter() - t
+    sim = pt.Simulator(s, DT, integrator="implicit_euler", solver=solver)
+    t = time.perf_counter()
+    sim.step()
+    first = time.perf_counter() - t
+    times = []
+    for _ in range(steps):
+        t = time.perf_counter()
+        sim.step()
+        times.append(time.perf_counter() - t)
+    step = float(np.median(times))
+    return {"strands": strands, "points": points, "particles": s.n, "solver": sim.integrator.last_solver,
+            "build_s": build, "first_step_s": first, "step_s": step, "steps_per_s": 1.0 / step,
+            "us_per_particle_step": step / s.n * 1e6, "peak_kib_per_particle": _peak_kib() / s.n}  # fmt: skip
+
+
+def measure(strands: int, points: int, solver: str, steps: int) -> dict:
+    """:func:`child` in a fresh process."""
+    cmd = [sys.executable, str(Path(__file__).resolve()), "--child", str(strands), str(points), solver, str(steps)]
+    res = subprocess.run(cmd, capture_output=True, text=True, check=True)
+    return json.loads(res.stdout.strip().splitlines()[-1])
+
+
+def side_by_side(strands: int, points: int, steps: int, general_steps: int | None = None) -> dict:
+    fast = measure(strands, points, "strands", steps)
+    general = measure(strands, points, "general", steps if general_steps is None else general_steps)
+    return {"strands": fast, "general": general, "speedup": general["step_s"] / fast["step_s"],
+            "memory_ratio": general["peak_kib_per_particle"] / fast["peak_kib_per_particle"]}  # fmt: skip
+
+
+def case_hair_100k() -> dict:
+    """100,000 strands x 32 points (3.2M particles): one implicit step and its peak memory per particle."""
+    return side_by_side(100_000, 32, steps=3, general_steps=1)
+
+
+def case_hair_16() -> dict:
+    """10,000 strands x 16 points."""
+    return side_by_side(10_000, 16, steps=10)
+
+
+def case_hair_scene(steps: int = 600) -> dict:
+    """The built-in ``hair`` scene (300 strands x 16 points), steps per second, warm."""
+    import potentia as pt
+    from potentia.scenes import load_scene
+
+    out = {}
+    for solver in ("strands", "general"):
+        scene = load_scene("hair")
+        sim = pt.Simulator(scene.system, scene.dt, integrator=scene.integrator, solver=solver)
+        sim.step(20)  # warm: compilation from the cache, the plan or the sparsity pattern
+        t = time.perf_counter()
+        sim.step(steps)
+        out[solver] = {"particles": scene.system.n, "steps_per_s": steps / (time.perf_counter() - t),
+                       "solver": sim.integrator.last_solver}  # fmt: skip
+    out["speedup"] = out["strands"]["steps_per_s"] / out["general"]["steps_per_s"]
+    return out
+
+
+def case_scaling(largest: dict | None = None) -> dict:
+    """Step cost against particle count, 10⁴ to 3.2·10⁶ (strands of 32 points), and its fitted exponent.
+
+    ``largest`` (a :func:`case_hair_100k` result) supplies the 3.2M-particle row instead of measuring it again.
+    """
+    rows = {"strands": [], "general": []}
+    for count in (312, 3125, 31250):
+        for solver in rows:
+            rows[solver].append(measure(count, 32, solver, 5))
+    if largest is not None:
+        rows["strands"].append(largest["strands"])
+        rows["general"].append(largest["general"])
+    else:
+        rows["strands"].append(measure(100_000, 32, "strands", 3))
+    fit = {}
+    for solver, rs in rows.items():
+        n = np.log([r["particles"] for r in rs])
+        fit[solver] = float(np.polyfit(n, np.log([r["step_s"] for r in rs]), 1)[0])
+    return {"rows": rows, "fitted_exponent": fit}
+
+
+def table(name: str, r: dict) -> str:
+    def row(label, m):
+        return (f"  {label:<8} {m['step_s'] * 1e3:9.1f} ms/step  {m['steps_per_s']:8.2f} steps/s  "
+                f"{m['us_per_particle_step']:6.3f} µs/particle-step  peak {m['peak_kib_per_particle']:.2f} KiB/particle "
+                f"({m['solver']}; first step {m['first_step_s']:.1f} s)")  # fmt: skip
+
+    if name in ("hair-100k", "hair-16"):
+        s = r["strands"]
+        lines = [f"{name}: {s['strands']} strands x {s['points']} points ({s['particles']} particles), implicit Euler, "
+                 f"dt 1/240 s"]  # fmt: skip
+        lines += [row("strands", s), row("general", r["general"])]
+        lines.append(f"  strand solver / general path: {r['speedup']:.1f}x faster, {r['memory_ratio']:.1f}x less memory")
+        return "\n".join(lines)
+    if name == "hair-scene":
+        return (f"hair-scene: built-in hair ({r['strands']['particles']} particles), warm: strands "
+                f"{r['strands']['steps_per_s']:.0f} steps/s, general {r['general']['steps_per_s']:.0f} steps/s "
+                f"({r['speedup']:.1f}x)")  # fmt: skip
+    if name == "strand-scaling":
+        lines = ["strand-scaling: strands of 32 points, implicit Euler"]
+        for solver, rs in r["rows"].items():
+            for m in rs:
+                lines.append(f"  {solver:<8} {m['particles']:>8} particles: {m['step_s'] * 1e3:9.1f} ms/step "
+                             f"({m['us_per_particle_step']:.3f} µs/particle-step)")  # fmt: skip
+        fe = r["fitted_exponent"]
+        lines.append(f"  fitted exponent: strands {fe['strands']:.3f}, general {fe['general']:.3f}")
+        return "\n".join(lines)
+    return json.dumps(r)
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--child", nargs=4, metavar=("STRANDS", "POINTS", "SOLVER", "STEPS"))
+    args = ap.parse_args(argv)
+    if args.child:
+        strands, points, solver, steps = args.child
+        print(json.dumps(child(int(strands), int(points), solver, int(steps))))
+        return 0
+    results = {"hair-16": case_hair_16(), "hair-scene": case_hair_scene()}
+    results["hair-100k"] = case_hair_100k()
+    results["strand-scaling"] = case_scaling(results["hair-100k"])
+    for name, r in results.items():
+        print(table(name, r))
+    print(json.dumps(results, indent=2))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
