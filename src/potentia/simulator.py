@@ -25,7 +25,8 @@ _BLAS = ThreadpoolController()
 #: stepping: waking a second thread for each kernel costs more than it saves
 #: (the 4,800-particle hair scene: 8.1 s on two threads, 5.4 s on one). The
 #: results are the same bits either way: the kernels' blocks are fixed when
-#: a term is added.
+#: a term is added. An integrator may lower it (``parallel_min_particles``):
+#: the strand solver wakes the threads once per step, not once per kernel.
 PARALLEL_MIN_PARTICLES = 8000
 
 
@@ -103,7 +104,8 @@ class Simulator:
         """
         n = _count(n, "n")
         threads = numba.get_num_threads()
-        numba.set_num_threads(1 if self.system.n < PARALLEL_MIN_PARTICLES else threads)
+        least = getattr(self.integrator, "parallel_min_particles", None) or PARALLEL_MIN_PARTICLES
+        numba.set_num_threads(1 if self.system.n < least else threads)
         try:
             with _BLAS.limit(limits=1, user_api="blas"):
                 self._steps(n)

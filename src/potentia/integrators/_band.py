@@ -22,8 +22,10 @@ import math
 
 from numba import njit
 
+from ..terms._kernels import CONTRACT
 
-@njit(cache=True, inline="always")
+
+@njit(cache=True, inline="always", fastmath=CONTRACT)
 def add_block(L, q, r, c, B, scale):
     """A[r, c] += scale · B for particle blocks r >= c (block r < c: its partner A[c, r] = Bᵀ is stored instead)."""
     if r < c:
@@ -34,7 +36,7 @@ def add_block(L, q, r, c, B, scale):
             L[r, t, a, b] += scale * B[a, b]
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=CONTRACT)
 def symv(L, q, P, x, o, y):
     """y[:3P] = A x[o : o + 3P] for the symmetric block band A held in L."""
     for i in range(3 * P):
@@ -55,7 +57,7 @@ def symv(L, q, P, x, o, y):
                     y[3 * c + b] += s
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, inline="always", fastmath=CONTRACT)
 def _minus_products(L, p, tp, c, tq, s):
     """s − G[p, ·] G[c, ·]ᵀ for the blocks L[p, tp] and L[c, tq], s a 9-tuple by rows."""
     A, B = L[p, tp], L[c, tq]
@@ -78,7 +80,7 @@ def _minus_products(L, p, tp, c, tq, s):
     )  # fmt: skip
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=CONTRACT)
 def cholesky(L, q, P, inv):
     """Factor A = G Gᵀ in place, block row by block row; the first unknown whose pivot is not > 0, or −1.
 
@@ -132,7 +134,7 @@ def cholesky(L, q, P, inv):
     return -1
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=CONTRACT)
 def cholesky_solve(L, q, P, inv, b):
     """Solve G Gᵀ y = b in place (b[:3P] becomes y) with the factor and reciprocals of :func:`cholesky`."""
     for p in range(P):  # G z = b: z_p = G[p, p]⁻¹ (b_p − Σ_k G[p, k] z_k)

@@ -25,6 +25,9 @@ class Integrator:
 
     #: The name by which ``Simulator(..., integrator=name)`` finds the class.
     name: str = ""
+    #: Fewest particles for which the simulator runs the compiled kernels on
+    #: every thread (None: ``simulator.PARALLEL_MIN_PARTICLES``).
+    parallel_min_particles: int | None = None
 
     def advance(self, system: ParticleSystem, dt: float) -> tuple[np.ndarray, np.ndarray]:
         """Return (x1, v1), the state one step of ``dt`` after the system's state.

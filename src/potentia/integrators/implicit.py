@@ -21,6 +21,10 @@ SOLVERS = ("auto", "strands", "general", "banded", "direct", "cg")
 #: bend springs, so any number of them qualifies; a sheet of c columns has
 #: b ≈ 3c, so small sheets do.
 BANDED_WORK_LIMIT = 2e8
+#: The strand solver is one parallel kernel per step, so waking a second thread
+#: pays from about this many particles (the 4,800-particle hair scene: 437
+#: steps/s on one thread, 594 on two).
+STRAND_PARALLEL_MIN = 1000
 #: "auto" uses the sparse LU factorisation up to this many unknowns when the
 #: matrix is not banded (sheets); conjugate gradients above.
 DIRECT_LIMIT = 60_000
@@ -122,6 +126,13 @@ class ImplicitEuler(Integrator):
             dv[free] = self.solve(A[free][:, free], b[free])
         v1 = v0 + dv.reshape(-1, 3)
         return x0 + dt * v1, v1
+
+    @property
+    def parallel_min_particles(self) -> int | None:
+        """Fewer threads only below STRAND_PARALLEL_MIN particles while the strand solver may apply."""
+        if self.solver in ("auto", "strands") and self._declined is None:
+            return STRAND_PARALLEL_MIN
+        return None
 
     def reset(self) -> None:
         """Forget the strand solver's plan (made on the first step), e.g. after changing terms' arrays in place."""

@@ -10,9 +10,10 @@ bend triples). This module solves it strand by strand:
 
 * one compiled pass per strand evaluates the built-in terms' forces and
   Jacobian blocks with the element kernels the general path uses
-  (``terms/_kernels.py``: ``axial_force``, ``axial_element_blocks``,
-  ``bend_element_forces``, ``bend_element_blocks*``, ``plane_penalty``,
-  ``plane_element_blocks``) and adds them straight into the strand's band
+  (``terms/_kernels.py``: ``axial_frame``, ``axial_force_at``,
+  ``axial_blocks_at``, ``bend_frame``, ``bend_forces_at``, ``bend_blocks*_at``,
+  ``plane_penalty``, ``plane_element_blocks``), each element's geometry
+  computed once for its forces and its blocks, and adds them straight into the strand's band
   (``_band.add_block``), with the right-hand side;
 * it factors the band (``_band.cholesky``) and solves it, still in cache;
 * strands are cut into one block per thread, with no element shared between
@@ -466,7 +467,7 @@ def _gather_pair(B, slots, out):
     return worst
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True, parallel=True, fastmath=kern.CONTRACT)
 def strand_step(
     h, definite, x, v, vflat, m, fixed, offsets, blocks, q,
     pk, pl, pkind, pp0, pp1, pkd, pstart,
@@ -519,14 +520,15 @@ def strand_step(
             # radial pairs: springs (note §5) and power laws (note §4)
             for e in range(pstart[s], pstart[s + 1]):
                 i, j = pk[e], pl[e]
-                F0, F1, F2 = kern.axial_force(x, v, i, x, v, j, pkind[e], pp0[e], pp1[e], pkd[e])
+                frame = kern.axial_frame(x, v, i, x, v, j)
+                F0, F1, F2 = kern.axial_force_at(frame, pkind[e], pp0[e], pp1[e], pkd[e])
                 f[i, 0] -= F0
                 f[i, 1] -= F1
                 f[i, 2] -= F2
                 f[j, 0] += F0
                 f[j, 1] += F1
                 f[j, 2] += F2
-                kern.axial_element_blocks(x, v, i, x, v, j, pkind[e], pp0[e], pp1[e], pkd[e], definite, tK, tD, blk)
+                kern.axial_blocks_at(frame, pkind[e], pp0[e], pp1[e], pkd[e], definite, tK, tD, blk)
                 li, lj = i - a0, j - a0
                 for L, B in ((K, tK[blk]), (D, tD[blk])):  # the pair's blocks ±B (PAIR_SIGNS)
                     add_block(L, q, li, li, B, 1.0)
@@ -535,11 +537,12 @@ def strand_step(
                     add_block(L, q, lj, li, B, -1.0)
             # bend triples (note §6)
             for e in range(bstart[s], bstart[s + 1]):
-                kern.bend_element_forces(x, bi0, bi1, bi2, bk, bcos0, bsin0, e, f)
+                frame = kern.bend_frame(x, bi0[e], bi1[e], bi2[e])
+                kern.bend_forces_at(frame, bi0[e], bi1[e], bi2[e], bk[e], bcos0[e], bsin0[e], f)
                 if definite:
-                    kern.bend_element_blocks_gauss_newton(x, bi0[e], bi1[e], bi2[e], bk[e], bcos0[e], bsin0[e], t9, blk)
+                    kern.bend_blocks_gauss_newton_at(frame, bk[e], bcos0[e], bsin0[e], t9, blk)
                 else:
-                    kern.bend_element_blocks(x, bi0[e], bi1[e], bi2[e], bk[e], bcos0[e], bsin0[e], t9, blk)
+                    kern.bend_blocks_at(frame, bk[e], bcos0[e], bsin0[e], t9, blk)
                 tri = (bi0[e] - a0, bi1[e] - a0, bi2[e] - a0)
                 for al in range(3):
                     for be in range(3):
@@ -549,13 +552,12 @@ def strand_step(
                 for i in range(a0, a0 + P):
                     if kern.contact_free(x, i, centers, c, radii[c]):
                         continue  # outside: no force and zero blocks (the CONTACT profile)
-                    F0, F1, F2 = kern.axial_force(x, v, i, centers, vzero, c, kern.CONTACT, sks[c], radii[c], skd[c])
+                    frame = kern.axial_frame(x, v, i, centers, vzero, c)
+                    F0, F1, F2 = kern.axial_force_at(frame, kern.CONTACT, sks[c], radii[c], skd[c])
                     f[i, 0] -= F0
                     f[i, 1] -= F1
                     f[i, 2] -= F2
-                    kern.axial_element_blocks(
-                        x, v, i, centers, vzero, c, kern.CONTACT, sks[c], radii[c], skd[c], definite, tK, tD, blk
-                    )
+                    kern.axial_blocks_at(frame, kern.CONTACT, sks[c], radii[c], skd[c], definite, tK, tD, blk)
                     add_block(K, q, i - a0, i - a0, tK[blk], 1.0)
                     add_block(D, q, i - a0, i - a0, tD[blk], 1.0)
             # planes

@@ -34,6 +34,10 @@ import math
 import numpy as np
 from numba import njit, prange
 
+#: Floating-point contraction only (a·b + c as one fused multiply-add), for the
+#: block kernels of the implicit step: no reassociation, NaN and inf kept.
+CONTRACT = {"contract"}
+
 #: Separation (length units) at or below which two points count as coincident.
 COINCIDENT = 1e-30
 
@@ -149,7 +153,20 @@ def radial_energy(xa, ia, xb, ib, kind, p0, p1):
 
 
 @njit(cache=True, inline="always")
-def axial_force(xa, va, i, xb, vb, j, kind, p0, p1, kd):
+def axial_frame(xa, va, i, xb, vb, j):
+    """(l, u, Δv) of the element xa[i] − xb[j]: l = |d|, u = d / l, Δv = va[i] − vb[j]; u = 0 for coincident points."""
+    d0 = xa[i, 0] - xb[j, 0]
+    d1 = xa[i, 1] - xb[j, 1]
+    d2 = xa[i, 2] - xb[j, 2]
+    l = math.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
+    dv = (va[i, 0] - vb[j, 0], va[i, 1] - vb[j, 1], va[i, 2] - vb[j, 2])
+    if l <= COINCIDENT:
+        return l, (0.0, 0.0, 0.0), dv
+    return l, (d0 / l, d1 / l, d2 / l), dv
+
+
+@njit(cache=True, inline="always")
+def axial_force_at(frame, kind, p0, p1, kd):
     """s u with f_k = −s u: the force of a radial potential φ(l) plus axial damping (note §4, §5).
 
     f_k = −(φ'(l) + kd (u·Δv)) u,   f_l = −f_k
@@ -157,18 +174,21 @@ def axial_force(xa, va, i, xb, vb, j, kind, p0, p1, kd):
     For the rest-length spring φ = ks/2 (l − L)², this is the note's §5
     result f_i = −(δ_ki − δ_li) u (ks (l − L) + kd uᵀ(v_k − v_l)); for a
     power law φ = k l^α it is §4 with kd = 0. Zero for coincident points.
+    ``frame`` is :func:`axial_frame` of the element.
     """
-    d0 = xa[i, 0] - xb[j, 0]
-    d1 = xa[i, 1] - xb[j, 1]
-    d2 = xa[i, 2] - xb[j, 2]
-    l = math.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
+    l, u, dv = frame
     if l <= COINCIDENT:
         return 0.0, 0.0, 0.0
-    u0, u1, u2 = d0 / l, d1 / l, d2 / l
     s, _, on = radial_profile(kind, l, p0, p1)
     if kd != 0.0 and on != 0.0:
-        s += kd * (u0 * (va[i, 0] - vb[j, 0]) + u1 * (va[i, 1] - vb[j, 1]) + u2 * (va[i, 2] - vb[j, 2]))
-    return s * u0, s * u1, s * u2
+        s += kd * (u[0] * dv[0] + u[1] * dv[1] + u[2] * dv[2])
+    return s * u[0], s * u[1], s * u[2]
+
+
+@njit(cache=True, inline="always")
+def axial_force(xa, va, i, xb, vb, j, kind, p0, p1, kd):
+    """:func:`axial_force_at` of the element xa[i] − xb[j]."""
+    return axial_force_at(axial_frame(xa, va, i, xb, vb, j), kind, p0, p1, kd)
 
 
 @njit(cache=True, inline="always")
@@ -199,8 +219,8 @@ def axial_forces(xa, va, ia, xb, vb, ib, kind, p0, p1, kd, order, starts, fa, fb
 
 
 @njit(cache=True, inline="always")
-def axial_element_blocks(xa, va, i, xb, vb, j, kind, p0, p1, kd, definite, K, D, e):
-    """K[e] = ∂f_k/∂p_k and D[e] = ∂f_k/∂v_k of one element of :func:`axial_forces` (xa[i] against xb[j]).
+def axial_blocks_at(frame, kind, p0, p1, kd, definite, K, D, e):
+    """K[e] = ∂f_k/∂p_k and D[e] = ∂f_k/∂v_k of one element of :func:`axial_forces`, at its :func:`axial_frame`.
 
     Elastic part (∂u/∂p_k = P / l, note §4)::
 
@@ -217,18 +237,13 @@ def axial_element_blocks(xa, va, i, xb, vb, j, kind, p0, p1, kd, definite, K, D,
     semi-definite. The other blocks of the element are ±K[e] (PAIR_SIGNS).
     Zero blocks for coincident points.
     """
-    d0 = xa[i, 0] - xb[j, 0]
-    d1 = xa[i, 1] - xb[j, 1]
-    d2 = xa[i, 2] - xb[j, 2]
-    l = math.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
+    l, u, dv = frame
     if l <= COINCIDENT:
         for r in range(3):
             for t in range(3):
                 K[e, r, t] = 0.0
                 D[e, r, t] = 0.0
         return
-    u = (d0 / l, d1 / l, d2 / l)
-    dv = (va[i, 0] - vb[j, 0], va[i, 1] - vb[j, 1], va[i, 2] - vb[j, 2])
     udv = u[0] * dv[0] + u[1] * dv[1] + u[2] * dv[2]
     w = (dv[0] - udv * u[0], dv[1] - udv * u[1], dv[2] - udv * u[2])  # P Δv
     dphi, a, on = radial_profile(kind, l, p0, p1)
@@ -245,6 +260,12 @@ def axial_element_blocks(xa, va, i, xb, vb, j, kind, p0, p1, kd, definite, K, D,
             P = (1.0 if r == t else 0.0) - uu
             K[e, r, t] = -(a * uu + b * P) - c * (udv * P + u[r] * w[t])
             D[e, r, t] = -damping * uu
+
+
+@njit(cache=True, inline="always")
+def axial_element_blocks(xa, va, i, xb, vb, j, kind, p0, p1, kd, definite, K, D, e):
+    """:func:`axial_blocks_at` of the element xa[i] − xb[j]."""
+    axial_blocks_at(axial_frame(xa, va, i, xb, vb, j), kind, p0, p1, kd, definite, K, D, e)
 
 
 @njit(cache=True, parallel=True)
@@ -307,7 +328,7 @@ def bend_sine(ah, bh):
     return math.sqrt(c0 * c0 + c1 * c1 + c2 * c2)
 
 
-@njit(cache=True)  # not inline="always": Numba's parfor analysis rejects the inlined tuples
+@njit(cache=True, fastmath=CONTRACT)  # not inline="always": Numba's parfor analysis rejects inlined tuples
 def bend_gradients(la, lb, c, ah, bh):
     """g_a = ∂c/∂a = (b̂ − c â)/|a| and g_b = ∂c/∂b = (â − c b̂)/|b| of c = â·b̂ (note §4: ∂â/∂a = P_a/|a|)."""
     ga = ((bh[0] - c * ah[0]) / la, (bh[1] - c * ah[1]) / la, (bh[2] - c * ah[2]) / la)
@@ -357,20 +378,26 @@ def bend_angles(x, i0, i1, i2, cos_out, sin_out):
 
 
 @njit(cache=True, inline="always")
-def bend_element_forces(x, i0, i1, i2, k, cos0, sin0, e, f):
-    """Add the forces of triple e of :func:`bend_forces` into f."""
-    p, q, s = i0[e], i1[e], i2[e]
-    la, lb, c, ah, bh = bend_frame(x, p, q, s)
+def bend_forces_at(frame, p, q, s, k, cos0, sin0, f):
+    """Add the forces of the triple (p, q, s) of :func:`bend_forces`, at its :func:`bend_frame`, into f."""
+    la, lb, c, ah, bh = frame
     if la == 0.0:
         return
-    sn = bend_sine(ah, bh) if sin0[e] != 0.0 else 0.0
-    w1 = bend_weights(k[e], c, sn, cos0[e], sin0[e])[0]
+    sn = bend_sine(ah, bh) if sin0 != 0.0 else 0.0
+    w1 = bend_weights(k, c, sn, cos0, sin0)[0]
     for r in range(3):  # f0 = −w1 g_a, f2 = w1 g_b (bend_gradients, written out: the call costs 15 % here)
         f0 = -w1 / la * (bh[r] - c * ah[r])
         f2 = w1 / lb * (ah[r] - c * bh[r])
         f[p, r] += f0
         f[s, r] += f2
         f[q, r] -= f0 + f2
+
+
+@njit(cache=True, inline="always")
+def bend_element_forces(x, i0, i1, i2, k, cos0, sin0, e, f):
+    """Add the forces of triple e of :func:`bend_forces` into f."""
+    p, q, s = i0[e], i1[e], i2[e]
+    bend_forces_at(bend_frame(x, p, q, s), p, q, s, k[e], cos0[e], sin0[e], f)
 
 
 @njit(cache=True, parallel=True)
@@ -393,9 +420,9 @@ def bend_forces(x, i0, i1, i2, k, cos0, sin0, order, starts, f):
         bend_element_forces(x, i0, i1, i2, k, cos0, sin0, order[j], f)
 
 
-@njit(cache=True)
-def bend_element_blocks(x, p, q, s, k, cos0, sin0, K, e):
-    """Blocks K[e, α, β] = ∂f_α/∂p_β (3x3 each) of the bend spring, exactly.
+@njit(cache=True, fastmath=CONTRACT)
+def bend_blocks_at(frame, k, cos0, sin0, K, e):
+    """Blocks K[e, α, β] = ∂f_α/∂p_β (3x3 each) of the bend spring, exactly, at its :func:`bend_frame`.
 
     With c = â·b̂, its gradients g_a = (b̂ − c â)/|a| and g_b = (â − c b̂)/|b|,
     and P_a = I − â âᵀ, P_b = I − b̂ b̂ᵀ, the Hessian of c is::
@@ -412,7 +439,7 @@ def bend_element_blocks(x, p, q, s, k, cos0, sin0, K, e):
                   − w2 ∇_α c ∇_β cᵀ
     """
     sa, sb = BEND_SA, BEND_SB
-    la, lb, c, ah, bh = bend_frame(x, p, q, s)
+    la, lb, c, ah, bh = frame
     if la == 0.0:
         K[e] = 0.0
         return
@@ -442,9 +469,9 @@ def bend_element_blocks(x, p, q, s, k, cos0, sin0, K, e):
                     )
 
 
-@njit(cache=True)
-def bend_element_blocks_gauss_newton(x, p, q, s, k, cos0, sin0, K, e):
-    """Negative semi-definite blocks of the bend spring: its Gauss–Newton part.
+@njit(cache=True, fastmath=CONTRACT)
+def bend_blocks_gauss_newton_at(frame, k, cos0, sin0, K, e):
+    """Negative semi-definite blocks of the bend spring, at its :func:`bend_frame`: its Gauss–Newton part.
 
     Straight at rest (θ0 = 0): since |â − b̂|² = 2 (1 − â·b̂), the energy is a
     sum of squares, U = k/4 |C|² with C = â − b̂. Its Jacobian, by
@@ -469,7 +496,7 @@ def bend_element_blocks_gauss_newton(x, p, q, s, k, cos0, sin0, K, e):
     straight form is used.
     """
     sa, sb = BEND_SA, BEND_SB
-    la, lb, c, ah, bh = bend_frame(x, p, q, s)
+    la, lb, c, ah, bh = frame
     if la == 0.0:
         K[e] = 0.0
         return
@@ -504,6 +531,18 @@ def bend_element_blocks_gauss_newton(x, p, q, s, k, cos0, sin0, K, e):
             K[e, 2, 1, r, t] = h * (-Xt - B)
             K[e, 1, 2, r, t] = h * (-X - B)
             K[e, 1, 1, r, t] = h * (A + X + Xt + B)
+
+
+@njit(cache=True)
+def bend_element_blocks(x, p, q, s, k, cos0, sin0, K, e):
+    """:func:`bend_blocks_at` of the triple (p, q, s)."""
+    bend_blocks_at(bend_frame(x, p, q, s), k, cos0, sin0, K, e)
+
+
+@njit(cache=True)
+def bend_element_blocks_gauss_newton(x, p, q, s, k, cos0, sin0, K, e):
+    """:func:`bend_blocks_gauss_newton_at` of the triple (p, q, s)."""
+    bend_blocks_gauss_newton_at(bend_frame(x, p, q, s), k, cos0, sin0, K, e)
 
 
 @njit(cache=True, parallel=True)
