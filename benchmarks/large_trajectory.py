@@ -33,17 +33,21 @@ def peak_mib() -> float:
     return float("nan")
 
 
-def write(path: Path) -> None:
+def write(path: Path, strands: int = STRANDS, points: int = POINTS, frames: int = FRAMES, fixed_points: int = 0,
+          precision: str = "float64") -> None:  # fmt: skip
+    """Straight strands of 0.25 m from random roots on a sphere of radius 0.1 m; ``fixed_points`` of each fixed."""
     rng = np.random.default_rng(0)
-    roots = rng.normal(size=(STRANDS, 3))
+    roots = rng.normal(size=(strands, 3))
     roots *= 0.1 / np.linalg.norm(roots, axis=1, keepdims=True)
-    s = np.linspace(0.0, 0.25, POINTS)
+    s = np.linspace(0.0, 0.25, points)
     x = (roots[:, None, :] * (1 + s[None, :, None] / 0.1)).reshape(-1, 3)
     n = len(x)
-    strands = np.arange(n).reshape(STRANDS, POINTS)
-    with TrajectoryWriter(path, np.full(n, 1e-4), np.zeros(n, bool), {"scene": "", "scene_name": "large"},
-                          {"strands": strands}) as w:  # fmt: skip
-        for i in range(FRAMES):
+    index = np.arange(n).reshape(strands, points)
+    fixed = np.zeros(n, bool)
+    fixed[index[:, :fixed_points].ravel()] = True
+    with TrajectoryWriter(path, np.full(n, 1e-4), fixed, {"scene": "", "scene_name": "large"},
+                          {"strands": index}, precision=precision) as w:  # fmt: skip
+        for i in range(frames):
             w.append(i, 0.01 * i, x + 0.001 * i, np.zeros_like(x), 0.0, 0.0)
 
 

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import re
+
 import numpy as np
 import pytest
 
@@ -60,6 +62,39 @@ def test_resume_after_a_pause_is_bit_identical_to_one_run(tmp_path, capsys):
         assert np.array_equal(getattr(a, field), getattr(b, field)), field
     assert main(["resume", str(two / "hair.h5")]) == 0
     assert "already complete" in capsys.readouterr().out
+
+
+def test_resume_of_a_float32_file_is_bit_identical_to_one_float32_run(tmp_path, capsys):
+    one, two, exact = tmp_path / "one", tmp_path / "two", tmp_path / "exact"
+    common = ["--steps", "90", "--record-every", "4", "--no-preview", "--quiet"]
+    assert main(["run", "hair", "--out", str(one), "--precision", "float32", *common]) == 0
+    assert main(["run", "hair", "--out", str(two), "--precision", "float32", "--pause-at", "45", *common]) == 0
+    assert main(["run", "hair", "--out", str(exact), *common]) == 0
+    with TrajectoryFile(two / "hair.h5") as f:
+        assert f.steps[-1] == 44 and f.precision == "float32" and f.parameters["precision"] == "float32"
+    assert main(["resume", str(two / "hair.h5"), "--quiet", "--no-preview"]) == 0
+    with TrajectoryFile(two / "hair.h5") as f:
+        assert f.precision == "float32"  # continued in float32
+    a, b, c = load(one / "hair.h5"), load(two / "hair.h5"), load(exact / "hair.h5")
+    assert a.steps.tolist() == b.steps.tolist() == [*range(0, 90, 4), 90]
+    for field in ("times", "positions", "velocities", "kinetic_energy", "potential_energy"):
+        assert np.array_equal(getattr(a, field), getattr(b, field)), field
+    for field in ("positions", "velocities"):  # the float64 run's frames, rounded
+        assert np.array_equal(getattr(a, field), getattr(c, field).astype(np.float32).astype(np.float64)), field
+    for field in ("times", "kinetic_energy", "potential_energy"):  # not rounded: the run itself is float64
+        assert np.array_equal(getattr(a, field), getattr(c, field)), field
+    capsys.readouterr()
+    assert main(["info", str(two / "hair.h5")]) == 0
+    assert "stored as float32, the last frame also in float64" in capsys.readouterr().out
+
+
+def test_run_says_its_wall_time_and_speed(tmp_path, capsys):
+    assert main(["run", "rope", "--steps", "8", "--out", str(tmp_path), "--no-preview", "--quiet"]) == 0
+    line = next(line for line in capsys.readouterr().out.splitlines() if "steps of" in line)
+    assert re.search(r"8 steps of 0.005 s with implicit_euler in \d+\.\d\d s wall time \([\d,]+ steps/s\)", line)
+    args = ["run", "rope", "--steps", "8", "--out", str(tmp_path / "p"), "--no-preview", "--quiet", "--pause-at", "5"]
+    assert main(args) == 0
+    assert re.search(r"paused: .* after 5 steps in \d+\.\d\d s wall time \([\d,]+ steps/s\)", capsys.readouterr().err)
 
 
 def test_trajectory_file_layout_is_h5md(tmp_path):

@@ -8,7 +8,7 @@ import pytest
 
 from potentia.cli import main
 
-ROPE = "[scene]\nname = {name}\n\n[simulation]\nsteps = 2\n\n[rope]\npoints = 4\n"
+ROPE = "[scene]\nname = {name}\n\n[simulation]\nsteps = 2\nrecord_every = 1\n\n[rope]\npoints = 4\n"
 
 
 def tree(root):

@@ -25,6 +25,8 @@ view_tally = Tally("test_view_of_damaged_trajectories")
 PAUSED = {  # runs stopped at step 6 of 12: resume continues them
     "rope_paused": "[simulation]\ndt = 0.005\nsteps = 12\nrecord_every = 3\n\n[rope]\npoints = 8\nbend_stiffness = 1e-4\n",
     "hair_paused": SCENES["hair"],
+    # float32 frames and the float64 checkpoint that resume continues from
+    "hair_float32_paused": SCENES["hair"].replace("record_every = 3\n", 'record_every = 3\nprecision = "float32"\n'),
 }
 OBJECTS = [
     "h5md", "h5md/creator", "particles", "particles/all", "particles/all/box", "particles/all/mass",
@@ -33,6 +35,7 @@ OBJECTS = [
     "particles/all/velocity/value", "observables", "observables/kinetic_energy/value",
     "observables/potential_energy/value", "observables/kinetic_energy/step", "connectivity",
     "parameters", "parameters/potentia", "parameters/potentia/scene", "parameters/potentia/geometry",
+    "parameters/potentia/checkpoint", "parameters/potentia/checkpoint/step", "parameters/potentia/checkpoint/position",
 ]  # fmt: skip
 ATTRS = ["dt", "steps", "integrator", "record_every", "seed", "scene_dir", "scene_name", "scene_label",
          "potentia_version"]  # fmt: skip

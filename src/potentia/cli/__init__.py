@@ -21,7 +21,7 @@ from ..errors import SimulationError
 from ..integrators import INTEGRATORS
 from ..io import TrajectoryFile, TrajectoryFileError, TrajectoryWriter
 from ..io.exports import FORMATS, ExportError, export
-from ..io.h5md import DiskFullError, acquire_lock
+from ..io.h5md import PRECISIONS, DiskFullError, acquire_lock
 from ..scenes import Scene, SceneError, builtin_names, builtin_text, load_scene, reference, scene_from_text
 from ..simulator import Simulator
 from ..viz.viewer import LOOPBACK, MAX_SEGMENTS
@@ -81,7 +81,10 @@ def build_parser() -> argparse.ArgumentParser:
     length.add_argument("--duration", type=float, help="simulated seconds (replaces the scene's)")
     p.add_argument("--dt", type=float, help="time step in seconds")
     p.add_argument("--integrator", choices=list(INTEGRATORS), help="time integrator")
-    p.add_argument("--record-every", type=int, help="record a frame every N steps")
+    p.add_argument("--record-every", type=int, help="record a frame every N steps (default: the scene's, else "
+                   "60 frames per simulated second)")  # fmt: skip
+    p.add_argument("--precision", choices=PRECISIONS, help="store positions and velocities as float64 or float32 "
+                   "(half the size; resume stays exact) (default: the scene's, else float64)")  # fmt: skip
     p.add_argument("--seed", type=int, help="seed of the scene's random parts and of checks")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.add_argument("--no-preview", action="store_true", help="write no animation and no energy plot")
@@ -167,7 +170,7 @@ def build_parser() -> argparse.ArgumentParser:
 def cmd_run(args) -> int:
     overrides = {
         "steps": args.steps, "duration": args.duration, "dt": args.dt, "integrator": args.integrator,
-        "record_every": args.record_every, "seed": args.seed,
+        "record_every": args.record_every, "seed": args.seed, "precision": args.precision,
     }  # fmt: skip
     scene = load_scene(args.scene, overrides)  # validates everything before any output exists
     path = args.out / f"{scene.name}.h5"
@@ -184,7 +187,7 @@ def cmd_run(args) -> int:
         "scene": scene.text, "scene_name": scene.name, "scene_label": scene.label,
         "scene_dir": str(scene.base_dir), "dt": scene.dt, "steps": scene.steps,
         "integrator": scene.integrator, "record_every": scene.record_every, "seed": scene.seed,
-        "potentia_version": __version__,
+        "precision": scene.precision, "potentia_version": __version__,
     }  # fmt: skip
     try:
         lock = acquire_lock(path)  # before looking at the file: another run may be about to create it
@@ -195,7 +198,7 @@ def cmd_run(args) -> int:
         raise UsageError(f"{path} exists; pass --force to overwrite it, or choose another --out")
     try:
         writer = TrajectoryWriter(path, s.masses, s.fixed, parameters, scene.connectivity(), scene.geometry(),
-                                  lock=lock)  # fmt: skip
+                                  precision=scene.precision, lock=lock)  # fmt: skip
     except DiskFullError as exc:
         raise Failure(f"{exc}; nothing was written") from None
     except OSError as exc:
@@ -246,10 +249,7 @@ def _resume(args, lock) -> int:
         missing = [k for k in ("dt", "steps", "integrator", "record_every", "seed", "scene_dir") if k not in p]
         if missing or not f.scene:
             raise TrajectoryFileError(f"{args.file}: has no run settings to resume from (missing {missing or 'scene'})")
-        if f.n_frames == 0:
-            raise TrajectoryFileError(f"{args.file}: holds no frame to resume from")
-        x, v = f.frame(-1)
-        step = int(f.steps[-1])
+        step, x, v = f.last_state()  # exact, also in a float32 file (its float64 checkpoint)
         n = f.n_particles
         if not (np.isfinite(x).all() and np.isfinite(v).all()):
             raise TrajectoryFileError(f"{args.file}: its last frame (step {step}) holds non-finite positions or "
@@ -315,12 +315,14 @@ def _record(scene: Scene, sim: Simulator, writer: TrajectoryWriter, args) -> int
     frames = writer.frames
     writer.close()
     wall = time.perf_counter() - t0
+    steps = sim.step_count - start_step
+    speed = f"{steps} steps in {wall:.2f} s wall time ({steps / max(wall, 1e-9):,.0f} steps/s)"
     if stop["signal"] is not None:
         paused = stop["signal"] == "pause"
         name = "paused" if paused else signal.Signals(stop["signal"]).name
-        print(f"{name}: stopped at step {sim.step_count} of {total} (t = {sim.time:.6g} s); {writer.path} holds "
-              f"{frames} frames, the last at step {writer.last_step}. Continue with: potentia resume {writer.path}",
-              file=sys.stderr)  # fmt: skip
+        print(f"{name}: stopped at step {sim.step_count} of {total} (t = {sim.time:.6g} s) after {speed}; "
+              f"{writer.path} holds {frames} frames, the last at step {writer.last_step}. Continue with: "
+              f"potentia resume {writer.path}", file=sys.stderr)  # fmt: skip
         return 0 if paused else 128 + stop["signal"]
     with TrajectoryFile(writer.path) as f:
         E = f.kinetic_energy + f.potential_energy
@@ -339,7 +341,6 @@ def _record(scene: Scene, sim: Simulator, writer: TrajectoryWriter, args) -> int
                 f"the run is complete in {writer.path}, but its preview could not be written "
                 f"({exc.strerror or exc}); draw it later with: potentia render {writer.path}"
             ) from None
-    steps = sim.step_count - start_step
     drift = (E[-1] - E0) / abs(E0) if E0 != 0 else float("nan")
     print(f"{scene.name}: {s.n} particles ({int(s.fixed.sum())} fixed), {len(s.terms)} terms: "
           + ", ".join(t.label for t in s.terms))  # fmt: skip
@@ -434,6 +435,8 @@ def cmd_info(args) -> int:
         print(f"  particles   {f.n_particles} ({int(f.fixed.sum())} fixed), total mass {f.masses.sum():.6g} kg")
         print(f"  integrator  {p.get('integrator', '?')}, dt = {p.get('dt', float('nan')):.6g} s, "
               f"a frame every {p.get('record_every', '?')} steps")  # fmt: skip
+        exact = ", the last frame also in float64 (resume stays exact)" if f.precision != "float64" else ""
+        print(f"  precision   positions and velocities stored as {f.precision}{exact}")
         if f.n_frames:
             E = f.kinetic_energy + f.potential_energy
             span = f"steps {int(f.steps[0])}..{last}, t = {f.times[0]:.6g}..{f.times[-1]:.6g} s"

@@ -14,6 +14,15 @@ Layout (H5MD 1.1, de Buyl et al., Comput. Phys. Commun. 185 (2014) 1546)::
                                      strands (polylines), grid (cloth rows)
     /parameters/potentia             the scene as TOML text, the run settings, and
                                      geometry/ (collider shapes, for drawing)
+    /parameters/potentia/checkpoint/ float32 files only: position, velocity (2, n, 3)
+                                     float64 and step (2,): the last frames' exact state
+
+**Precision.** Positions and velocities are stored as float64, or as float32
+(``precision="float32"``: half the size). Readers return float64 either way. A
+float32 frame cannot restart a run exactly, so a float32 file also keeps the
+exact float64 state of its last frame, for ``resume``: frame i writes it into
+slot i % 2 of the checkpoint, before the frame counts, so that the slot of the
+last counted frame is never being overwritten (:meth:`TrajectoryFile.last_state`).
 
 **Crash safety.** The file is written in HDF5's single-writer/multiple-reader
 (SWMR) mode: every frame is appended and flushed before the next step, and
@@ -41,6 +50,10 @@ from .atomic import fresh_sibling
 from .lock import FileBusyError, WriterLock
 
 H5MD_VERSION = (1, 1)
+#: How positions and velocities may be stored: float64 (exact), float32 (half the size).
+PRECISIONS = ("float64", "float32")
+#: The float64 state of the last frames of a float32 file (slot i % 2 holds frame i).
+CHECKPOINT = "parameters/potentia/checkpoint"
 _TIMED = {
     "position": ("particles/all/position", 3),
     "velocity": ("particles/all/velocity", 3),
@@ -100,9 +113,23 @@ def require_room(path: Path, nbytes: int, size: int, purpose: str) -> None:
         )
 
 
-def _frame_bytes(n: int) -> int:
-    """Bytes of one frame of n particles: positions and velocities, step, time and two energies."""
-    return 2 * n * 3 * 8 + 4 * 8
+def _frame_bytes(n: int, precision: str = "float64") -> int:
+    """Bytes of one frame of n particles: positions and velocities, step, time and two energies.
+
+    The float64 checkpoint of a float32 file is allocated with the file and so adds nothing per frame.
+    """
+    return 2 * n * 3 * np.dtype(precision).itemsize + 4 * 8
+
+
+def _checkpoint_bytes(n: int) -> int:
+    """Bytes of the checkpoint of a float32 file of n particles: two slots of float64 positions and velocities."""
+    return 2 * 2 * n * 3 * 8 + 2 * 8
+
+
+def _precision(value) -> str:
+    if value not in PRECISIONS:
+        raise ValueError(f"precision must be one of {', '.join(PRECISIONS)}, got {value!r}")
+    return value
 
 
 class TrajectoryWriter:
@@ -125,6 +152,10 @@ class TrajectoryWriter:
         as a dataset: the scene's TOML text).
     connectivity : dict of name -> (m, k) int array
     geometry : dict of name -> float array, e.g. ``spheres`` (k, 4): centre and radius
+    precision : {"float64", "float32"}, default "float64"
+        How positions and velocities are stored. float32 halves the file; the
+        last frame's exact float64 state is kept beside it (``CHECKPOINT``), so a
+        run continued from the file (``resume``) is the same as one uninterrupted run.
     lock : WriterLock, optional
         The file's lock, if the caller took it already (:func:`acquire_lock`);
         the writer releases it on closing.
@@ -135,19 +166,25 @@ class TrajectoryWriter:
         When another process is writing ``path``.
     DiskFullError
         When there is no room for the file's layout and a first frame.
+    ValueError
+        When ``precision`` is not one of :data:`PRECISIONS`.
     """
 
     def __init__(self, path, masses, fixed, parameters: dict, connectivity: dict | None = None,
-                 geometry: dict | None = None, *, lock: WriterLock | None = None) -> None:  # fmt: skip
+                 geometry: dict | None = None, *, precision: str = "float64",
+                 lock: WriterLock | None = None) -> None:  # fmt: skip
         self.path = Path(path)
+        precision = _precision(precision)
         n = len(masses)
-        self._frame_bytes = _frame_bytes(n)
+        self._frame_bytes = _frame_bytes(n, precision)
         self._lock = lock if lock is not None else acquire_lock(self.path)
         self._tmp: Path | None = None
         self._abandoned = False
         try:
             arrays = [np.asarray(a) for a in (*(connectivity or {}).values(), *(geometry or {}).values())]
             layout_bytes = 9 * n + sum(a.size * 8 for a in arrays) + len(str(parameters.get("scene", ""))) * 4
+            if precision == "float32":
+                layout_bytes += _checkpoint_bytes(n)
             self._require(layout_bytes + self._frame_bytes, 0, "to create the file")
             self._tmp = fresh_sibling(self.path)
             try:
@@ -156,7 +193,7 @@ class TrajectoryWriter:
                 self._tmp.unlink(missing_ok=True)
                 raise
             try:
-                _write_layout(f, masses, fixed, parameters, connectivity, geometry)
+                _write_layout(f, masses, fixed, parameters, connectivity, geometry, precision)
                 f.swmr_mode = True
             except BaseException:
                 _abandon(f)
@@ -169,11 +206,18 @@ class TrajectoryWriter:
         self._frames, self._last_step = 0, None
 
     def _attach(self, f: h5py.File) -> None:
-        """Keep the open file and the datasets every frame extends."""
+        """Keep the open file, the datasets every frame extends, and the checkpoint's (or None)."""
         self._f = f
         self._step = f["particles/all/position/step"]
         self._time = f["particles/all/position/time"]
         self._values = [f[f"{group}/value"] for group, _ in _TIMED.values()]
+        self._checkpoint = _checkpoint(f, f["particles/all/mass"].shape[0], self.path)
+        self._precision = str(self._values[0].dtype)
+
+    @property
+    def precision(self) -> str:
+        """How positions and velocities are stored: "float64" or "float32"."""
+        return self._precision
 
     @classmethod
     def reopen(cls, path, *, lock: WriterLock | None = None) -> TrajectoryWriter:
@@ -219,7 +263,7 @@ class TrajectoryWriter:
         except BaseException:
             self._lock.release()
             raise
-        self._frame_bytes = _frame_bytes(f["particles/all/mass"].shape[0])
+        self._frame_bytes = _frame_bytes(f["particles/all/mass"].shape[0], self._precision)
         self._frames = frames
         self._last_step = int(self._step[frames - 1]) if frames else None
         return self
@@ -244,6 +288,11 @@ class TrajectoryWriter:
     def append(self, step: int, time: float, x, v, kinetic: float, potential: float) -> None:
         """Append one frame and flush it to disk.
 
+        In a float32 file, ``x`` and ``v`` are first written whole, in float64,
+        into the checkpoint slot of this frame (i % 2), then rounded to float32
+        as the frame (HDF5 rounds them as it writes); the step, extended last,
+        makes the frame count.
+
         Raises
         ------
         DiskFullError
@@ -257,6 +306,11 @@ class TrajectoryWriter:
         self._require(self._frame_bytes, self._size(), f"for frame {self._frames} (step {step})")
         i = self._frames
         try:
+            if self._checkpoint is not None:  # before the frame counts; slot (i - 1) % 2 stays whole
+                position, velocity, steps = self._checkpoint
+                position[i % 2] = x
+                velocity[i % 2] = v
+                steps[i % 2] = step
             for ds, value in zip(self._values, (x, v, kinetic, potential), strict=True):
                 ds.resize(i + 1, axis=0)
                 ds[i] = value
@@ -324,7 +378,7 @@ class TrajectoryWriter:
         self._abandoned = True
 
         def release():
-            self._values, self._step, self._time = [], None, None
+            self._values, self._step, self._time, self._checkpoint = [], None, None, None
 
         _abandon(self._f, release)
 
@@ -344,7 +398,7 @@ def acquire_lock(path: str | os.PathLike) -> WriterLock:
 
 
 def _write_layout(f: h5py.File, masses, fixed, parameters: dict, connectivity: dict | None,
-                  geometry: dict | None) -> None:  # fmt: skip
+                  geometry: dict | None, precision: str = "float64") -> None:  # fmt: skip
     """Create the H5MD groups and datasets of a new file (see the module docstring)."""
     from .. import __version__
 
@@ -363,7 +417,7 @@ def _write_layout(f: h5py.File, masses, fixed, parameters: dict, connectivity: d
         g = f.create_group(group)
         shape = (n, 3) if width == 3 else ()
         g.create_dataset(
-            "value", shape=(0, *shape), maxshape=(None, *shape), dtype=np.float64,
+            "value", shape=(0, *shape), maxshape=(None, *shape), dtype=precision if shape else np.float64,
             chunks=(1, *shape) if shape else (1024,),
         )  # fmt: skip
         if step is None:
@@ -388,6 +442,34 @@ def _write_layout(f: h5py.File, masses, fixed, parameters: dict, connectivity: d
             p.create_dataset("scene", data=str(value), dtype=h5py.string_dtype())
         else:
             p.attrs[key] = value
+    if precision == "float32":
+        checkpoint = f.create_group(CHECKPOINT)
+        for name in ("position", "velocity"):  # fixed size, allocated (and zeroed) now: no growth per frame
+            dcpl = h5py.h5p.create(h5py.h5p.DATASET_CREATE)
+            dcpl.set_alloc_time(h5py.h5d.ALLOC_TIME_EARLY)
+            checkpoint.create_dataset(name, shape=(2, n, 3), dtype=np.float64, dcpl=dcpl, fill_time="alloc")
+        checkpoint.create_dataset("step", data=np.full(2, -1, dtype=np.int64))  # -1: no frame yet
+        checkpoint.attrs["about"] = "the float64 state of frame i in slot i % 2, for an exact resume"
+
+
+def _checkpoint(f: h5py.File, n: int, path: Path) -> tuple[h5py.Dataset, ...] | None:
+    """The checkpoint's (position, velocity, step) datasets, None if the file has none.
+
+    Raises TrajectoryFileError when one is missing or not as potentia writes it.
+    """
+    if CHECKPOINT not in f:
+        return None
+    with _damage(path):
+        g = f[CHECKPOINT]
+        expected = {"position": ("f", (2, n, 3)), "velocity": ("f", (2, n, 3)), "step": ("iu", (2,))}
+        for name, (kinds, shape) in expected.items():
+            ds = g.get(name) if isinstance(g, h5py.Group) else None
+            if not isinstance(ds, h5py.Dataset) or ds.dtype.kind not in kinds or ds.shape != shape or (
+                    kinds == "f" and ds.dtype != np.float64):  # fmt: skip
+                what = f"{ds.dtype} {ds.shape}" if isinstance(ds, h5py.Dataset) else "missing"
+                raise TrajectoryFileError(f"{path}: inconsistent file: /{CHECKPOINT}/{name} is {what}, not as "
+                                          f"potentia writes it for {n} particles")  # fmt: skip
+        return g["position"], g["velocity"], g["step"]
 
 
 def _open_swmr_writer(path: Path) -> h5py.File:
@@ -455,6 +537,8 @@ class TrajectoryFile:
         self.masses = f["particles/all/mass"][()].astype(np.float64, copy=False)
         self.fixed = f["particles/all/fixed"][()].astype(bool)
         self.n_particles = len(self.masses)
+        #: How the file stores positions and velocities: "float64" or "float32" (read as float64 either way).
+        self.precision = str(f["particles/all/position/value"].dtype)
         self._read_counts()
         p = f["parameters/potentia"]
         self.parameters = {k: _plain(v) for k, v in p.attrs.items()}
@@ -505,6 +589,45 @@ class TrajectoryFile:
                 self._f["particles/all/position/value"][i].astype(np.float64, copy=False),
                 self._f["particles/all/velocity/value"][i].astype(np.float64, copy=False),
             )
+
+    def last_state(self) -> tuple[int, np.ndarray, np.ndarray]:
+        """The step, positions and velocities of the last frame, exactly as the simulation had them.
+
+        What ``resume`` continues from: the last frame itself in a float64 file;
+        in a float32 file, its float64 copy in the checkpoint (see the module
+        docstring), checked against the frame.
+
+        Raises
+        ------
+        TrajectoryFileError
+            When the file holds no frame, or its frames are float32 and it has
+            no intact float64 copy of the last one.
+        """
+        F = self.n_frames
+        if F == 0:
+            raise TrajectoryFileError(f"{self.path}: holds no frame to resume from")
+        x, v = self.frame(-1)
+        step = int(self.steps[-1])
+        if self.precision == "float64":
+            return step, x, v
+        ck = _checkpoint(self._f, self.n_particles, self.path)
+        if ck is None:
+            raise TrajectoryFileError(f"{self.path}: its frames are stored as {self.precision} and it holds no "
+                                      f"float64 copy of the last one (/{CHECKPOINT}), so no run can continue "
+                                      "from it exactly")  # fmt: skip
+        slot = (F - 1) % 2
+        with _damage(self.path, f"the checkpoint of frame {F - 1}"):
+            position, velocity, steps = ck
+            tag = int(steps[slot])
+            exact = position[slot], velocity[slot]
+        stored = np.dtype(self.precision)
+        if tag != step or not all(np.array_equal(e.astype(stored).astype(np.float64), r, equal_nan=True)
+                                  for e, r in zip(exact, (x, v), strict=True)):  # fmt: skip
+            held = f"step {tag}" if tag >= 0 else "no frame"
+            raise TrajectoryFileError(f"{self.path}: inconsistent file: the float64 checkpoint (slot {slot}: "
+                                      f"{held}) does not hold the last frame (step {step}), so no run can "
+                                      "continue from it exactly")  # fmt: skip
+        return step, *exact
 
     def frames(self, start: int = 0, stop: int | None = None, step: int = 1) -> Iterator[tuple]:
         """Yield (time, positions, velocities) for frames start:stop:step, one at a time."""
@@ -593,7 +716,7 @@ _SHAPES = {
 _EXTENDED = tuple(f"{group}/{part}" for group, _ in _TIMED.values() for part in ("step", "time", "value"))
 #: The run settings that ``info`` and ``resume`` read, and their types.
 _PARAMETERS = {"dt": float, "steps": int, "record_every": int, "seed": int, "integrator": str, "scene_dir": str,
-               "scene_name": str, "scene_label": str, "potentia_version": str}  # fmt: skip
+               "scene_name": str, "scene_label": str, "potentia_version": str, "precision": str}  # fmt: skip
 
 
 def _check_layout(f: h5py.File, path: Path) -> None:
@@ -612,6 +735,11 @@ def _check_layout(f: h5py.File, path: Path) -> None:
                 what = f"{ds.dtype} {ds.shape}" if dataset else "a group"
                 raise TrajectoryFileError(f"{path}: inconsistent file: {name} is {what}, not as potentia writes it"
                                           f"{f' for {n} particles' if 'n' in rest else ''}")  # fmt: skip
+        stored = {name: f[f"particles/all/{name}/value"].dtype for name in ("position", "velocity")}
+        if not set(stored.values()) <= {np.dtype(p) for p in PRECISIONS} or len(set(stored.values())) != 1:
+            raise TrajectoryFileError(f"{path}: inconsistent file: positions are {stored['position']} and "
+                                      f"velocities {stored['velocity']}; potentia writes both as float64 or "
+                                      "both as float32")  # fmt: skip
         if f["particles/all/fixed"].shape != (n,):
             raise TrajectoryFileError(f"{path}: inconsistent file: particles/all/fixed does not match {n} particles")
         for name in ("connectivity", "parameters/potentia"):

@@ -32,6 +32,28 @@ def polylines(conn: dict) -> list[np.ndarray]:
     return []
 
 
+def subsample(lines: list[np.ndarray], max_segments: int) -> tuple[list[np.ndarray], int]:
+    """Every k-th line, ``lines[::k]``, with k large enough to keep at most ``max_segments`` segments.
+
+    The lines kept are spread evenly over all of them (the first, the (k+1)-th, …),
+    not the first ones only. k is the first stride from ⌈segments / max_segments⌉
+    up that keeps the bound (a line of p points has p − 1 segments); only a single
+    line longer than the bound exceeds it. Returns (the lines kept, k).
+
+    >>> kept, k = subsample([np.arange(5)] * 10, 10)  # 10 lines of 4 segments: 2 of them
+    >>> k, len(kept)
+    (5, 2)
+    """
+    if max_segments < 1:
+        raise ValueError(f"max_segments must be >= 1, got {max_segments}")
+    segments = np.array([max(len(line) - 1, 0) for line in lines], dtype=np.int64)
+    total = int(segments.sum())
+    k = max(1, -(-total // max_segments))  # the stride if the lines were of one length
+    while k < len(lines) and segments[::k].sum() > max_segments:  # lengths differ: widen until it holds
+        k += 1
+    return lines[::k], k
+
+
 @dataclass
 class Layout:
     """How a trajectory is drawn: lines, a surface, and the particles on neither.

@@ -26,6 +26,7 @@ import numpy as np
 from .. import _validate as check
 from .. import terms as term_classes
 from ..integrators import INTEGRATORS
+from ..io.h5md import PRECISIONS
 from ..io.hair import HairFileError, read_hair
 from ..system import ParticleSystem
 from ..terms import Sphere, Spring, ZeroLengthSpring
@@ -48,6 +49,20 @@ class Field:
     positive: bool = False
     choices: tuple = ()
     required: bool = False
+    shown_default: str = ""  # how the reference describes a default that is not a value (None: derived)
+
+
+#: Frames per simulated second recorded by a scene that does not set ``record_every``.
+FRAME_RATE = 60.0
+
+
+def record_interval(dt: float, rate: float = FRAME_RATE) -> int:
+    """Steps of ``dt`` seconds between frames recorded at ``rate`` frames per second: max(1, round(1 / (rate dt))).
+
+    >>> record_interval(1 / 240), record_interval(1e-3), record_interval(0.1)
+    (4, 17, 1)
+    """
+    return max(1, round(1.0 / (rate * dt)))
 
 
 def _f(default, unit, doc, **kw):
@@ -74,7 +89,21 @@ SCHEMA: dict[str, dict[str, Field]] = {
         "duration": _f(1.0, "s", "simulated time (ignored when steps is given)", positive=True),
         "steps": _i(None, "number of steps (overrides duration)", minimum=0),
         "integrator": Field("choice", "implicit_euler", "", "time integrator", choices=tuple(INTEGRATORS)),
-        "record_every": _i(1, "record a frame every this many steps", minimum=1),
+        "record_every": _i(
+            None,
+            "record a frame every this many steps",
+            minimum=1,
+            shown_default=f"{FRAME_RATE:g} frames per simulated second: max(1, round(1 / ({FRAME_RATE:g} dt))) steps",
+        ),
+        "precision": Field(
+            "choice",
+            "float64",
+            "",
+            "how positions and velocities are stored in the trajectory "
+            "file (float32: half the size; the last frame is also kept in float64, so resume "
+            "stays exact)",
+            choices=PRECISIONS,
+        ),
         "gravity": Field("vec3", (0.0, 0.0, -9.81), "m/s²", "uniform gravitational acceleration ([0, 0, 0]: none)"),
         "drag": _f(0.0, "kg/s", "linear air drag on every particle", minimum=0.0),
         "seed": _i(0, "seed of the random parts of generators", minimum=0),
@@ -180,6 +209,7 @@ class Scene:
     integrator: str
     record_every: int
     seed: int
+    precision: str = "float64"  # how the trajectory stores positions and velocities: float64 or float32
     drawing: dict[str, np.ndarray] = field(default_factory=dict)
     text: str = ""  # the TOML source
     base_dir: Path = field(default_factory=Path.cwd)  # where relative array files are found
@@ -220,8 +250,10 @@ def load_scene(source: str | Path, overrides: dict | None = None) -> Scene:
     """Load a scene from a file path or a built-in scene name, and build it.
 
     ``overrides`` replace keys of ``[simulation]`` (``dt``, ``steps``,
-    ``duration``, ``integrator``, ``record_every``, ``seed``), as the command
-    line's options do.
+    ``duration``, ``integrator``, ``record_every``, ``seed``, ``precision``), as
+    the command line's options do. Without ``record_every`` (in the scene or the
+    overrides) a frame is recorded :data:`FRAME_RATE` times per simulated
+    second (:func:`record_interval`).
     """
     path = Path(source)
     if not path.is_file():  # a built-in name is a built-in unless a *file* of that name exists
@@ -302,6 +334,7 @@ def scene_from_text(text: str, label: str, base_dir: Path, overrides: dict | Non
     elif steps > MAX_STEPS:
         raise ctx.error("[simulation] steps", f"steps = {steps} is more than {MAX_STEPS:.3g}")
     name = _name(ctx, info, label)
+    record_every = ctx.value(sim, "simulation", "record_every")
     return Scene(
         name=name,
         description=ctx.value(info, "scene", "description"),
@@ -309,8 +342,9 @@ def scene_from_text(text: str, label: str, base_dir: Path, overrides: dict | Non
         dt=dt,
         steps=steps,
         integrator=ctx.value(sim, "simulation", "integrator"),
-        record_every=ctx.value(sim, "simulation", "record_every"),
+        record_every=record_interval(dt) if record_every is None else record_every,
         seed=seed,
+        precision=ctx.value(sim, "simulation", "precision"),
         drawing=structure.drawing,
         text=text,
         base_dir=base_dir,
@@ -327,7 +361,8 @@ def reference() -> str:
     for header, fields in tables:
         lines.append(header)
         for key, fld in fields.items():
-            default = "required" if fld.required else ("none" if fld.default is None else repr(fld.default))
+            default = "required" if fld.required else fld.shown_default or (
+                "none" if fld.default is None else repr(fld.default))  # fmt: skip
             choices = f" one of {', '.join(fld.choices)};" if fld.choices else ""
             unit = f" [{fld.unit}]" if fld.unit else ""
             lines.append(f"  {key:<18} {fld.doc}{unit};{choices} default {default}")

@@ -2,7 +2,11 @@
 
 Strands and chains are drawn as polylines, cloth as the lines of its grid, other
 springs as segments, and anything else as points with trails. Frames are read
-one at a time from the file, so a large trajectory is never loaded whole.
+one at a time from the file, so a large trajectory is never loaded whole. Above
+:data:`MAX_SEGMENTS` line segments every k-th strand is drawn (and above
+:data:`MAX_POINTS` points every k-th point), evenly spread, and the title says
+so: drawing a frame of a full head of hair (3.2 million particles) then takes
+about as long as reading it.
 """
 
 from __future__ import annotations
@@ -19,10 +23,16 @@ from mpl_toolkits.mplot3d.art3d import Line3DCollection  # noqa: E402
 
 from ..io import TrajectoryFile  # noqa: E402
 from ..io.atomic import replacing  # noqa: E402
-from ..io.topology import polylines  # noqa: E402
+from ..io.topology import polylines, subsample  # noqa: E402
 
 #: At most this many frames go into an animation (evenly spaced).
 MAX_FRAMES = 120
+#: At most this many line segments are drawn per frame: above, every k-th strand (line). At
+#: 6 × 6 inches and 80 dpi more lines only darken the picture; a full head of hair (100,000 strands
+#: of 32 points, 1 in 156 drawn) renders 4 frames in about 1.5 s, most of it reading the frames.
+MAX_SEGMENTS = 20_000
+#: At most this many points (particles on no line, fixed particles) are drawn per frame.
+MAX_POINTS = 5_000
 
 
 def mp4_available() -> bool:
@@ -34,11 +44,36 @@ def _frame_indices(n_frames: int, limit: int) -> np.ndarray:
     return np.unique(np.linspace(0, n_frames - 1, min(n_frames, limit)).round().astype(int))
 
 
-def render_animation(path, out, *, max_frames: int = MAX_FRAMES, fps: int | None = None) -> Path:
+def _every(indices: np.ndarray, limit: int) -> tuple[np.ndarray, int]:
+    """Every k-th of ``indices``, with the smallest k that keeps at most ``limit`` of them; and k."""
+    k = max(1, -(-len(indices) // limit))
+    return indices[::k], k
+
+
+def _title(name: str, n: int, every: int, kind: str) -> str:
+    drawn = f" (1 in {every} {kind} drawn)" if every > 1 else ""
+    return f"{name}: {n} particles{drawn}"
+
+
+def render_animation(path, out, *, max_frames: int = MAX_FRAMES, fps: int | None = None,
+                     max_segments: int = MAX_SEGMENTS, max_points: int = MAX_POINTS) -> Path:  # fmt: skip
     """Write an animation of the trajectory file ``path`` to ``out`` (.gif or .mp4).
 
     The camera looks at the bounding box of all drawn frames from 20° above,
     with equal scales on the three axes (labelled in metres).
+
+    Parameters
+    ----------
+    path : trajectory file
+    out : str or Path, the .gif or .mp4 to write
+    max_frames : int
+        At most this many frames, evenly spread over the trajectory.
+    fps : int, optional
+        Frames per second (default: the simulated rate, 1 … 30).
+    max_segments, max_points : int
+        Drawing limits per frame: above them every k-th strand (or point) is
+        drawn, evenly spread (:func:`potentia.io.topology.subsample`), and the
+        title says "1 in k strands drawn".
     """
     out = Path(out)
     if out.suffix not in (".gif", ".mp4"):
@@ -50,10 +85,27 @@ def render_animation(path, out, *, max_frames: int = MAX_FRAMES, fps: int | None
             raise ValueError(f"{path}: the trajectory has no frames to draw")
         frames = _frame_indices(f.n_frames, max_frames)
         lines = polylines(f.connectivity) or None
+        every, kind = 1, "strands" if "strands" in f.connectivity else "lines"
+        fixed = np.flatnonzero(f.fixed)
+        if lines is not None:
+            all_lines, (lines, every) = lines, subsample(lines, max_segments)
+            if every > 1:  # the fixed particles of the lines drawn, and those on no line
+                on_line, drawn = np.zeros(f.n_particles, bool), np.zeros(f.n_particles, bool)
+                on_line[np.concatenate(all_lines)] = True
+                drawn[np.concatenate(lines)] = True
+                fixed = fixed[drawn[fixed] | ~on_line[fixed]]
+        fixed, _ = _every(fixed, max_points)
+        dotted, every_dot = _every(np.arange(f.n_particles), max_points)  # without lines: drawn as dots
+        if lines is None:
+            every, kind = every_dot, "particles"
         name = f.parameters.get("scene_name", Path(path).stem)
+        # The box of what is drawn: of a subsample, its own (reducing all of a full head's 3.2 M particles
+        # for it took longer than drawing the frame)
+        shown = None if every == 1 else dotted if lines is None else np.unique(np.concatenate([*lines, fixed]))
         lo, hi = np.full(3, np.inf), np.full(3, -np.inf)
         for i in frames:
             x, _ = f.frame(int(i))
+            x = x if shown is None else x[shown]
             x = x[np.isfinite(x).all(axis=1)]  # a damaged frame: draw what can be drawn
             if len(x):
                 lo, hi = np.minimum(lo, x.min(axis=0)), np.maximum(hi, x.max(axis=0))
@@ -75,12 +127,12 @@ def render_animation(path, out, *, max_frames: int = MAX_FRAMES, fps: int | None
             u, w = np.meshgrid(np.linspace(0, 2 * np.pi, 25), np.linspace(0, np.pi, 13))
             ax.plot_surface(cx + radius * np.cos(u) * np.sin(w), cy + radius * np.sin(u) * np.sin(w),
                             cz + radius * np.cos(w), color="wheat", alpha=0.8, linewidth=0, zorder=0)  # fmt: skip
-        ax.set_title(f"{name}: {f.n_particles} particles")
+        ax.set_title(_title(name, f.n_particles, every, kind))
         color = "tab:brown" if "strands" in f.connectivity else "tab:blue"
         collection = Line3DCollection([np.zeros((2, 3))], linewidths=0.8, colors=color)
         ax.add_collection3d(collection, autolim=False)
         dots = ax.plot([], [], [], "o", ms=3, color="tab:blue")[0]
-        pinned = ax.plot([], [], [], "s", ms=3 if f.fixed.sum() <= 50 else 1, color="black", label="fixed")[0]
+        pinned = ax.plot([], [], [], "s", ms=3 if len(fixed) <= 50 else 1, color="black", label="fixed")[0]
         trails = (
             []
             if lines is not None
@@ -98,12 +150,13 @@ def render_animation(path, out, *, max_frames: int = MAX_FRAMES, fps: int | None
                 if lines is not None:
                     collection.set_segments([x[idx] for idx in lines])
                 else:
-                    dots.set_data_3d(x[:, 0], x[:, 1], x[:, 2])
+                    d = x[dotted]
+                    dots.set_data_3d(d[:, 0], d[:, 1], d[:, 2])
                     history.append(x[: len(trails)])
                     h = np.array(history)
                     for k, trail in enumerate(trails):
                         trail.set_data_3d(h[:, k, 0], h[:, k, 1], h[:, k, 2])
-                fx = x[f.fixed]
+                fx = x[fixed]
                 pinned.set_data_3d(fx[:, 0], fx[:, 1], fx[:, 2])
                 clock.set_text(f"t = {f.times[i]:.4g} s")
                 writer.grab_frame()

@@ -26,7 +26,7 @@ from pathlib import Path
 import numpy as np
 
 from ..io import TrajectoryFile
-from ..io.topology import grid_triangles, layout
+from ..io.topology import grid_triangles, layout, subsample
 
 #: The address the viewer listens on unless told otherwise: this machine only.
 LOOPBACK = "127.0.0.1"
@@ -92,10 +92,7 @@ class TrajectoryViewer:
     def _plan(self, max_segments: int, max_points: int) -> None:
         f = self.file
         drawn = layout(f.connectivity, f.n_particles)
-        lines = drawn.lines
-        total = sum(len(s) - 1 for s in lines)
-        every = max(1, int(np.ceil(total / max_segments))) if total else 1
-        shown = lines[::every]
+        shown, every = subsample(drawn.lines, max_segments)
         self.strands_every = every
         self._seg_a = np.concatenate([s[:-1] for s in shown]) if shown else np.zeros(0, int)
         self._seg_b = np.concatenate([s[1:] for s in shown]) if shown else np.zeros(0, int)
