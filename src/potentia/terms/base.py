@@ -43,7 +43,11 @@ class Term:
         and keep what the term needs of it (masses, say). Call ``super().bind``.
 
     Pass the same index arrays to ``jac`` on every call: the sparsity pattern
-    is cached by their identity. Check a new term with
+    is cached by their identity. Implicit Euler's strand solver
+    (:mod:`potentia.integrators.strands`) adds such a term's forces before its
+    pass and its blocks into each strand's band, when the blocks are symmetric
+    and every element lies within one strand; otherwise it warns once, naming
+    the term and element, and the general path solves the step. Check a new term with
     :func:`potentia.check_derivatives`, which compares all three methods
     against central differences.
 
