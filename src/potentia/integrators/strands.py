@@ -5,8 +5,9 @@ every element (a stretch spring, a bend triple, a collider acting on one
 particle) joins particles of one strand. The implicit system
 (M − h D − h² K) Δv = h (f0 + h K v0) of :class:`~.implicit.ImplicitEuler`
 is then block diagonal, one block per strand, and each block is a band of
-half-bandwidth w = 3 s + 2 for elements that span s particles (w = 8 with
-bend triples). This module solves it strand by strand:
+3x3 particle blocks, of half-bandwidth q particles for elements that span q
+particles (q = 2 with bend triples; ``_band.py``). This module solves it
+strand by strand:
 
 * one compiled pass per strand evaluates the built-in terms' forces and
   Jacobian blocks with the element kernels the general path uses
@@ -21,7 +22,10 @@ bend triples). This module solves it strand by strand:
   computed serially: the same bits on every run and on any number of threads.
 
 No sparse matrix is formed, and a step allocates nothing proportional to the
-scene: the band of one strand per thread is kept between steps.
+scene: the band of one strand per thread is kept between steps. The terms'
+arrays are read on every step where one term holds a family's elements in
+strand order (every generator); several terms of a family, or elements out of
+strand order, are gathered into copies in strand order on every step.
 
 A term that is not one of the built-in families (a :class:`~potentia.Term`
 of the user's own, say) keeps working: its forces are added by its own
@@ -247,9 +251,6 @@ class StrandPlan:
         if self._pairs is not None:
             kinds = [np.full(t.size, t.kind, dtype=np.int64) for t in pairs]
             self._pair_kinds = self._pairs.arrays([(k,) for k in kinds])[0]
-        self._static_bends = None
-        if bends:
-            self._static_bends = self._bends.arrays([(*t._i, t.stiffness, t._cos0, t._sin0) for t in bends])
         self.spheres = (
             np.array([t.center for t in spheres]).reshape(-1, 3),
             np.array([t.radius for t in spheres], dtype=float),
@@ -373,23 +374,17 @@ class StrandPlan:
             p0 = p1 = kd = _EMPTY_F
             pstart = np.zeros(self.strands + 1, dtype=np.int64)
         if self._bends is not None:
-            if self._bends.copied:
-                b = self._static_bends
-            else:
-                t = self.bends[0]
-                b = (*t._i, t.stiffness, t._cos0, t._sin0)
+            b = self._bends.arrays([(*t._i, t.stiffness, t._cos0, t._sin0) for t in self.bends])
             bstart = self._bends.starts
         else:
             b = (_EMPTY_I, _EMPTY_I, _EMPTY_I, _EMPTY_F, _EMPTY_F, _EMPTY_F)
             bstart = np.zeros(self.strands + 1, dtype=np.int64)
+        weights = _EMPTY_V if self.gravity is None else self.gravity._weights
+        inputs = (x, v, v.reshape(-1), system.masses, system.fixed, self.offsets, self.blocks,
+                  pk, pl, kinds, p0, p1, kd, pstart, *b, bstart, *self.spheres, *self.planes, self.drag, weights,
+                  self.fext, *self._extra)  # fmt: skip
         strand_step(
-            float(h), self.definite, x, v, v.reshape(-1), system.masses, system.fixed,
-            self.offsets, self.blocks, self.q,
-            pk, pl, kinds, p0, p1, kd, pstart,
-            *b, bstart,
-            *self.spheres, *self.planes, self.drag, _EMPTY_V if self.gravity is None else self.gravity._weights,
-            self.fext,
-            *self._extra,
+            float(h), self.definite, self.q, *(_read_only(a) for a in inputs),
             self._band[0], self._band[1], self._rhs, self._t3[0], self._t3[1], self._t9,
             self.f, self.x1, self.v1, self._failed,
         )  # fmt: skip
@@ -397,6 +392,15 @@ class StrandPlan:
         if len(failed):
             return int(failed.min())
         return self.x1, self.v1
+
+
+def _read_only(a: np.ndarray) -> np.ndarray:
+    """A read-only view of an input array: one compiled kernel for every mix of the terms' own flags."""
+    if not a.flags.writeable:
+        return a
+    view = a.view()
+    view.flags.writeable = False
+    return view
 
 
 def plan_signature(system, definite: bool) -> tuple:
@@ -467,9 +471,9 @@ def _gather_pair(B, slots, out):
     return worst
 
 
-@njit(cache=True, parallel=True, fastmath=kern.CONTRACT)
+@njit(cache=True, parallel=True)
 def strand_step(
-    h, definite, x, v, vflat, m, fixed, offsets, blocks, q,
+    h, definite, q, x, v, vflat, m, fixed, offsets, blocks,
     pk, pl, pkind, pp0, pp1, pkd, pstart,
     bi0, bi1, bi2, bk, bcos0, bsin0, bstart,
     centers, radii, sks, skd, vzero,
@@ -491,118 +495,145 @@ def strand_step(
     positive definite (its x1, v1 are then not written), or −1.
     """
     nb = blocks.shape[0] - 1
-    for blk in prange(nb):
+    for blk in prange(nb):  # the compiled body is _strand's: a small loop for the parallel analysis
         failed[blk] = -1
-        K = Kb[blk]
-        D = Db[blk]
-        Kf = K.reshape(K.size)  # the same, flat: block row p is Kf[p·9(q + 1) : (p + 1)·9(q + 1)]
-        Df = D.reshape(D.size)
-        y = rhs[blk, 0]
-        inv = rhs[blk, 1]
         for s in range(blocks[blk], blocks[blk + 1]):
-            a0 = offsets[s]
-            P = offsets[s + 1] - a0
-            size = 9 * (q + 1) * P
-            for k in range(size):
-                Kf[k] = 0.0
-                Df[k] = 0.0
-            # per-particle forces: gravity's weights m g, the user's terms, drag −c v (∂f/∂v = −c I)
-            for i in range(a0, a0 + P):
-                li = i - a0
-                for r in range(3):
-                    fr = weights[i, r] if weights.shape[0] > 0 else 0.0
-                    if fext.shape[0] > 0:
-                        fr += fext[i, r]
-                    if drag.shape[0] > 0:
-                        fr -= drag[i] * v[i, r]
-                        D[li, q, r, r] -= drag[i]
-                    f[i, r] = fr
-            # radial pairs: springs (note §5) and power laws (note §4)
-            for e in range(pstart[s], pstart[s + 1]):
-                i, j = pk[e], pl[e]
-                frame = kern.axial_frame(x, v, i, x, v, j)
-                F0, F1, F2 = kern.axial_force_at(frame, pkind[e], pp0[e], pp1[e], pkd[e])
-                f[i, 0] -= F0
-                f[i, 1] -= F1
-                f[i, 2] -= F2
-                f[j, 0] += F0
-                f[j, 1] += F1
-                f[j, 2] += F2
-                kern.axial_blocks_at(frame, pkind[e], pp0[e], pp1[e], pkd[e], definite, tK, tD, blk)
-                li, lj = i - a0, j - a0
-                for L, B in ((K, tK[blk]), (D, tD[blk])):  # the pair's blocks ±B (PAIR_SIGNS)
-                    add_block(L, q, li, li, B, 1.0)
-                    add_block(L, q, lj, lj, B, 1.0)
-                    add_block(L, q, li, lj, B, -1.0)
-                    add_block(L, q, lj, li, B, -1.0)
-            # bend triples (note §6)
-            for e in range(bstart[s], bstart[s + 1]):
-                frame = kern.bend_frame(x, bi0[e], bi1[e], bi2[e])
-                kern.bend_forces_at(frame, bi0[e], bi1[e], bi2[e], bk[e], bcos0[e], bsin0[e], f)
-                if definite:
-                    kern.bend_blocks_gauss_newton_at(frame, bk[e], bcos0[e], bsin0[e], t9, blk)
-                else:
-                    kern.bend_blocks_at(frame, bk[e], bcos0[e], bsin0[e], t9, blk)
-                tri = (bi0[e] - a0, bi1[e] - a0, bi2[e] - a0)
-                for al in range(3):
-                    for be in range(3):
-                        add_block(K, q, tri[al], tri[be], t9[blk, al, be], 1.0)
-            # sphere colliders: the CONTACT profile against the centre
-            for c in range(radii.shape[0]):
-                for i in range(a0, a0 + P):
-                    if kern.contact_free(x, i, centers, c, radii[c]):
-                        continue  # outside: no force and zero blocks (the CONTACT profile)
-                    frame = kern.axial_frame(x, v, i, centers, vzero, c)
-                    F0, F1, F2 = kern.axial_force_at(frame, kern.CONTACT, sks[c], radii[c], skd[c])
-                    f[i, 0] -= F0
-                    f[i, 1] -= F1
-                    f[i, 2] -= F2
-                    kern.axial_blocks_at(frame, kern.CONTACT, sks[c], radii[c], skd[c], definite, tK, tD, blk)
-                    add_block(K, q, i - a0, i - a0, tK[blk], 1.0)
-                    add_block(D, q, i - a0, i - a0, tD[blk], 1.0)
-            # planes
-            for c in range(qks.shape[0]):
-                for i in range(a0, a0 + P):
-                    lam, _ = kern.plane_penalty(x, v, i, qpoints[c], qnormals[c], qks[c], qkd[c])
-                    for r in range(3):
-                        f[i, r] -= lam * qnormals[c, r]
-                    kern.plane_element_blocks(x, v, i, qpoints[c], qnormals[c], qks[c], qkd[c], tK, tD, blk)
-                    add_block(K, q, i - a0, i - a0, tK[blk], 1.0)
-                    add_block(D, q, i - a0, i - a0, tD[blk], 1.0)
-            # the user's blocks, sorted by strand
-            for e in range(estart[s], estart[s + 1]):
-                L = K if ekind[e] == 0 else D
-                add_block(L, q, er[e] - a0, ec[e] - a0, eblocks[e], 1.0)
-            # b = h (f + h K v0), A = M − h D − h² K
-            symv(K, q, P, vflat, 3 * a0, y)
-            for k in range(size):
-                Kf[k] = -h * h * Kf[k] - h * Df[k]
-            for p in range(P):
+            ok = _strand(
+                s, blk, h, definite, x, v, vflat, m, fixed, offsets, q,
+                pk, pl, pkind, pp0, pp1, pkd, pstart,
+                bi0, bi1, bi2, bk, bcos0, bsin0, bstart,
+                centers, radii, sks, skd, vzero,
+                qpoints, qnormals, qks, qkd,
+                drag, weights, fext,
+                er, ec, ekind, eblocks, estart,
+                Kb, Db, rhs, tK, tD, t9,
+                f, x1, v1,
+            )  # fmt: skip
+            if not ok and failed[blk] < 0:
+                failed[blk] = s
+
+
+@njit(cache=True, fastmath=kern.CONTRACT)
+def _strand(
+    s, blk, h, definite, x, v, vflat, m, fixed, offsets, q,
+    pk, pl, pkind, pp0, pp1, pkd, pstart,
+    bi0, bi1, bi2, bk, bcos0, bsin0, bstart,
+    centers, radii, sks, skd, vzero,
+    qpoints, qnormals, qks, qkd,
+    drag, weights, fext,
+    er, ec, ekind, eblocks, estart,
+    Kb, Db, rhs, tK, tD, t9,
+    f, x1, v1,
+):  # fmt: skip
+    """Strand s, on the work arrays of thread block ``blk``: False if its matrix is not positive definite."""
+    K = Kb[blk]
+    D = Db[blk]
+    Kf = K.reshape(K.size)  # the same, flat: block row p is Kf[p·9(q + 1) : (p + 1)·9(q + 1)]
+    Df = D.reshape(D.size)
+    y = rhs[blk, 0]
+    inv = rhs[blk, 1]
+    a0 = offsets[s]
+    P = offsets[s + 1] - a0
+    size = 9 * (q + 1) * P
+    for k in range(size):
+        Kf[k] = 0.0
+        Df[k] = 0.0
+    # per-particle forces: gravity's weights m g, the user's terms, drag −c v (∂f/∂v = −c I)
+    for i in range(a0, a0 + P):
+        li = i - a0
+        for r in range(3):
+            fr = weights[i, r] if weights.shape[0] > 0 else 0.0
+            if fext.shape[0] > 0:
+                fr += fext[i, r]
+            if drag.shape[0] > 0:
+                fr -= drag[i] * v[i, r]
+                D[li, q, r, r] -= drag[i]
+            f[i, r] = fr
+    # radial pairs: springs (note §5) and power laws (note §4)
+    for e in range(pstart[s], pstart[s + 1]):
+        i, j = pk[e], pl[e]
+        frame = kern.axial_frame(x, v, i, x, v, j)
+        F0, F1, F2 = kern.axial_force_at(frame, pkind[e], pp0[e], pp1[e], pkd[e])
+        f[i, 0] -= F0
+        f[i, 1] -= F1
+        f[i, 2] -= F2
+        f[j, 0] += F0
+        f[j, 1] += F1
+        f[j, 2] += F2
+        kern.axial_blocks_at(frame, pkind[e], pp0[e], pp1[e], pkd[e], definite, tK, tD, blk)
+        li, lj = i - a0, j - a0
+        for L, B in ((K, tK[blk]), (D, tD[blk])):  # the pair's blocks ±B (PAIR_SIGNS)
+            add_block(L, q, li, li, B, 1.0)
+            add_block(L, q, lj, lj, B, 1.0)
+            add_block(L, q, li, lj, B, -1.0)
+            add_block(L, q, lj, li, B, -1.0)
+    # bend triples (note §6)
+    for e in range(bstart[s], bstart[s + 1]):
+        frame = kern.bend_frame(x, bi0[e], bi1[e], bi2[e])
+        kern.bend_forces_at(frame, bi0[e], bi1[e], bi2[e], bk[e], bcos0[e], bsin0[e], f)
+        if definite:
+            kern.bend_blocks_gauss_newton_at(frame, bk[e], bcos0[e], bsin0[e], t9, blk)
+        else:
+            kern.bend_blocks_at(frame, bk[e], bcos0[e], bsin0[e], t9, blk)
+        tri = (bi0[e] - a0, bi1[e] - a0, bi2[e] - a0)
+        for al in range(3):
+            for be in range(3):
+                add_block(K, q, tri[al], tri[be], t9[blk, al, be], 1.0)
+    # sphere colliders: the CONTACT profile against the centre
+    for c in range(radii.shape[0]):
+        for i in range(a0, a0 + P):
+            if kern.contact_free(x, i, centers, c, radii[c]):
+                continue  # outside: no force and zero blocks (the CONTACT profile)
+            frame = kern.axial_frame(x, v, i, centers, vzero, c)
+            F0, F1, F2 = kern.axial_force_at(frame, kern.CONTACT, sks[c], radii[c], skd[c])
+            f[i, 0] -= F0
+            f[i, 1] -= F1
+            f[i, 2] -= F2
+            kern.axial_blocks_at(frame, kern.CONTACT, sks[c], radii[c], skd[c], definite, tK, tD, blk)
+            add_block(K, q, i - a0, i - a0, tK[blk], 1.0)
+            add_block(D, q, i - a0, i - a0, tD[blk], 1.0)
+    # planes
+    for c in range(qks.shape[0]):
+        for i in range(a0, a0 + P):
+            lam, _ = kern.plane_penalty(x, v, i, qpoints[c], qnormals[c], qks[c], qkd[c])
+            for r in range(3):
+                f[i, r] -= lam * qnormals[c, r]
+            kern.plane_element_blocks(x, v, i, qpoints[c], qnormals[c], qks[c], qkd[c], tK, tD, blk)
+            add_block(K, q, i - a0, i - a0, tK[blk], 1.0)
+            add_block(D, q, i - a0, i - a0, tD[blk], 1.0)
+    # the user's blocks, sorted by strand
+    for e in range(estart[s], estart[s + 1]):
+        L = K if ekind[e] == 0 else D
+        add_block(L, q, er[e] - a0, ec[e] - a0, eblocks[e], 1.0)
+    # b = h (f + h K v0), A = M − h D − h² K
+    symv(K, q, P, vflat, 3 * a0, y)
+    for k in range(size):
+        Kf[k] = -h * h * Kf[k] - h * Df[k]
+    for p in range(P):
+        for a in range(3):
+            y[3 * p + a] = h * (f[a0 + p, a] + h * y[3 * p + a])
+            K[p, q, a, a] += m[a0 + p]
+    # fixed particles: Δv = 0, decoupled from the others (their block row and column cleared)
+    for p in range(P):
+        if fixed[a0 + p]:
+            for t in range(q + 1):
                 for a in range(3):
-                    y[3 * p + a] = h * (f[a0 + p, a] + h * y[3 * p + a])
-                    K[p, q, a, a] += m[a0 + p]
-            # fixed particles: Δv = 0, decoupled from the others (their block row and column cleared)
-            for p in range(P):
-                if fixed[a0 + p]:
-                    for t in range(q + 1):
-                        for a in range(3):
-                            for b in range(3):
-                                K[p, t, a, b] = 0.0
-                    for k in range(p + 1, min(P, p + q + 1)):
-                        for a in range(3):
-                            for b in range(3):
-                                K[k, p - k + q, a, b] = 0.0
-                    for a in range(3):
-                        K[p, q, a, a] = 1.0
-                        y[3 * p + a] = 0.0
-            if cholesky(K, q, P, inv) >= 0:
-                if failed[blk] < 0:
-                    failed[blk] = s
-                continue
-            cholesky_solve(K, q, P, inv, y)
-            for li in range(P):
-                i = a0 + li
-                for r in range(3):
-                    dv = 0.0 if fixed[i] else y[3 * li + r]
-                    v1[i, r] = v[i, r] + dv
-                    x1[i, r] = x[i, r] + h * v1[i, r]
+                    for b in range(3):
+                        K[p, t, a, b] = 0.0
+            for k in range(p + 1, min(P, p + q + 1)):
+                for a in range(3):
+                    for b in range(3):
+                        K[k, p - k + q, a, b] = 0.0
+            for a in range(3):
+                K[p, q, a, a] = 1.0
+                y[3 * p + a] = 0.0
+    if cholesky(K, q, P, inv) >= 0:
+        return False
+    cholesky_solve(K, q, P, inv, y)
+    for li in range(P):
+        i = a0 + li
+        for r in range(3):
+            dv = 0.0 if fixed[i] else y[3 * li + r]
+            v1[i, r] = v[i, r] + dv
+            x1[i, r] = x[i, r] + h * v1[i, r]
+    return True
