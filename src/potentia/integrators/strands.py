@@ -20,8 +20,6 @@ strand by strand:
 * strands are cut into one block per thread, with no element shared between
   blocks, so the threads never write the same particle, and each strand is
   computed serially: the same bits on every run and on any number of threads.
-  The compiled block function releases the GIL and the blocks run on a pool
-  of threads (a parallel Numba loop took 26 s more to compile).
 
 No sparse matrix is formed, and a step allocates nothing proportional to the
 scene: the band of one strand per thread is kept between steps. The terms'
@@ -45,12 +43,9 @@ within one strand. The matrix must also be symmetric: with
 
 from __future__ import annotations
 
-import os
-from concurrent.futures import ThreadPoolExecutor
-
 import numba
 import numpy as np
-from numba import njit
+from numba import njit, prange
 
 from ..assembly import JacobianAccumulator
 from ..terms import _kernels as kern
@@ -406,40 +401,15 @@ class StrandPlan:
         inputs = (x, v, self._vflat, system.masses, system.fixed, self.offsets, self.blocks,
                   pk, pl, kinds, p0, p1, kd, pstart, *b, bstart, *self.spheres, *self.planes, self.drag, weights,
                   self.fext, *self._extra)  # fmt: skip
-        args = (float(h), self.definite, self.q, *(self._read_only(a) for a in inputs),
-                self._band[0], self._band[1], self._rhs, self._t3[0], self._t3[1], self._t9,
-                self.f, self.x1, self.v1, self._failed)  # fmt: skip
-        blocks = range(len(self.blocks) - 1)
-        threads = min(numba.get_num_threads(), len(blocks))
-        if threads > 1:  # strand_block releases the GIL: the blocks run side by side
-            for _ in _pool().map(lambda blk: strand_block(blk, *args), blocks):
-                pass
-        else:
-            for blk in blocks:
-                strand_block(blk, *args)
+        strand_step(
+            float(h), self.definite, self.q, *(self._read_only(a) for a in inputs),
+            self._band[0], self._band[1], self._rhs, self._t3[0], self._t3[1], self._t9,
+            self.f, self.x1, self.v1, self._failed,
+        )  # fmt: skip
         failed = self._failed[self._failed >= 0]
         if len(failed):
             return int(failed.min())
         return self.x1, self.v1
-
-
-_POOL: ThreadPoolExecutor | None = None
-
-
-def _pool() -> ThreadPoolExecutor:
-    """The threads the strand blocks run on (one per Numba thread), made on first use."""
-    global _POOL
-    if _POOL is None:
-        _POOL = ThreadPoolExecutor(max_workers=numba.config.NUMBA_NUM_THREADS, thread_name_prefix="potentia-strands")
-    return _POOL
-
-
-def _forget_pool() -> None:  # a forked child has none of the parent's threads
-    global _POOL
-    _POOL = None
-
-
-os.register_at_fork(after_in_child=_forget_pool)
 
 
 def plan_signature(system, definite: bool) -> tuple:
@@ -510,9 +480,9 @@ def _gather_pair(B, slots, out):
     return worst
 
 
-@njit(cache=True, nogil=True)
-def strand_block(
-    blk, h, definite, q, x, v, vflat, m, fixed, offsets, blocks,
+@njit(cache=True, parallel=True)
+def strand_step(
+    h, definite, q, x, v, vflat, m, fixed, offsets, blocks,
     pk, pl, pkind, pp0, pp1, pkd, pstart,
     bi0, bi1, bi2, bk, bcos0, bsin0, bstart,
     centers, radii, sks, skd, vzero,
@@ -522,7 +492,7 @@ def strand_block(
     Kb, Db, rhs, tK, tD, t9,
     f, x1, v1, failed,
 ):  # fmt: skip
-    """One linearised backward Euler step of every strand of thread block ``blk`` (see the module docstring).
+    """One linearised backward Euler step of every strand (see the module docstring).
 
     For strand s, particles a0 … a0 + P − 1 and N = 3P unknowns::
 
@@ -530,25 +500,26 @@ def strand_block(
         A = M − h D − h² K,   b = h (f + h K v0)                  (fixed unknowns: A_ii = 1, b_i = 0)
         A Δv = b (band Cholesky),   v1 = v0 + Δv,   x1 = x0 + h v1
 
-    ``failed[blk]`` receives the first strand of the block whose A is not
-    positive definite (its x1, v1 are then not written), or −1. Blocks
-    share no particle, so they may run on separate threads (it holds no GIL).
+    ``failed[block]`` receives the first strand of the block whose A is not
+    positive definite (its x1, v1 are then not written), or −1.
     """
-    failed[blk] = -1
-    for s in range(blocks[blk], blocks[blk + 1]):
-        ok = _strand(
-            s, blk, h, definite, x, v, vflat, m, fixed, offsets, q,
-            pk, pl, pkind, pp0, pp1, pkd, pstart,
-            bi0, bi1, bi2, bk, bcos0, bsin0, bstart,
-            centers, radii, sks, skd, vzero,
-            qpoints, qnormals, qks, qkd,
-            drag, weights, fext,
-            er, ec, ekind, eblocks, estart,
-            Kb, Db, rhs, tK, tD, t9,
-            f, x1, v1,
-        )  # fmt: skip
-        if not ok and failed[blk] < 0:
-            failed[blk] = s
+    nb = blocks.shape[0] - 1
+    for blk in prange(nb):  # the compiled body is _strand's: a small loop for the parallel analysis
+        failed[blk] = -1
+        for s in range(blocks[blk], blocks[blk + 1]):
+            ok = _strand(
+                s, blk, h, definite, x, v, vflat, m, fixed, offsets, q,
+                pk, pl, pkind, pp0, pp1, pkd, pstart,
+                bi0, bi1, bi2, bk, bcos0, bsin0, bstart,
+                centers, radii, sks, skd, vzero,
+                qpoints, qnormals, qks, qkd,
+                drag, weights, fext,
+                er, ec, ekind, eblocks, estart,
+                Kb, Db, rhs, tK, tD, t9,
+                f, x1, v1,
+            )  # fmt: skip
+            if not ok and failed[blk] < 0:
+                failed[blk] = s
 
 
 @njit(cache=True, fastmath=kern.CONTRACT)
