@@ -11,6 +11,7 @@ from .errors import SimulationError
 from .integrators import INTEGRATORS, Integrator
 from .io import load
 from .io.exports import export
+from .scenes.strands import StrandMaterial, strands
 from .simulator import Simulator, Trajectory
 from .system import ParticleSystem
 from .terms import (
@@ -52,6 +53,7 @@ __all__ = [
     "Simulator",
     "Sphere",
     "Spring",
+    "StrandMaterial",
     "Term",
     "Trajectory",
     "ZeroLengthSpring",
@@ -59,4 +61,5 @@ __all__ = [
     "check_derivatives",
     "export",
     "load",
+    "strands",
 ]

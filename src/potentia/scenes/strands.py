@@ -1,0 +1,182 @@
+"""Strands from their material: the same rod at any sampling.
+
+A strand is a polyline sampled at points p_0 … p_{P−1}, with segments of
+length ℓ_i = |p_{i+1} − p_i|. Its physics is that of an elastic rod of circular
+cross-section (radius r, area A = π r², second moment I = π r⁴/4) made of a
+material of density ρ and Young's modulus E, so that the parameters of the
+elements follow from the sampling:
+
+* particle mass       m_i = ρ A (ℓ_{i−1} + ℓ_i) / 2   (half of each neighbouring segment)
+* stretch stiffness   k_i = E A / ℓ_i                  (a bar of length ℓ_i, :class:`~potentia.Spring`)
+* stretch damping     c_i = ζ · 2 √(k_i μ_i)           (ζ of critical, μ_i the segment's reduced mass)
+* bend stiffness      k_b = 2 E I / ℓ̄                  (ℓ̄ the mean of the triple's two segments)
+
+The bend stiffness makes the note's §6 spring U = k_b/2 (1 − cos(θ − θ0))
+≈ k_b (θ − θ0)²/4 equal to the bending energy E I κ² ℓ̄ / 2 of a rod whose
+curvature κ = (θ − θ0)/ℓ̄ is spread over the length ℓ̄ around the joint, so
+a finer or coarser sampling of the same curve is the same rod.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .. import _validate as check
+from ..terms import BendSpring, Spring, Term
+from .generators import Structure, strand_table
+
+#: A damping ratio above this is refused (ten times critical is already treacle).
+MAX_DAMPING_RATIO = 10.0
+
+
+@dataclass(frozen=True)
+class StrandMaterial:
+    """The material and cross-section of a strand, in SI units; the defaults are human hair.
+
+    Parameters
+    ----------
+    density : float
+        ρ > 0 (kg/m³). Default 1320, the density of hair keratin (Robbins,
+        *Chemical and Physical Behavior of Human Hair*, 5th ed., Springer 2012).
+    radius : float
+        r > 0 (m) of the circular cross-section. Default 4e-5 (a diameter of
+        80 µm; human scalp hair ranges over about 50–120 µm, Robbins 2012).
+    young_modulus : float
+        E > 0 (Pa). Default 3.9e9 (hair in tension at moderate humidity, 3–5 GPa:
+        Robbins 2012; Bertails et al., "Super-Helices for Predicting the
+        Dynamics of Natural Hair", SIGGRAPH 2006, use E of this order).
+    damping_ratio : float
+        ζ in [0, 10] of each segment's stretch mode: its damping is ζ times
+        critical, 2 √(k μ). Default 0.1.
+    bend_damping : float
+        Viscous damping of the bend angle (N m s). Default 0.
+    """
+
+    density: float = 1320.0
+    radius: float = 4e-5
+    young_modulus: float = 3.9e9
+    damping_ratio: float = 0.1
+    bend_damping: float = 0.0
+
+    def __post_init__(self) -> None:
+        for name in ("density", "radius", "young_modulus"):
+            value = check.scalar(getattr(self, name), f"StrandMaterial: {name}")
+            if not value > 0:
+                raise ValueError(f"StrandMaterial: {name} = {value:g} must be > 0")
+            object.__setattr__(self, name, value)
+        zeta = check.scalar(self.damping_ratio, "StrandMaterial: damping_ratio")
+        if not 0.0 <= zeta <= MAX_DAMPING_RATIO:
+            raise ValueError(f"StrandMaterial: damping_ratio = {zeta:g} must be in [0, {MAX_DAMPING_RATIO:g}]")
+        object.__setattr__(self, "damping_ratio", zeta)
+        bend = check.scalar(self.bend_damping, "StrandMaterial: bend_damping")
+        if bend < 0:
+            raise ValueError(f"StrandMaterial: bend_damping = {bend:g} must be >= 0")
+        object.__setattr__(self, "bend_damping", bend)
+
+    @property
+    def area(self) -> float:
+        """A = π r² (m²)."""
+        return float(np.pi * self.radius**2)
+
+    @property
+    def second_moment(self) -> float:
+        """I = π r⁴ / 4 (m⁴), of the circular cross-section about a diameter."""
+        return float(np.pi * self.radius**4 / 4.0)
+
+    @property
+    def bending_rigidity(self) -> float:
+        """E I (N m²)."""
+        return self.young_modulus * self.second_moment
+
+    @property
+    def linear_density(self) -> float:
+        """ρ A (kg/m), the mass per length of strand."""
+        return self.density * self.area
+
+
+def _curves(curves) -> list[np.ndarray]:
+    """The curves as a list of finite (P_i, 3) arrays of at least 3 points with no zero-length segment."""
+    if isinstance(curves, np.ndarray) and curves.ndim == 3:
+        curves = list(curves)
+    if not isinstance(curves, (list, tuple)) or not curves:
+        raise ValueError("strands: curves must be an (S, P, 3) array or a non-empty list of (P, 3) arrays")
+    out = []
+    for s, c in enumerate(curves):
+        p = check.vectors(c, f"strands: curves[{s}]")
+        if len(p) < 3:
+            raise ValueError(f"strands: curves[{s}] has {len(p)} points; a strand needs at least 3")
+        lengths = np.linalg.norm(np.diff(p, axis=0), axis=1)
+        short = np.flatnonzero(lengths == 0.0)
+        if len(short):
+            i = int(short[0])
+            raise ValueError(f"strands: curves[{s}] has a zero-length segment between points {i} and {i + 1}")
+        out.append(p)
+    return out
+
+
+def strands(curves, material: StrandMaterial | None = None, fixed_root_points: int = 2) -> Structure:
+    """Strands whose rest shape is ``curves``, with the elements' parameters from their material.
+
+    Parameters
+    ----------
+    curves : (S, P, 3) array, or a list of (P_i, 3) arrays
+        Each strand's points from root to tip (m); at least 3 per strand.
+    material : StrandMaterial, optional
+        Default: human hair, ``StrandMaterial()``.
+    fixed_root_points : int
+        Points fixed at the root of each strand (default 2, which clamps the
+        root's direction too).
+
+    Returns
+    -------
+    Structure
+        Particles numbered strand after strand, root first; terms: a
+        :class:`~potentia.Spring` per segment (rest length: the curve's) and a
+        :class:`~potentia.BendSpring` per triple (rest angles: the curve's),
+        with the parameters of the module docstring; ``drawing["strands"]``.
+
+    Raises
+    ------
+    ValueError
+        For a curve with fewer than 3 points, a zero-length segment, or a
+        non-finite point (naming the curve and point), or a bad ``fixed_root_points``.
+    """
+    material = StrandMaterial() if material is None else material
+    if not isinstance(material, StrandMaterial):
+        raise ValueError(f"strands: material must be a potentia.StrandMaterial, got {type(material).__name__}")
+    if material.bend_damping:
+        raise ValueError("strands: bend_damping > 0 is not available yet; use bend_damping = 0")
+    if isinstance(fixed_root_points, bool) or not isinstance(fixed_root_points, (int, np.integer)):
+        raise ValueError(f"strands: fixed_root_points must be an integer, got {fixed_root_points!r}")
+    polylines = _curves(curves)
+    counts = np.array([len(p) for p in polylines])
+    if not 0 <= fixed_root_points <= counts.min():
+        raise ValueError(f"strands: fixed_root_points = {fixed_root_points} must be in [0, {counts.min()}], "
+                         "the points of the shortest strand")  # fmt: skip
+    x = np.concatenate(polylines)
+    starts = np.concatenate([[0], np.cumsum(counts)[:-1]])
+    # segments (i, i + 1) and triples (i, i + 1, i + 2) within each strand
+    first = np.concatenate([np.arange(a, a + c - 1) for a, c in zip(starts, counts, strict=True)])
+    pairs = np.stack([first, first + 1], axis=1)
+    ell = np.linalg.norm(x[pairs[:, 1]] - x[pairs[:, 0]], axis=1)  # ℓ_i
+    rho_A = material.linear_density
+    masses = np.zeros(len(x))
+    np.add.at(masses, pairs[:, 0], 0.5 * rho_A * ell)
+    np.add.at(masses, pairs[:, 1], 0.5 * rho_A * ell)
+    fixed = np.zeros(len(x), dtype=bool)
+    for a in starts:
+        fixed[a : a + fixed_root_points] = True
+    k = material.young_modulus * material.area / ell  # E A / ℓ
+    mi, mj = masses[pairs[:, 0]], masses[pairs[:, 1]]
+    # the segment's reduced mass, a fixed end counting as infinitely heavy
+    mu = np.where(fixed[pairs[:, 0]], mj, np.where(fixed[pairs[:, 1]], mi, mi * mj / (mi + mj)))
+    damping = np.where(fixed[pairs[:, 0]] & fixed[pairs[:, 1]], 0.0, material.damping_ratio * 2.0 * np.sqrt(k * mu))
+    terms: list[Term] = [Spring(pairs, k, damping, rest_length=ell)]
+    middle = np.concatenate([np.arange(a + 1, a + c - 1) for a, c in zip(starts, counts, strict=True)])
+    triples = np.stack([middle - 1, middle, middle + 1], axis=1)
+    segment = np.searchsorted(first, middle - 1)  # the segment (middle − 1, middle)
+    mean_length = 0.5 * (ell[segment] + ell[segment + 1])  # ℓ̄
+    terms.append(BendSpring.at_rest(triples, 2.0 * material.bending_rigidity / mean_length, x))
+    return Structure(x, np.zeros_like(x), masses, fixed, terms, {"strands": strand_table(counts)})

@@ -1,0 +1,103 @@
+"""Strands from their material (``pt.strands``): the same rod at any sampling."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import scipy.sparse.linalg as spla
+
+import potentia as pt
+
+G = 9.81
+
+
+def settle_statically(s, tol=1e-4, iterations=30):
+    """The equilibrium f(x) = 0 of the free particles, by Newton's method on the exact Jacobian.
+
+    Converged when every residual force is below ``tol`` times the heaviest particle's weight (the
+    residual's floor is rounding in the stiff stretch springs, about 3e-6 of it for a hair).
+
+    """
+    free = np.flatnonzero(~np.repeat(s.fixed, 3))
+    for _ in range(iterations):
+        f = s.forces().ravel()
+        if np.abs(f[free]).max() <= tol * np.abs(s.masses).max() * G:
+            return
+        K = s.jacobians(definite=False)[0].tocsc()[free][:, free]
+        x = s.x.ravel().copy()
+        x[free] -= spla.spsolve(K, f[free])
+        s.x = x.reshape(-1, 3)
+    raise AssertionError("Newton's method did not converge")
+
+
+def cantilever_tip_deflection(material, length, segments):
+    """A horizontal cantilever clamped at x = 0 (fixed points at x = −ℓ and 0), its tip's sag under gravity."""
+    ell = length / segments
+    x = np.zeros((segments + 2, 3))
+    x[:, 0] = ell * np.arange(-1, segments + 1)
+    s = pt.strands([x], material).system()
+    s.add(pt.Gravity((0.0, 0.0, -G)))
+    settle_statically(s)
+    return -s.x[-1, 2]
+
+
+def test_a_cantilever_sags_like_euler_bernoulli_and_converges_at_first_order():
+    m = pt.StrandMaterial()
+    L = 0.02  # m: a 2 cm hair end, sagging by under 1 % of its length (the linear regime)
+    w = m.linear_density * G
+    exact = w * L**4 / (8.0 * m.bending_rigidity)
+    assert exact < 0.01 * L
+    err = {n: abs(cantilever_tip_deflection(m, L, n) / exact - 1.0) for n in (40, 80)}
+    assert err[80] <= 0.03, err
+    assert err[40] >= 1.6 * err[80], err
+
+
+def test_the_mass_is_the_linear_density_times_the_length():
+    rng = np.random.default_rng(0)
+    curves = [np.cumsum(rng.normal(size=(n, 3)) * 0.01, axis=0) for n in (3, 7, 20)]
+    m = pt.StrandMaterial(density=1000.0, radius=1e-4)
+    st = pt.strands(curves, m)
+    length = sum(np.linalg.norm(np.diff(c, axis=0), axis=1).sum() for c in curves)
+    assert st.masses.sum() == pytest.approx(m.density * np.pi * m.radius**2 * length, rel=1e-12)
+
+
+def test_element_parameters_follow_the_sampling_and_the_rest_shape_is_the_curve():
+    t = np.linspace(0.0, 1.0, 12)
+    curve = np.stack([0.05 * np.cos(6 * t), 0.05 * np.sin(6 * t), -0.2 * t], axis=1)  # a helix
+    m = pt.StrandMaterial()
+    st = pt.strands([curve], m, fixed_root_points=1)
+    springs, bends = st.terms
+    ell = np.linalg.norm(np.diff(curve, axis=0), axis=1)
+    assert np.allclose(springs.stiffness, m.young_modulus * m.area / ell, rtol=1e-14)
+    assert np.allclose(bends.stiffness, 2 * m.bending_rigidity / (0.5 * (ell[:-1] + ell[1:])), rtol=1e-14)
+    mu = st.masses[1] * st.masses[2] / (st.masses[1] + st.masses[2])
+    assert springs.damping[1] == pytest.approx(0.1 * 2 * np.sqrt(springs.stiffness[1] * mu), rel=1e-14)
+    assert springs.damping[0] == pytest.approx(0.1 * 2 * np.sqrt(springs.stiffness[0] * st.masses[1]), rel=1e-14)
+    s = st.system()
+    assert np.abs(s.forces()).max() <= 1e-9 * springs.stiffness.max() * ell.min()  # at rest in its own shape
+    assert pt.check_derivatives(s).ok
+
+
+@pytest.mark.parametrize("kwargs, message", [
+    ({"density": 0.0}, "density = 0 must be > 0"),
+    ({"radius": -1e-5}, "radius = -1e-05 must be > 0"),
+    ({"young_modulus": 0.0}, "young_modulus = 0 must be > 0"),
+    ({"damping_ratio": 11.0}, r"damping_ratio = 11 must be in \[0, 10\]"),
+    ({"damping_ratio": -0.1}, r"damping_ratio = -0.1 must be in \[0, 10\]"),
+    ({"density": float("nan")}, "density"),
+])  # fmt: skip
+def test_bad_materials_are_refused_by_key(kwargs, message):
+    with pytest.raises(ValueError, match=f"StrandMaterial: {message}"):
+        pt.StrandMaterial(**kwargs)
+
+
+def test_bad_curves_are_refused_naming_the_curve_and_point():
+    good = np.array([[0.0, 0.0, 0.0], [0.0, 0.0, -0.1], [0.0, 0.0, -0.2]])
+    with pytest.raises(ValueError, match=r"curves\[1\] has 2 points; a strand needs at least 3"):
+        pt.strands([good, good[:2]])
+    bad = good.copy()
+    bad[2] = bad[1]
+    with pytest.raises(ValueError, match=r"curves\[1\] has a zero-length segment between points 1 and 2"):
+        pt.strands([good, bad])
+    with pytest.raises(ValueError, match=r"fixed_root_points = 4 must be in \[0, 3\]"):
+        pt.strands([good], fixed_root_points=4)
