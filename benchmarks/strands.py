@@ -137,7 +137,9 @@ def table(name: str, r: dict) -> str:
         lines = [f"{name}: {s['strands']} strands x {s['points']} points ({s['particles']} particles), implicit Euler, "
                  f"dt 1/240 s"]  # fmt: skip
         lines += [row("strands", s), row("general", r["general"])]
-        lines.append(f"  strand solver / general path: {r['speedup']:.1f}x faster, {r['memory_ratio']:.1f}x less memory")
+        lines.append(
+            f"  strand solver / general path: {r['speedup']:.1f}x faster, {r['memory_ratio']:.1f}x less memory"
+        )
         return "\n".join(lines)
     if name == "hair-scene":
         return (f"hair-scene: built-in hair ({r['strands']['particles']} particles), warm: strands "

@@ -101,3 +101,80 @@ def test_bad_curves_are_refused_naming_the_curve_and_point():
         pt.strands([good, bad])
     with pytest.raises(ValueError, match=r"fixed_root_points = 4 must be in \[0, 3\]"):
         pt.strands([good], fixed_root_points=4)
+
+
+def hanging_strand(segments, length=0.25, material=None):
+    """A strand hanging straight down from a clamped root (two fixed points): an exact equilibrium but for stretch."""
+    ell = length / segments
+    x = np.zeros((segments + 2, 3))
+    x[:, 2] = -ell * np.arange(-1, segments + 1)
+    s = pt.strands([x], material).system()
+    s.add(pt.Gravity((0.0, 0.0, -G)))
+    settle_statically(s)
+    return s
+
+
+def first_sway_frequency(s):
+    """ω of the slowest sideways (x) mode: K φ = ω² M φ on the free x unknowns, K = −∂f/∂x at equilibrium."""
+    free = np.flatnonzero(~s.fixed)
+    K = -s.jacobians(definite=False)[0].toarray()[3 * free][:, 3 * free]  # x components only
+    M = np.diag(s.masses[free])
+    w2 = np.linalg.eigvalsh(np.linalg.solve(np.sqrt(M), np.linalg.solve(np.sqrt(M), K).T))
+    return float(np.sqrt(w2.min()))
+
+
+def test_the_first_sway_mode_of_a_hanging_strand_converges_with_the_sampling():
+    omega = {n: first_sway_frequency(hanging_strand(n)) for n in (16, 32, 64, 128)}
+    reference = omega[128]
+    err = {n: abs(omega[n] / reference - 1.0) for n in (16, 32, 64)}
+    assert err[16] > err[32] > err[64], (omega, err)
+    assert err[32] >= 1.6 * err[64], err
+    # a hanging chain without bending has ω1 = (j0,1 / 2) √(g / L), j0,1 = 2.4048; hair's small
+    # bending rigidity (E I / (w L³) ≈ 0.008) and clamped root raise it only a little
+    chain = 2.4048 / 2 * np.sqrt(G / 0.25)
+    assert 1.0 < reference / chain < 1.1, reference / chain
+
+
+def test_real_hair_is_stiff_and_stable_under_implicit_euler():
+    """E A / ℓ ≈ 9,400 N/m on particles of 0.2 mg at dt = 1/240 s: no blow-up, and the stretch stays below 0.1 %."""
+    s = pt.strands([np.stack([np.zeros(33), np.zeros(33), -np.linspace(0.0, 0.25, 33)], axis=1)]).system()
+    s.add(pt.Gravity((0.0, 0.0, -G)))
+    s.v = np.where(s.fixed[:, None], 0.0, [[0.3, 0.0, 0.0]])  # a sideways push: it swings and settles
+    sim = pt.Simulator(s, 1.0 / 240.0, integrator="implicit_euler")
+    springs = s.terms[0]
+    worst = 0.0
+    for _ in range(48):  # 2 s
+        sim.step(10)
+        worst = max(worst, float(np.max(springs.lengths(s.x) / springs.rest_length - 1.0)))
+    assert np.isfinite(s.x).all()
+    assert 0.0 < worst < 1e-3, worst
+
+
+def imported(subsample, material):
+    from hair_models import curly_strands
+
+    from potentia.io import HairModel
+    from potentia.scenes import hair_from_model
+
+    strands = curly_strands(count=12, seed=3)
+    points = np.concatenate(strands)
+    model = HairModel(points=points.astype(np.float32), segments=np.array([len(c) - 1 for c in strands]))
+    return hair_from_model(model, subsample=subsample, scale=0.01, up="y", material=material)
+
+
+def test_an_imported_model_weighs_its_length_and_hangs_alike_at_two_samplings():
+    m = pt.StrandMaterial()
+    tips = {}
+    for k in (1, 2):
+        st = imported(k, m)
+        table = st.drawing["strands"]
+        length = sum(np.linalg.norm(np.diff(st.positions[row[row >= 0]], axis=0), axis=1).sum() for row in table)
+        assert st.masses.sum() == pytest.approx(m.linear_density * length, rel=1e-12)
+        s = st.system()
+        s.add(pt.Gravity((0.0, 0.0, -G)))
+        s.add(pt.Drag(0.5 * s.masses / 0.05))  # drag time 0.1 s: settled within the 2 s
+        pt.Simulator(s, 1.0 / 240.0, integrator="implicit_euler").step(480)
+        tips[k] = np.array([s.x[row[row >= 0][-1]] for row in table])
+        tips[f"length{k}"] = length / len(table)
+    apart = np.linalg.norm(tips[1] - tips[2], axis=1).mean()
+    assert apart <= 0.05 * tips["length1"], (apart, tips["length1"])

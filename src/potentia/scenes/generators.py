@@ -7,43 +7,13 @@ N/m (springs, colliders) or J (:class:`~potentia.BendSpring`), damping in N s/m.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
-
 import numpy as np
 
 from ..io.hair import HairModel
-from ..system import ParticleSystem
 from ..terms import AllPairsPowerLaw, BendSpring, Sphere, Spring, Term
-
-
-@dataclass
-class Structure:
-    """Particles and terms that a scene is made of.
-
-    Attributes
-    ----------
-    positions, velocities : (n, 3) arrays
-    masses : (n,) array
-    fixed : (n,) bool array
-    terms : list of Term
-    drawing : dict of name -> int array, the connectivity to draw: ``strands``
-        (S, P) polylines (a shorter strand padded with −1), ``grid`` (rows, cols)
-        of a sheet, ``springs`` (m, 2).
-    """
-
-    positions: np.ndarray
-    velocities: np.ndarray
-    masses: np.ndarray
-    fixed: np.ndarray
-    terms: list[Term] = field(default_factory=list)
-    drawing: dict[str, np.ndarray] = field(default_factory=dict)
-
-    def system(self) -> ParticleSystem:
-        """A ParticleSystem with these particles and terms."""
-        s = ParticleSystem(self.positions, self.velocities, self.masses, self.fixed)
-        for term in self.terms:
-            s.add(term)
-        return s
+from .strands import StrandMaterial
+from .strands import strands as material_strands
+from .structure import Structure, strand_table
 
 
 def _chain_terms(counts, stiffness, damping, bend_stiffness, rest_length=None, rest_shape=None) -> list[Term]:
@@ -67,16 +37,6 @@ def _chain_terms(counts, stiffness, damping, bend_stiffness, rest_length=None, r
     return terms
 
 
-def strand_table(counts) -> np.ndarray:
-    """(S, max count) particle indices of contiguous strands, padded with −1 after each strand's end."""
-    counts = np.asarray(counts, dtype=np.int64)
-    table = np.full((len(counts), int(counts.max(initial=0))), -1, dtype=np.int64)
-    starts = np.concatenate([[0], np.cumsum(counts)[:-1]])
-    for s, (start, c) in enumerate(zip(starts, counts, strict=True)):
-        table[s, :c] = np.arange(start, start + c)
-    return table
-
-
 def hair(
     strands: int = 300,
     points: int = 16,
@@ -91,6 +51,7 @@ def hair(
     head_stiffness: float = 200.0,
     head_damping: float = 0.02,
     seed: int = 0,
+    material: StrandMaterial | None = None,
 ) -> Structure:
     """Strands rooted on the upper part of a spherical head (centre at the origin).
 
@@ -101,7 +62,10 @@ def hair(
     point of each strand are fixed, which holds the root direction. Terms:
     stretch :class:`Spring` (rest length: the initial segments), note §6
     :class:`BendSpring`, and the head as a :class:`Sphere` collider. ``mass``
-    is per particle (kg).
+    is per particle (kg). Given ``material`` (:class:`~potentia.StrandMaterial`),
+    the strands are :func:`~potentia.strands` of their initial shape instead, which
+    is then also their rest shape, and ``mass``, ``stretch_stiffness``,
+    ``stretch_damping`` and ``bend_stiffness`` are not used.
     """
     rng = np.random.default_rng(seed)
     i = np.arange(strands) + 0.5
@@ -124,8 +88,12 @@ def hair(
     idx = np.arange(strands * points).reshape(strands, points)
     fixed = np.zeros(len(x), dtype=bool)
     fixed[idx[:, :2].ravel()] = True
+    head = Sphere((0.0, 0.0, 0.0), head_radius, head_stiffness, head_damping)
+    if material is not None:
+        st = material_strands(x.reshape(strands, points, 3), material, fixed_root_points=2)
+        return Structure(st.positions, st.velocities, st.masses, st.fixed, [*st.terms, head], {"strands": idx})
     terms = _chain_terms(np.full(strands, points), stretch_stiffness, stretch_damping, bend_stiffness)
-    terms.append(Sphere((0.0, 0.0, 0.0), head_radius, head_stiffness, head_damping))
+    terms.append(head)
     return Structure(x, np.zeros_like(x), np.full(len(x), float(mass)), fixed, terms, {"strands": idx})
 
 
@@ -148,6 +116,7 @@ def hair_from_model(
     head_center=(0.0, 0.0, 0.0),
     head_stiffness: float = 200.0,
     head_damping: float = 0.02,
+    material: StrandMaterial | None = None,
 ) -> Structure:
     """Strands of a ``.hair`` model (:func:`potentia.io.read_hair`) whose shape is their rest shape.
 
@@ -161,7 +130,11 @@ def hair_from_model(
     rest angles (:meth:`BendSpring.at_rest`), so that the model as read is an
     equilibrium; and, given ``head_radius`` (m), a :class:`Sphere` head at
     ``head_center``. The first ``fixed_points`` points of each strand (its
-    root) are fixed. ``mass`` is per particle (kg).
+    root) are fixed. ``mass`` is per particle (kg). Given ``material``
+    (:class:`~potentia.StrandMaterial`), the strands are :func:`~potentia.strands`
+    of the kept points, so a model sampled more finely or coarsely (``subsample``)
+    is the same hair, and ``mass``, ``stretch_stiffness``, ``stretch_damping``
+    and ``bend_stiffness`` are not used.
     """
     if up not in HAIR_UP:
         raise ValueError(f"up = {up!r} must be one of {', '.join(HAIR_UP)}")
@@ -186,16 +159,18 @@ def hair_from_model(
     if not kept:
         raise ValueError(f"no strand of the {len(strands)} read has 3 or more distinct points after subsampling")
     counts = np.array([len(p) for p in kept])
+    head = [] if head_radius is None else [Sphere(head_center, head_radius, head_stiffness, head_damping)]
+    drawing = {"strands": strand_table(counts)}
+    if material is not None:
+        st = material_strands(kept, material, fixed_root_points=min(fixed_points, int(counts.min())))
+        return Structure(st.positions, st.velocities, st.masses, st.fixed, [*st.terms, *head], drawing)
     x = np.concatenate(kept)
     fixed = np.zeros(len(x), dtype=bool)
     starts = np.concatenate([[0], np.cumsum(counts)[:-1]])
     for start, c in zip(starts, counts, strict=True):
         fixed[start : start + min(fixed_points, c)] = True
     terms = _chain_terms(counts, stretch_stiffness, stretch_damping, bend_stiffness, rest_shape=x)
-    if head_radius is not None:
-        terms.append(Sphere(head_center, head_radius, head_stiffness, head_damping))
-    drawing = {"strands": strand_table(counts)}
-    return Structure(x, np.zeros_like(x), np.full(len(x), float(mass)), fixed, terms, drawing)
+    return Structure(x, np.zeros_like(x), np.full(len(x), float(mass)), fixed, [*terms, *head], drawing)
 
 
 def rope(
@@ -208,12 +183,17 @@ def rope(
     damping: float = 0.05,
     bend_stiffness: float = 0.0,
     fixed: str = "both",
+    material: StrandMaterial | None = None,
 ) -> Structure:
     """A chain of ``points`` particles on the segment from ``start`` to ``end``.
 
     ``length`` (m) is the rope's rest length, by default the distance between
     the ends; a longer rope between fixed ends starts compressed and sags.
     ``fixed`` is "both", "start", "end" or "none". ``mass`` is per particle (kg).
+    Given ``material`` (:class:`~potentia.StrandMaterial`), the rope is
+    :func:`~potentia.strands` of the straight segment, at rest as built (no
+    ``length``), and ``mass``, ``stiffness``, ``damping`` and ``bend_stiffness``
+    are not used.
     """
     start, end = np.asarray(start, float), np.asarray(end, float)
     t = np.linspace(0.0, 1.0, points)[:, None]
@@ -223,6 +203,11 @@ def rope(
     idx = np.arange(points)[None]
     mask = np.zeros(points, dtype=bool)
     mask[[0] if fixed == "start" else [-1] if fixed == "end" else [0, -1] if fixed == "both" else []] = True
+    if material is not None:
+        if length is not None:
+            raise ValueError("a rope of a material is at rest as built: give no length")
+        st = material_strands([x], material, fixed_root_points=0)
+        return Structure(st.positions, st.velocities, st.masses, mask, st.terms, {"strands": idx})
     terms = _chain_terms([points], stiffness, damping, bend_stiffness, rest_length=rest)
     return Structure(x, np.zeros_like(x), np.full(points, float(mass)), mask, terms, {"strands": idx})
 

@@ -25,7 +25,7 @@ import numpy as np
 
 from .. import _validate as check
 from ..terms import BendSpring, Spring, Term
-from .generators import Structure, strand_table
+from .structure import Structure, strand_table
 
 #: A damping ratio above this is refused (ten times critical is already treacle).
 MAX_DAMPING_RATIO = 10.0

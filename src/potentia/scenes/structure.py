@@ -1,0 +1,50 @@
+"""What a scene is made of: particles, the terms acting on them, and what to draw."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..system import ParticleSystem
+from ..terms import Term
+
+
+@dataclass
+class Structure:
+    """Particles and terms that a scene is made of.
+
+    Attributes
+    ----------
+    positions, velocities : (n, 3) arrays
+    masses : (n,) array
+    fixed : (n,) bool array
+    terms : list of Term
+    drawing : dict of name -> int array, the connectivity to draw: ``strands``
+        (S, P) polylines (a shorter strand padded with −1), ``grid`` (rows, cols)
+        of a sheet, ``springs`` (m, 2).
+    """
+
+    positions: np.ndarray
+    velocities: np.ndarray
+    masses: np.ndarray
+    fixed: np.ndarray
+    terms: list[Term] = field(default_factory=list)
+    drawing: dict[str, np.ndarray] = field(default_factory=dict)
+
+    def system(self) -> ParticleSystem:
+        """A ParticleSystem with these particles and terms."""
+        s = ParticleSystem(self.positions, self.velocities, self.masses, self.fixed)
+        for term in self.terms:
+            s.add(term)
+        return s
+
+
+def strand_table(counts) -> np.ndarray:
+    """(S, max count) particle indices of contiguous strands, padded with −1 after each strand's end."""
+    counts = np.asarray(counts, dtype=np.int64)
+    table = np.full((len(counts), int(counts.max(initial=0))), -1, dtype=np.int64)
+    starts = np.concatenate([[0], np.cumsum(counts)[:-1]])
+    for s, (start, c) in enumerate(zip(starts, counts, strict=True)):
+        table[s, :c] = np.arange(start, start + c)
+    return table
