@@ -111,7 +111,9 @@ def test_simulator_refuses_unknown_integrator_and_lists_the_valid_ones():
 
 def test_simulator_refuses_bad_options_and_counts():
     s = pt.ParticleSystem(X)
-    with pytest.raises(ValueError, match="unknown solver 'qr'; valid solvers: auto, strands, general, banded, direct, cg"):
+    with pytest.raises(
+        ValueError, match="unknown solver 'qr'; valid solvers: auto, strands, general, banded, direct, cg"
+    ):
         pt.Simulator(s, 0.01, solver="qr")
     with pytest.raises(ValueError, match=r"integrator 'rk4' does not accept the options \['definite'\]"):
         pt.Simulator(s, 0.01, integrator="rk4", definite=True)
