@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 import scipy.sparse.linalg as spla
@@ -178,3 +180,30 @@ def test_an_imported_model_weighs_its_length_and_hangs_alike_at_two_samplings():
         tips[f"length{k}"] = length / len(table)
     apart = np.linalg.norm(tips[1] - tips[2], axis=1).mean()
     assert apart <= 0.05 * tips["length1"], (apart, tips["length1"])
+
+
+def scene(text):
+    from potentia.scenes import scene_from_text
+
+    return scene_from_text("[simulation]\nsteps = 1\n" + text, "mine.toml", Path("."))
+
+
+def test_scenes_take_a_material_table_and_refuse_it_beside_per_element_keys():
+    from potentia.scenes import SceneError
+
+    hair = scene("[hair]\nstrands = 4\npoints = 8\nmaterial = { radius = 5e-5 }\n")
+    m = pt.StrandMaterial(radius=5e-5)
+    springs = hair.system.terms[0]
+    assert springs.stiffness[1] == pytest.approx(m.young_modulus * m.area / springs.rest_length[1], rel=1e-12)
+    rope = scene("[rope]\npoints = 10\nmaterial = { density = 1000.0, radius = 1e-3 }\n")
+    assert rope.system.masses.sum() == pytest.approx(1000.0 * np.pi * 1e-6 * 1.0, rel=1e-12)
+    for text, message in (
+        ("[hair]\nmass = 1e-4\nmaterial = {}\n", r"\[hair\]: give either material or mass, stretch_stiffness, "
+                                                  r".* not both \(got material and mass\)"),
+        ("[rope]\nmaterial = { radius = 0.0 }\n", r"\[rope\] material.radius: must be > 0, got 0.0"),
+        ("[rope]\nmaterial = { radious = 1e-3 }\n", r"\[rope\] material.*radious.*radius"),
+        ("[rope]\nmaterial = { damping_ratio = 12.0 }\n", r"damping_ratio = 12 must be in \[0, 10\]"),
+        ("[rope]\nmaterial = 3\n", r"\[rope\] material: must be an inline table"),
+    ):  # fmt: skip
+        with pytest.raises(SceneError, match=message):
+            scene(text)

@@ -31,6 +31,7 @@ from ..io.hair import HairFileError, read_hair
 from ..system import ParticleSystem
 from ..terms import Sphere, Spring, ZeroLengthSpring
 from .generators import CLOTH_FIXED, GENERATORS, HAIR_UP, Structure, hair_from_model
+from .strands import MAX_DAMPING_RATIO, StrandMaterial
 
 
 class SceneError(ValueError):
@@ -41,7 +42,7 @@ class SceneError(ValueError):
 class Field:
     """One key of a scene table: its kind, default, unit and documentation."""
 
-    kind: str  # "float", "int", "str", "vec3", "array", "choice", "tables"
+    kind: str  # "float", "int", "str", "vec3", "array", "choice", "tables", "material"
     default: Any = None
     unit: str = ""
     doc: str = ""
@@ -72,6 +73,24 @@ def _f(default, unit, doc, **kw):
 def _i(default, doc, **kw):
     return Field("int", default, "", doc, **kw)
 
+
+#: The keys of a ``material = {...}`` inline table (:class:`~potentia.StrandMaterial`).
+MATERIAL = {
+    "density": _f(1320.0, "kg/m³", "density ρ of the strand", positive=True),
+    "radius": _f(4e-5, "m", "radius r of its circular cross-section", positive=True),
+    "young_modulus": _f(3.9e9, "Pa", "Young's modulus E", positive=True),
+    "damping_ratio": _f(0.1, "", f"stretch damping, a ratio of critical in [0, {MAX_DAMPING_RATIO:g}]", minimum=0.0),
+    "bend_damping": _f(0.0, "N m s", "viscous damping of the bend angle (only 0 for now)", minimum=0.0),
+}
+_MATERIAL_DOC = (
+    "the strands' material: an inline table of density, radius, young_modulus, damping_ratio, "
+    "bend_damping (any subset; the rest are human hair's); sets masses, stiffness and damping"
+)
+#: Per-element keys of each generator that a material replaces (giving both is refused).
+PER_ELEMENT = {
+    "hair": ("mass", "stretch_stiffness", "stretch_damping", "bend_stiffness"),
+    "rope": ("mass", "stiffness", "damping", "bend_stiffness", "length"),
+}
 
 SCHEMA: dict[str, dict[str, Field]] = {
     "scene": {
@@ -127,6 +146,7 @@ SCHEMA: dict[str, dict[str, Field]] = {
         "bend_stiffness": _f(2e-4, "J", "BendSpring stiffness k (k/2 per rad² near straight)", minimum=0.0),
         "head_stiffness": _f(200.0, "N/m", "penalty stiffness of the head collider", minimum=0.0),
         "head_damping": _f(0.02, "N s/m", "damping of the head collider", minimum=0.0),
+        "material": Field("material", None, "", _MATERIAL_DOC, shown_default="none (the per-element keys)"),
     },
     "rope": {
         "start": Field("vec3", (0.0, 0.0, 0.0), "m", "first end"),
@@ -138,6 +158,7 @@ SCHEMA: dict[str, dict[str, Field]] = {
         "damping": _f(0.05, "N s/m", "damping of each segment", minimum=0.0),
         "bend_stiffness": _f(0.0, "J", "BendSpring stiffness (0: none)", minimum=0.0),
         "fixed": Field("choice", "both", "", "which ends are fixed", choices=("both", "start", "end", "none")),
+        "material": Field("material", None, "", _MATERIAL_DOC, shown_default="none (the per-element keys)"),
     },
     "cloth": {
         "width": _f(1.0, "m", "extent along x", positive=True),
@@ -176,6 +197,7 @@ HAIR_FILE = {
     "head_center": Field("vec3", (0.0, 0.0, 0.0), "m", "centre of the head collider"),
     "head_stiffness": _f(200.0, "N/m", "penalty stiffness of the head collider", minimum=0.0),
     "head_damping": _f(0.02, "N s/m", "damping of the head collider", minimum=0.0),
+    "material": Field("material", None, "", _MATERIAL_DOC, shown_default="none (the per-element keys)"),
 }  # fmt: skip
 BODY = {
     "mass": _f(None, "kg", "mass", positive=True, required=True),
@@ -357,7 +379,8 @@ def reference() -> str:
     lines = []
     tables = [(f"[{name}]", fields) for name, fields in SCHEMA.items()]
     tables += [("[hair] with file = '...': a .hair model instead of generated strands", HAIR_FILE),
-               ("[[orbit.bodies]]", BODY)]  # fmt: skip
+               ("[[orbit.bodies]]", BODY),
+               ("material = { ... } of [hair] and [rope] (potentia.StrandMaterial; any subset)", MATERIAL)]  # fmt: skip
     for header, fields in tables:
         lines.append(header)
         for key, fld in fields.items():
@@ -430,6 +453,15 @@ class _Context:
             return arr
         if kind == "array":
             return self.array(value, where)
+        if kind == "material":
+            if not isinstance(value, dict):
+                raise self.error(where, "must be an inline table, e.g. { radius = 4e-5, young_modulus = 3.9e9 }")
+            _unknown_keys(self, value, tuple(MATERIAL), where)
+            given = {k: self.check(MATERIAL[k], v, f"{where}.{k}") for k, v in value.items()}
+            try:
+                return StrandMaterial(**given)
+            except ValueError as exc:
+                raise self.error(where, str(exc).removeprefix("StrandMaterial: ")) from None
         if kind == "tables":
             if not (isinstance(value, list) and all(isinstance(v, dict) for v in value)):
                 raise self.error(where, "must be an array of tables ([[...]])")
@@ -548,6 +580,7 @@ def _particles(ctx: _Context, data: dict) -> Structure:
 
 def _hair_file(ctx: _Context, data: dict) -> Structure:
     t = ctx.table(data, "hair", HAIR_FILE)
+    _one_parameterisation(ctx, t, "hair")
     kwargs = {key: ctx.value(t, "hair", key, HAIR_FILE) for key in HAIR_FILE if key in t}
     try:
         model = read_hair(ctx.base_dir / kwargs.pop("file"))
@@ -557,6 +590,14 @@ def _hair_file(ctx: _Context, data: dict) -> Structure:
         return hair_from_model(model, **kwargs)
     except ValueError as exc:
         raise ctx.error("[hair]", str(exc)) from None
+
+
+def _one_parameterisation(ctx: _Context, t: dict, name: str) -> None:
+    """Refuse a table that gives both a material and per-element keys it would replace."""
+    both = [key for key in PER_ELEMENT.get(name, ()) if key in t]
+    if "material" in t and both:
+        raise ctx.error(f"[{name}]", f"give either material or {', '.join(PER_ELEMENT[name])}, not both "
+                        f"(got material and {', '.join(both)})")  # fmt: skip
 
 
 def _memory_available() -> int | None:
@@ -575,6 +616,7 @@ def _generate(ctx: _Context, data: dict, name: str, seed: int) -> Structure:
     if name == "hair" and isinstance(data["hair"], dict) and "file" in data["hair"]:
         return _hair_file(ctx, data)
     t = ctx.table(data, name)
+    _one_parameterisation(ctx, t, name)
     kwargs = {key: ctx.value(t, name, key) for key in SCHEMA[name] if key in t}
     if name in COUNTS:  # refuse absurd sizes before anything is allocated
         keys = COUNTS[name]
