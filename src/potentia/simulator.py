@@ -104,7 +104,7 @@ class Simulator:
         """
         n = _count(n, "n")
         threads = numba.get_num_threads()
-        least = getattr(self.integrator, "parallel_min_particles", None) or PARALLEL_MIN_PARTICLES
+        least = self.integrator.parallel_min_particles or PARALLEL_MIN_PARTICLES
         numba.set_num_threads(1 if self.system.n < least else threads)
         try:
             with _BLAS.limit(limits=1, user_api="blas"):

@@ -106,15 +106,15 @@ def _element_bounds(e, lo, hi):
         lo[k], hi[k] = a, b
 
 
-def find_strands(n: int, elements: list[np.ndarray]) -> np.ndarray:
+def find_strands(n: int, bounds: list[tuple[np.ndarray, np.ndarray]]) -> np.ndarray:
     """Strand offsets (S + 1,): strand s holds particles offsets[s] … offsets[s + 1] − 1.
 
-    A cut between particles i and i + 1 is kept unless an element of span at
-    most ``MAX_SPAN`` (its highest minus its lowest particle) crosses it.
+    ``bounds`` holds the :func:`_bounds` of each term's elements. A cut between
+    particles i and i + 1 is kept unless an element of span at most
+    ``MAX_SPAN`` (its highest minus its lowest particle) crosses it.
     """
     cover = np.zeros(n + 1, dtype=np.int64)
-    for e in elements:
-        lo, hi = _bounds(e)
+    for lo, hi in bounds:
         short = (hi - lo <= MAX_SPAN) & (hi > lo)
         cover += np.bincount(lo[short], minlength=n + 1)
         cover -= np.bincount(hi[short], minlength=n + 1)
@@ -131,9 +131,9 @@ def _describe(offsets: np.ndarray, s: int) -> str:
     return f"strand {s} (particles {offsets[s]}–{offsets[s + 1] - 1})"
 
 
-def _first_crossing(label: str, elements: np.ndarray, offsets: np.ndarray) -> str | None:
-    """A sentence naming the first element of a term that joins two strands, or None."""
-    lo, hi = _bounds(elements)
+def _first_crossing(label: str, elements: np.ndarray, bounds, offsets: np.ndarray) -> str | None:
+    """A sentence naming the first element of a term (its :func:`_bounds`) that joins two strands, or None."""
+    lo, hi = bounds
     a, b = _strand_of(offsets, lo), _strand_of(offsets, hi)
     bad = np.flatnonzero(a != b)
     if not len(bad):
@@ -147,9 +147,8 @@ def _first_crossing(label: str, elements: np.ndarray, offsets: np.ndarray) -> st
     )
 
 
-def _sorted_by_strand(offsets: np.ndarray, elements: np.ndarray) -> tuple[np.ndarray | None, np.ndarray]:
-    """(permutation or None if already in strand order, starts (S + 1,)) of elements grouped by strand."""
-    lo, _ = _bounds(elements)
+def _sorted_by_strand(offsets: np.ndarray, lo: np.ndarray) -> tuple[np.ndarray | None, np.ndarray]:
+    """(permutation or None if already in strand order, starts (S + 1,)) of elements of lowest particles lo."""
     strand = _strand_of(offsets, lo)
     order = None
     if len(strand) > 1 and (np.diff(strand) < 0).any():
@@ -163,15 +162,14 @@ class _Family:
     """Elements of several terms of one kind, concatenated in strand order.
 
     With one term whose elements are already in strand order (every generator),
-    the arrays are the term's own (no copy, read afresh every step); otherwise
-    they are gathered into arrays kept by the plan.
+    the arrays are the term's own (no copy); otherwise they are gathered in
+    strand order on every step. Either way they are read afresh each step.
     """
 
-    def __init__(self, offsets, terms, elements) -> None:
-        self.terms = terms
-        elements = np.concatenate(elements) if len(elements) > 1 else elements[0]
-        self.order, self.starts = _sorted_by_strand(offsets, elements)
-        self.copied = len(terms) > 1 or self.order is not None
+    def __init__(self, offsets, lows: list[np.ndarray]) -> None:
+        """``lows``: each term's elements' lowest particles."""
+        self.order, self.starts = _sorted_by_strand(offsets, np.concatenate(lows) if len(lows) > 1 else lows[0])
+        self.copied = len(lows) > 1 or self.order is not None
 
     def arrays(self, per_term: list[tuple[np.ndarray, ...]]) -> tuple[np.ndarray, ...]:
         if not self.copied:
@@ -236,17 +234,19 @@ class StrandPlan:
         extra = _user_parts(self.with_jacobians, system.x, system.v, definite)
         labelled = [(t, t.pairs) for t in pairs] + [(t, t.triples) for t in bends]
         labelled += [(t, e) for t, _, e, _, _ in extra]
-        self.offsets = find_strands(n, [e for _, e in labelled])
-        for t, e in labelled:
-            problem = _first_crossing(t.label, e, self.offsets)
+        bounds = [_bounds(e) for _, e in labelled]
+        self.offsets = find_strands(n, bounds)
+        for (t, e), b in zip(labelled, bounds, strict=True):
+            problem = _first_crossing(t.label, e, b, self.offsets)
             if problem:
                 raise NotStrandShaped(problem, user_term=not _is_builtin(t))
-        span = max([int((hi - lo).max(initial=0)) for lo, hi in (_bounds(e) for _, e in labelled if len(e))] + [0])
-        self.q = max(span, 1)  # half-bandwidth in particles
+        self.q = max([1] + [int((hi - lo).max(initial=0)) for lo, hi in bounds])  # half-bandwidth in particles
         S = len(self.offsets) - 1
-        # families, in strand order
-        self._pairs = _Family(self.offsets, pairs, [t.pairs for t in pairs]) if pairs else None
-        self._bends = _Family(self.offsets, bends, [t.triples for t in bends]) if bends else None
+        # families, in strand order (the pairs' bounds come first in ``bounds``, then the bends')
+        lows = [lo for lo, _ in bounds]
+        self._pairs = _Family(self.offsets, lows[: len(pairs)]) if pairs else None
+        self._bends = _Family(self.offsets, lows[len(pairs) : len(pairs) + len(bends)]) if bends else None
+        self._no_elements = np.zeros(S + 1, dtype=np.int64)  # the starts of an absent family
         self._pair_kinds = None
         if self._pairs is not None:
             kinds = [np.full(t.size, t.kind, dtype=np.int64) for t in pairs]
@@ -273,7 +273,7 @@ class StrandPlan:
         self.gravity = gravities[0] if gravities else None
         # the user's blocks, by strand
         self._extra_signature = None
-        self._extra = (_EMPTY_I, _EMPTY_I, _EMPTY_I, np.zeros((0, 3, 3)), np.zeros(S + 1, dtype=np.int64))
+        self._extra = (_EMPTY_I, _EMPTY_I, _EMPTY_I, np.zeros((0, 3, 3)), self._no_elements)
         if extra:
             self._layout_extra(extra)
         # blocks of strands per thread, balanced by particle count
@@ -306,16 +306,15 @@ class StrandPlan:
     def _layout_extra(self, parts) -> None:
         """Sort the entries of the user's blocks by strand: where each block of each element goes."""
         self._extra_signature = _parts_signature(parts)
-        rows, cols, kinds, which = [], [], [], []
-        for p, (_, key, e, _, _) in enumerate(parts):
+        rows, cols, kinds = [], [], []
+        for _, key, e, _, _ in parts:
             q = e.shape[1]
             r = np.repeat(e, q, axis=1).reshape(-1, q, q)
             c = np.tile(e, (1, q)).reshape(-1, q, q)
             rows.append(r.ravel())
             cols.append(c.ravel())
             kinds.append(np.full(r.size, 0 if key == "dfdx" else 1, dtype=np.int64))
-            which.append(np.full(r.size, p, dtype=np.int64))
-        rows, cols, kinds, which = (np.concatenate(a) for a in (rows, cols, kinds, which))
+        rows, cols, kinds = (np.concatenate(a) for a in (rows, cols, kinds))
         lower = rows >= cols
         strand = _strand_of(self.offsets, rows)
         kept = np.flatnonzero(lower)
@@ -333,10 +332,10 @@ class StrandPlan:
         parts = _user_parts(self.with_jacobians, x, v, self.definite)
         if _parts_signature(parts) != self._extra_signature:
             for t, _, e, _, _ in parts:
-                problem = _first_crossing(t.label, e, self.offsets)
+                lo, hi = _bounds(e)
+                problem = _first_crossing(t.label, e, (lo, hi), self.offsets)
                 if problem:
                     raise NotStrandShaped(problem, user_term=not _is_builtin(t))
-                lo, hi = _bounds(e)
                 if int((hi - lo).max(initial=0)) > self.q:
                     raise NotStrandShaped(f"{t.label}'s elements now span more particles than when the plan was made")
             self._layout_extra(parts)
@@ -388,13 +387,13 @@ class StrandPlan:
         else:
             pk = pl = kinds = _EMPTY_I
             p0 = p1 = kd = _EMPTY_F
-            pstart = np.zeros(self.strands + 1, dtype=np.int64)
+            pstart = self._no_elements
         if self._bends is not None:
             b = self._bends.arrays([(*t._i, t.stiffness, t._cos0, t._sin0) for t in self.bends])
             bstart = self._bends.starts
         else:
             b = (_EMPTY_I, _EMPTY_I, _EMPTY_I, _EMPTY_F, _EMPTY_F, _EMPTY_F)
-            bstart = np.zeros(self.strands + 1, dtype=np.int64)
+            bstart = self._no_elements
         weights = _EMPTY_V if self.gravity is None else self.gravity._weights
         if self._vflat is None or self._vflat.base is not v:
             self._vflat = v.reshape(-1)  # a view of the same buffer, made once
@@ -504,7 +503,9 @@ def strand_step(
     positive definite (its x1, v1 are then not written), or −1.
     """
     nb = blocks.shape[0] - 1
-    for blk in prange(nb):  # the compiled body is _strand's: a small loop for the parallel analysis
+    # The compiled body is _strand's, so the parallel analysis sees a small loop. Its arguments are spelled out:
+    # passed as one tuple (``*args``) they cost more compilation (53 s against 45 s, measured), not less.
+    for blk in prange(nb):
         failed[blk] = -1
         for s in range(blocks[blk], blocks[blk + 1]):
             ok = _strand(
