@@ -16,6 +16,7 @@ from .simulator import Simulator, Trajectory
 from .system import ParticleSystem
 from .terms import (
     AllPairsPowerLaw,
+    BendDamper,
     BendSpring,
     Constraint,
     Distance,
@@ -36,6 +37,7 @@ __version__ = "0.1.0"
 __all__ = [
     "INTEGRATORS",
     "AllPairsPowerLaw",
+    "BendDamper",
     "BendSpring",
     "Constraint",
     "DerivativeReport",

@@ -35,6 +35,12 @@ class ParticleSystem:
     masses : (n,) float64
     fixed : (n,) bool
     terms : list of :class:`~potentia.Term`
+    time : float
+        Simulated time t (s) at which the terms are evaluated, 0 to start
+        with. The :class:`~potentia.Simulator` advances it, and an integrator
+        sets it to the time of each of its evaluations (t + h/2 for a Runge–Kutta
+        stage, t + h for implicit Euler). Time-dependent terms (moving
+        colliders, wind gusts) keep the system they are bound to and read it.
     """
 
     def __init__(self, positions, velocities=None, masses=1.0, fixed=None) -> None:
@@ -58,6 +64,7 @@ class ParticleSystem:
         self._inverse_masses.flags.writeable = False
         self.terms: list[Term] = []
         self._pattern_cache: dict = {}
+        self.time = 0.0
 
     # -- state ---------------------------------------------------------------------
     @property

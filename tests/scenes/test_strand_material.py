@@ -207,3 +207,19 @@ def test_scenes_take_a_material_table_and_refuse_it_beside_per_element_keys():
     ):  # fmt: skip
         with pytest.raises(SceneError, match=message):
             scene(text)
+
+
+def test_hair_is_human_hair_by_default_and_per_element_when_asked():
+    """[hair] without per-element keys is StrandMaterial(); one per-element key gives today's per-element hair."""
+    from potentia.scenes import load_scene
+
+    m = pt.StrandMaterial()
+    for s in (scene("[hair]\nstrands = 3\npoints = 6\n").system, load_scene("hair").system):
+        springs = next(t for t in s.terms if isinstance(t, pt.Spring))
+        assert s.masses.sum() == pytest.approx(m.linear_density * springs.rest_length.sum(), rel=1e-12)
+        assert springs.stiffness == pytest.approx(m.young_modulus * m.area / springs.rest_length, rel=1e-12)
+    per_element = scene("[hair]\nstrands = 3\npoints = 6\nmass = 2e-4\n").system
+    assert np.all(per_element.masses == 2e-4)
+    damped = scene("[hair]\nstrands = 3\npoints = 6\nmaterial = { bend_damping = 0.01 }\n").system
+    (damper,) = [t for t in damped.terms if isinstance(t, pt.BendDamper)]
+    assert np.all(damper.damping > 0)

@@ -62,6 +62,7 @@ FACTORIES = {
     ),
     "BendSpring": lambda rng, x: pt.BendSpring(TRIPLES, rng.uniform(0.5, 5.0, 3)),
     "BendSpring-rest-angles": lambda rng, x: pt.BendSpring(TRIPLES, rng.uniform(0.5, 5.0, 3), rng.uniform(0.1, 3.0, 3)),
+    "BendDamper": lambda rng, x: pt.BendDamper(TRIPLES, rng.uniform(0.1, 2.0, 3)),
     "Constraint": lambda rng, x: pt.Constraint([[0, 1, 2], [3, 4, 5]], _area, rng.uniform(1, 10), rng.uniform(0, 2)),
     "Constraint-angle": lambda rng, x: pt.Constraint([[0, 1, 2], [5, 3, 4]], _angle, 3.0, 0.5),
     "Constraint-jacobian": lambda rng, x: pt.Constraint(

@@ -80,12 +80,14 @@ MATERIAL = {
     "radius": _f(4e-5, "m", "radius r of its circular cross-section", positive=True),
     "young_modulus": _f(3.9e9, "Pa", "Young's modulus E", positive=True),
     "damping_ratio": _f(0.1, "", f"stretch damping, a ratio of critical in [0, {MAX_DAMPING_RATIO:g}]", minimum=0.0),
-    "bend_damping": _f(0.0, "N m s", "viscous damping of the bend angle (only 0 for now)", minimum=0.0),
+    "bend_damping": _f(0.0, "s", "retardation time τ of viscous bending: moment E I (κ + τ κ̇)", minimum=0.0),
 }
 _MATERIAL_DOC = (
     "the strands' material: an inline table of density, radius, young_modulus, damping_ratio, "
     "bend_damping (any subset; the rest are human hair's); sets masses, stiffness and damping"
 )
+_PER_ELEMENT_MASS = "mass of each particle (this key or the next three: per-element hair, no material)"
+_HAIR_MATERIAL_DEFAULT = "human hair, the defaults below, unless a per-element key is given"
 #: Per-element keys of each generator that a material replaces (giving both is refused).
 PER_ELEMENT = {
     "hair": ("mass", "stretch_stiffness", "stretch_damping", "bend_stiffness"),
@@ -140,13 +142,13 @@ SCHEMA: dict[str, dict[str, Field]] = {
         "head_radius": _f(0.1, "m", "radius of the spherical head at the origin", positive=True),
         "curl": _f(0.0, "m", "radius of the helical curl of the initial strands", minimum=0.0),
         "curl_turns": _f(3.0, "", "turns of the curl along a strand", minimum=0.0),
-        "mass": _f(1e-4, "kg", "mass of each particle", positive=True),
+        "mass": _f(1e-4, "kg", _PER_ELEMENT_MASS, positive=True),
         "stretch_stiffness": _f(50.0, "N/m", "stiffness of the stretch springs", minimum=0.0),
         "stretch_damping": _f(0.01, "N s/m", "damping of the stretch springs", minimum=0.0),
         "bend_stiffness": _f(2e-4, "J", "BendSpring stiffness k (k/2 per rad² near straight)", minimum=0.0),
         "head_stiffness": _f(200.0, "N/m", "penalty stiffness of the head collider", minimum=0.0),
         "head_damping": _f(0.02, "N s/m", "damping of the head collider", minimum=0.0),
-        "material": Field("material", None, "", _MATERIAL_DOC, shown_default="none (the per-element keys)"),
+        "material": Field("material", None, "", _MATERIAL_DOC, shown_default=_HAIR_MATERIAL_DEFAULT),
     },
     "rope": {
         "start": Field("vec3", (0.0, 0.0, 0.0), "m", "first end"),
@@ -188,7 +190,7 @@ HAIR_FILE = {
     "scale": _f(1.0, "m per file unit", "scale of the model's coordinates", positive=True),
     "translate": Field("vec3", (0.0, 0.0, 0.0), "m", "added to every point after scaling"),
     "up": Field("choice", "z", "", "the model's up axis (y: turned onto z)", choices=HAIR_UP),
-    "mass": _f(1e-4, "kg", "mass of each particle", positive=True),
+    "mass": _f(1e-4, "kg", _PER_ELEMENT_MASS, positive=True),
     "stretch_stiffness": _f(50.0, "N/m", "stiffness of the stretch springs", minimum=0.0),
     "stretch_damping": _f(0.01, "N s/m", "damping of the stretch springs", minimum=0.0),
     "bend_stiffness": _f(2e-4, "J", "BendSpring stiffness k, rest angles from the file", minimum=0.0),
@@ -197,14 +199,14 @@ HAIR_FILE = {
     "head_center": Field("vec3", (0.0, 0.0, 0.0), "m", "centre of the head collider"),
     "head_stiffness": _f(200.0, "N/m", "penalty stiffness of the head collider", minimum=0.0),
     "head_damping": _f(0.02, "N s/m", "damping of the head collider", minimum=0.0),
-    "material": Field("material", None, "", _MATERIAL_DOC, shown_default="none (the per-element keys)"),
+    "material": Field("material", None, "", _MATERIAL_DOC, shown_default=_HAIR_MATERIAL_DEFAULT),
 }  # fmt: skip
 BODY = {
     "mass": _f(None, "kg", "mass", positive=True, required=True),
     "position": Field("vec3", None, "m", "position", required=True),
     "velocity": Field("vec3", (0.0, 0.0, 0.0), "m/s", "velocity"),
 }
-TERM_TYPES = ("Spring", "ZeroLengthSpring", "DistanceSquared", "Distance", "PowerLaw", "BendSpring",
+TERM_TYPES = ("Spring", "ZeroLengthSpring", "DistanceSquared", "Distance", "PowerLaw", "BendSpring", "BendDamper",
               "Plane", "Sphere", "Gravity", "Drag")  # fmt: skip
 TOP_LEVEL = (*SCHEMA, "terms")
 #: More particles than this are refused: 10⁹ particles need 24 GB for their positions alone.
@@ -582,6 +584,7 @@ def _hair_file(ctx: _Context, data: dict) -> Structure:
     t = ctx.table(data, "hair", HAIR_FILE)
     _one_parameterisation(ctx, t, "hair")
     kwargs = {key: ctx.value(t, "hair", key, HAIR_FILE) for key in HAIR_FILE if key in t}
+    _hair_default_material(t, kwargs)
     try:
         model = read_hair(ctx.base_dir / kwargs.pop("file"))
     except HairFileError as exc:
@@ -598,6 +601,12 @@ def _one_parameterisation(ctx: _Context, t: dict, name: str) -> None:
     if "material" in t and both:
         raise ctx.error(f"[{name}]", f"give either material or {', '.join(PER_ELEMENT[name])}, not both "
                         f"(got material and {', '.join(both)})")  # fmt: skip
+
+
+def _hair_default_material(t: dict, kwargs: dict) -> None:
+    """[hair] without per-element keys is real hair: ``StrandMaterial()`` unless a material is given."""
+    if not any(key in t for key in PER_ELEMENT["hair"]):
+        kwargs.setdefault("material", StrandMaterial())
 
 
 def _memory_available() -> int | None:
@@ -618,6 +627,8 @@ def _generate(ctx: _Context, data: dict, name: str, seed: int) -> Structure:
     t = ctx.table(data, name)
     _one_parameterisation(ctx, t, name)
     kwargs = {key: ctx.value(t, name, key) for key in SCHEMA[name] if key in t}
+    if name == "hair":
+        _hair_default_material(t, kwargs)
     if name in COUNTS:  # refuse absurd sizes before anything is allocated
         keys = COUNTS[name]
         sizes = [kwargs.get(key, SCHEMA[name][key].default) for key in keys]

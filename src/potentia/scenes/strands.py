@@ -10,6 +10,7 @@ elements follow from the sampling:
 * stretch stiffness   k_i = E A / ℓ_i                  (a bar of length ℓ_i, :class:`~potentia.Spring`)
 * stretch damping     c_i = ζ · 2 √(k_i μ_i)           (ζ of critical, μ_i the segment's reduced mass)
 * bend stiffness      k_b = 2 E I / ℓ̄                  (ℓ̄ the mean of the triple's two segments)
+* bend damping        kd = E I τ / ℓ̄                   (τ the retardation time, :class:`~potentia.BendDamper`)
 
 The bend stiffness makes the note's §6 spring U = k_b/2 (1 − cos(θ − θ0))
 ≈ k_b (θ − θ0)²/4 equal to the bending energy E I κ² ℓ̄ / 2 of a rod whose
@@ -24,7 +25,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .. import _validate as check
-from ..terms import BendSpring, Spring, Term
+from ..terms import BendDamper, BendSpring, Spring, Term
 from .structure import Structure, strand_table
 
 #: A damping ratio above this is refused (ten times critical is already treacle).
@@ -51,7 +52,11 @@ class StrandMaterial:
         ζ in [0, 10] of each segment's stretch mode: its damping is ζ times
         critical, 2 √(k μ). Default 0.1.
     bend_damping : float
-        Viscous damping of the bend angle (N m s). Default 0.
+        τ >= 0 (s), the retardation time of viscous bending: the bending moment
+        of the rod is E I (κ + τ κ̇), a Kelvin–Voigt material, so a bending
+        mode of angular frequency ω decays at the rate ω² τ / 2 (damping ratio
+        ω τ / 2) while rigid motions are not damped. Each triple gets a
+        :class:`~potentia.BendDamper` of kd = E I τ / ℓ̄. Default 0.
     """
 
     density: float = 1320.0
@@ -135,7 +140,8 @@ def strands(curves, material: StrandMaterial | None = None, fixed_root_points: i
         Particles numbered strand after strand, root first; terms: a
         :class:`~potentia.Spring` per segment (rest length: the curve's) and a
         :class:`~potentia.BendSpring` per triple (rest angles: the curve's),
-        with the parameters of the module docstring; ``drawing["strands"]``.
+        and, when ``material.bend_damping > 0``, a :class:`~potentia.BendDamper`
+        per triple, with the parameters of the module docstring; ``drawing["strands"]``.
 
     Raises
     ------
@@ -146,8 +152,6 @@ def strands(curves, material: StrandMaterial | None = None, fixed_root_points: i
     material = StrandMaterial() if material is None else material
     if not isinstance(material, StrandMaterial):
         raise ValueError(f"strands: material must be a potentia.StrandMaterial, got {type(material).__name__}")
-    if material.bend_damping:
-        raise ValueError("strands: bend_damping > 0 is not available yet; use bend_damping = 0")
     if isinstance(fixed_root_points, bool) or not isinstance(fixed_root_points, (int, np.integer)):
         raise ValueError(f"strands: fixed_root_points must be an integer, got {fixed_root_points!r}")
     polylines = _curves(curves)
@@ -179,4 +183,6 @@ def strands(curves, material: StrandMaterial | None = None, fixed_root_points: i
     segment = np.searchsorted(first, middle - 1)  # the segment (middle − 1, middle)
     mean_length = 0.5 * (ell[segment] + ell[segment + 1])  # ℓ̄
     terms.append(BendSpring.at_rest(triples, 2.0 * material.bending_rigidity / mean_length, x))
+    if material.bend_damping:
+        terms.append(BendDamper(triples, material.bending_rigidity * material.bend_damping / mean_length))
     return Structure(x, np.zeros_like(x), masses, fixed, terms, {"strands": strand_table(counts)})

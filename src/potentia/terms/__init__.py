@@ -7,7 +7,7 @@ module             classes                                       note
                    AllPairsPowerLaw (n bodies),
                    RadialPair (lift a φ(l) of your own)
 ``springs``        ZeroLengthSpring, Spring                      §5
-``bend``           BendSpring                                    §6
+``bend``           BendSpring, BendDamper                        §6
 ``constraint``     Constraint (a C(p) of your own)               §5
 ``fields``         Gravity, Drag                                 —
 ``colliders``      Plane, Sphere                                 §5 (one-sided)
@@ -16,7 +16,7 @@ module             classes                                       note
 
 from ._kernels import COINCIDENT
 from .base import Term
-from .bend import BendSpring
+from .bend import BendDamper, BendSpring
 from .colliders import Plane, Sphere
 from .constraint import Constraint
 from .fields import Drag, Gravity
@@ -26,6 +26,7 @@ from .springs import Spring, ZeroLengthSpring
 __all__ = [
     "COINCIDENT",
     "AllPairsPowerLaw",
+    "BendDamper",
     "BendSpring",
     "Constraint",
     "Distance",

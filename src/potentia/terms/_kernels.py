@@ -559,6 +559,124 @@ def bend_blocks_gauss_newton(x, i0, i1, i2, k, cos0, sin0, K):
         bend_element_blocks_gauss_newton(x, i0[e], i1[e], i2[e], k[e], cos0[e], sin0[e], K, e)
 
 
+@njit(cache=True, inline="always")
+def bend_rate_at(frame, v, p, q, s):
+    """(ċ, g_a, g_b, sin² θ) of the triple (p, q, s) at its :func:`bend_frame`: the rate of c = â·b̂.
+
+    With ∇_α c = s_aα g_a + s_bα g_b (:func:`bend_gradients`), ċ = Σ_α ∇_α c · v_α
+    = g_a · (v_q − v_p) + g_b · (v_s − v_q).
+    """
+    la, lb, c, ah, bh = frame
+    sn = bend_sine(ah, bh)
+    ga, gb = bend_gradients(la, lb, c, ah, bh)
+    cdot = 0.0
+    for r in range(3):
+        cdot += ga[r] * (v[q, r] - v[p, r]) + gb[r] * (v[s, r] - v[q, r])
+    return cdot, ga, gb, sn * sn
+
+
+@njit(cache=True, inline="always")
+def bend_damping_forces_at(frame, v, p, q, s, kd, f):
+    """Add the viscous bend-angle force of the triple (p, q, s) into f: f = −kd θ̇ ∇θ.
+
+    The dissipation is R = kd/2 θ̇² with θ = arccos c, so ∇θ = −∇c / sin θ,
+    θ̇ = −ċ / sin θ, and::
+
+        f_α = −kd θ̇ ∇_α θ = −kd ċ ∇_α c / sin² θ
+
+    bounded as θ → 0 (∇c and ċ are O(θ)). At sin θ <= SINE_MIN, where the
+    direction of ∇θ is undefined, the force is 0, as for a degenerate triple.
+    """
+    la = frame[0]
+    if la == 0.0:
+        return
+    cdot, ga, gb, s2 = bend_rate_at(frame, v, p, q, s)
+    if s2 <= SINE_MIN * SINE_MIN:
+        return
+    w = -kd * cdot / s2
+    for r in range(3):  # f_α = w (s_aα g_a + s_bα g_b)
+        f[p, r] -= w * ga[r]
+        f[q, r] += w * (ga[r] - gb[r])
+        f[s, r] += w * gb[r]
+
+
+@njit(cache=True, parallel=True)
+def bend_damping_forces(x, v, i0, i1, i2, kd, order, starts, f):
+    """:func:`bend_damping_forces_at` of every triple, added into f (blocks of :func:`partition` in parallel)."""
+    B = starts.shape[0] - 2
+    for b in prange(B):
+        for j in range(starts[b], starts[b + 1]):
+            e = order[j]
+            p, q, s = i0[e], i1[e], i2[e]
+            bend_damping_forces_at(bend_frame(x, p, q, s), v, p, q, s, kd[e], f)
+    for j in range(starts[B], starts[B + 1]):
+        e = order[j]
+        p, q, s = i0[e], i1[e], i2[e]
+        bend_damping_forces_at(bend_frame(x, p, q, s), v, p, q, s, kd[e], f)
+
+
+@njit(cache=True, fastmath=CONTRACT)
+def bend_damping_blocks_at(frame, v, p, q, s, kd, definite, K, D, e):
+    """Blocks K[e] = ∂f/∂p and D[e] = ∂f/∂v (m, 3, 3, 3, 3) of :func:`bend_damping_forces_at`, exactly.
+
+    With f = −kd ċ ∇c / s², s² = sin² θ = 1 − c², H = ∇²c (:func:`bend_blocks_at`
+    with U = −c) and ∇ċ = H v, ∇(1/s²) = 2c ∇c / s⁴::
+
+        D[α, β] = −kd/s² ∇_α c ∇_β cᵀ
+        K[α, β] = −kd/s² [∇_α c (H v)_βᵀ + ċ H[α, β] + (2 c ċ / s²) ∇_α c ∇_β cᵀ]
+
+    D is negative semi-definite. K is not symmetric; with ``definite`` it is
+    dropped (0), as the damping part of a spring is (Baraff & Witkin 1998).
+    """
+    sa, sb = BEND_SA, BEND_SB
+    la, lb, c, ah, bh = frame
+    for al in range(3):
+        for be in range(3):
+            for r in range(3):
+                for t in range(3):
+                    D[e, al, be, r, t] = 0.0
+    if la == 0.0:
+        K[e] = 0.0
+        return
+    cdot, ga, gb, s2 = bend_rate_at(frame, v, p, q, s)
+    if s2 <= SINE_MIN * SINE_MIN:
+        K[e] = 0.0
+        return
+    h = -kd / s2
+    idx = (p, q, s)
+    for al in range(3):
+        for be in range(3):
+            for r in range(3):
+                for t in range(3):
+                    D[e, al, be, r, t] = h * (sa[al] * ga[r] + sb[al] * gb[r]) * (sa[be] * ga[t] + sb[be] * gb[t])
+    if definite:
+        K[e] = 0.0
+        return
+    bend_blocks_at(frame, 2.0, 1.0, 0.0, K, e)  # K[e] = H, the Hessian of c (w1 = 1, w2 = 0)
+    Hv = np.zeros((3, 3))
+    for be in range(3):
+        for t in range(3):
+            for ga_ in range(3):
+                for u in range(3):
+                    Hv[be, t] += K[e, be, ga_, t, u] * v[idx[ga_], u]
+    w = 2.0 * c * cdot / s2
+    for al in range(3):
+        for be in range(3):
+            for r in range(3):
+                gr = sa[al] * ga[r] + sb[al] * gb[r]
+                for t in range(3):
+                    gt = sa[be] * ga[t] + sb[be] * gb[t]
+                    K[e, al, be, r, t] = h * (gr * Hv[be, t] + cdot * K[e, al, be, r, t] + w * gr * gt)
+
+
+@njit(cache=True, parallel=True)
+def bend_damping_blocks(x, v, i0, i1, i2, kd, definite, K, D):
+    """:func:`bend_damping_blocks_at` of every triple."""
+    for e in prange(i0.shape[0]):
+        p, q, s = i0[e], i1[e], i2[e]
+        bend_damping_blocks_at(bend_frame(x, p, q, s), v, p, q, s, kd[e], definite, K, D, e)
+
+
 @njit(cache=True, parallel=True)
 def add_scaled_rows(f, c, v):
     """f[i] += c[i] v[i] (drag: c = −coefficient)."""

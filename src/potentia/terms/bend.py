@@ -105,3 +105,62 @@ class BendSpring(Term):
         blocks = kern.bend_blocks_gauss_newton if definite else kern.bend_blocks
         blocks(x, *self._i, self.stiffness, self._cos0, self._sin0, K)
         jac.add_blocks(self.triples, dfdx=K)
+
+
+class BendDamper(Term):
+    """Viscous damping of the bend angle of triples: R = kd/2 θ̇², f = −∂R/∂v = −kd θ̇ ∇θ.
+
+    θ is the angle of :class:`BendSpring` between a = p1 − p0 and b = p2 − p1
+    (note §6), and the force is Witkin's damping force (note §5) with the
+    scalar C = θ: f = −kd ∇θ (∇θ · v). With c = â·b̂ and ∇θ = −∇c / sin θ::
+
+        f_α = −kd ċ ∇_α c / sin² θ
+
+    Only the rate of the angle is damped, so a rigid motion of a bent triple
+    (a head turning with curly hair attached) is never damped, and the power
+    f·v = −kd θ̇² is never positive. Like the spring it sees the angle and not
+    the plane of the bend: a change of the bend's plane at a fixed angle is not
+    damped. At an exactly straight triple (sin θ <= 1e-8) the direction of ∇θ
+    is undefined and the force is 0; near it the force stays bounded. Exact
+    Jacobians are in ``_kernels.bend_damping_blocks_at``; with ``definite``
+    ∂f/∂p (not symmetric) is dropped and ∂f/∂v is negative semi-definite.
+
+    A Kelvin–Voigt rod, whose bending moment is E I (κ + τ κ̇), has on a triple
+    of mean segment length ℓ̄ (κ = θ/ℓ̄) the coefficient kd = E I τ / ℓ̄
+    (:func:`potentia.strands` sets it from ``StrandMaterial.bend_damping``).
+
+    Parameters
+    ----------
+    triples : (m, 3) int array
+        (p0, p1, p2) of each element; p1 is the middle point.
+    damping : float or (m,) array, kd >= 0 (N m s: J s per rad²)
+    """
+
+    has_potential = False
+
+    def __init__(self, triples, damping) -> None:
+        self.triples = check.index_tuples(triples, "BendDamper: triples", 3)
+        self._i = [np.ascontiguousarray(self.triples[:, a]) for a in range(3)]
+        self.damping = check.coefficient(damping, "BendDamper: damping", self.size)
+
+    @property
+    def size(self) -> int:
+        """Number of triples m."""
+        return self.triples.shape[0]
+
+    def bind(self, system) -> None:
+        check.indices_in_range(self.triples, "BendDamper: triples", system.n)
+        self._partition = ElementPartition(self.triples, system.n)
+
+    def energy(self, x, v) -> float:
+        return 0.0
+
+    def add_forces(self, x, v, f) -> None:
+        p = self._partition
+        kern.bend_damping_forces(x, v, *self._i, self.damping, p.order, p.starts, f)
+
+    def add_jacobians(self, x, v, jac, definite) -> None:
+        K = np.empty((self.size, 3, 3, 3, 3))
+        D = np.empty((self.size, 3, 3, 3, 3))
+        kern.bend_damping_blocks(x, v, *self._i, self.damping, definite, K, D)
+        jac.add_blocks(self.triples, dfdx=None if definite else K, dfdv=D)
