@@ -11,6 +11,7 @@ from .errors import SimulationError
 from .integrators import INTEGRATORS, Integrator
 from .io import load
 from .io.exports import export
+from .motion import RigidMotion
 from .scenes.strands import StrandMaterial, strands
 from .simulator import Simulator, Trajectory
 from .system import ParticleSystem
@@ -23,12 +24,14 @@ from .terms import (
     DistanceSquared,
     Drag,
     Gravity,
+    Gust,
     Plane,
     PowerLaw,
     RadialPair,
     Sphere,
     Spring,
     Term,
+    Wind,
     ZeroLengthSpring,
 )
 
@@ -45,12 +48,14 @@ __all__ = [
     "DistanceSquared",
     "Drag",
     "Gravity",
+    "Gust",
     "Integrator",
     "JacobianAccumulator",
     "ParticleSystem",
     "Plane",
     "PowerLaw",
     "RadialPair",
+    "RigidMotion",
     "SimulationError",
     "Simulator",
     "Sphere",
@@ -58,6 +63,7 @@ __all__ = [
     "StrandMaterial",
     "Term",
     "Trajectory",
+    "Wind",
     "ZeroLengthSpring",
     "__version__",
     "check_derivatives",

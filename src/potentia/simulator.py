@@ -92,6 +92,15 @@ class Simulator:
         self.time = 0.0
         self.step_count = 0
 
+    @property
+    def time(self) -> float:
+        """Simulated time (s): the system's :attr:`~potentia.ParticleSystem.time`."""
+        return self.system.time
+
+    @time.setter
+    def time(self, value: float) -> None:
+        self.system.time = float(value)
+
     def step(self, n: int = 1) -> None:
         """Take ``n`` steps.
 
@@ -115,11 +124,18 @@ class Simulator:
     def _steps(self, n: int) -> None:
         s = self.system
         for _ in range(n):
+            t0 = self.time
+            t1 = (self.step_count + 1) * self.dt
             try:
                 with np.errstate(all="ignore"):  # overflow shows as a non-finite state, checked below
                     x1, v1 = self.integrator.advance(s, self.dt)
+                if s.has_drives:  # driven particles are where their motion puts them at t1
+                    s.prescribe(x1, v1, t1)
             except (SolverError, np.linalg.LinAlgError, FloatingPointError, ZeroDivisionError, OverflowError) as exc:
+                self.time = t0
                 raise self._failure(f"failed: {exc}", "") from None
+            finally:
+                self.time = t0  # an integrator may have moved it to the time of an evaluation
             if not all_finite(x1, v1):
                 raise self._failure(
                     "made the state non-finite",
@@ -127,7 +143,7 @@ class Simulator:
                 )
             s._commit(x1, v1)
             self.step_count += 1
-            self.time = self.step_count * self.dt
+            self.time = t1
 
     def _failure(self, cause: str, hint: str) -> SimulationError:
         """The error of the step about to be taken, which left the system at the last good state."""

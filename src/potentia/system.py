@@ -27,13 +27,18 @@ class ParticleSystem:
         Must be > 0 for every particle that is not fixed.
     fixed : None, (n,) bool mask, or array of indices
         Fixed particles never move: their velocity is held at zero and the
-        integrators leave their positions unchanged.
+        integrators leave their positions unchanged. They are the driven
+        particles (:meth:`drive`) that stand still.
 
     Attributes
     ----------
     x, v : (n, 3) float64 arrays, the state.
     masses : (n,) float64
     fixed : (n,) bool
+        The particles whose motion is prescribed, not integrated: those fixed
+        at construction and those given to :meth:`drive`.
+    driven : (n,) bool
+        The particles given to :meth:`drive` (a subset of ``fixed``).
     terms : list of :class:`~potentia.Term`
     time : float
         Simulated time t (s) at which the terms are evaluated, 0 to start
@@ -59,9 +64,10 @@ class ParticleSystem:
         self._v[self.fixed] = 0.0
         self.masses.flags.writeable = False  # terms and integrators keep what they derive from it
         self.fixed.flags.writeable = False
-        self._inverse_masses = np.zeros(n)
-        self._inverse_masses[~self.fixed] = 1.0 / self.masses[~self.fixed]
-        self._inverse_masses.flags.writeable = False
+        self._set_inverse_masses()
+        self.driven = np.zeros(n, dtype=bool)
+        self.driven.flags.writeable = False
+        self._drives: list[tuple[np.ndarray, object]] = []
         self.terms: list[Term] = []
         self._pattern_cache: dict = {}
         self.time = 0.0
@@ -89,7 +95,7 @@ class ParticleSystem:
     @v.setter
     def v(self, value) -> None:
         self._v[...] = check.vectors(value, "v", count=self.n)
-        self._v[self.fixed] = 0.0
+        self._v[self.fixed & ~self.driven] = 0.0
 
     def get_state(self) -> tuple[np.ndarray, np.ndarray]:
         """Copies of (x, v)."""
@@ -102,6 +108,78 @@ class ParticleSystem:
     def _commit(self, x: np.ndarray, v: np.ndarray) -> None:
         """Copy an integrator's (n, 3) float64 result into the state, unchecked (no allocation)."""
         kern.copy_state(self._x, self._v, x, v)
+
+    # -- driven particles ---------------------------------------------------------------
+    def drive(self, indices, motion) -> None:
+        """Make the particles ``indices`` follow a prescribed motion exactly, under every integrator.
+
+        Parameters
+        ----------
+        indices : (k,) int array
+            The particles, each driven at most once (fixed particles may be driven).
+        motion : RigidMotion or callable
+            A :class:`~potentia.RigidMotion`: each particle's position at time t is
+            the motion's transform at t applied to where it was when ``drive`` was
+            called. Or any callable ``motion(t) -> (positions (k, 3), velocities (k, 3))``.
+
+        The particles are set to the motion at the system's :attr:`time` at once.
+        Integrators do not integrate them: after each step they are where the
+        motion puts them, and implicit Euler moves their prescribed change of
+        velocity to the right-hand side of its linear system, so that the
+        particles they pull on feel it within the step.
+        """
+        from .motion import RigidMotion  # the motion module imports nothing of the system's
+
+        idx = np.asarray(indices)
+        if idx.ndim != 1 or idx.size == 0 or idx.dtype.kind not in "iu":
+            raise ValueError(f"drive: indices must be a non-empty 1-d array of particle indices, got {indices!r}")
+        idx = idx.astype(np.int64)
+        check.indices_in_range(idx, "drive: indices", self.n)
+        unique, counts = np.unique(idx, return_counts=True)
+        if (counts > 1).any():
+            raise ValueError(f"drive: particle {int(unique[np.argmax(counts > 1)])} is listed twice")
+        again = self.driven[idx]
+        if again.any():
+            raise ValueError(f"drive: particle {int(idx[np.argmax(again)])} is already driven")
+        if isinstance(motion, RigidMotion):
+            reference = self._x[idx].copy()
+            rigid = motion
+
+            def follow(t, reference=reference, rigid=rigid):
+                return rigid.apply(reference, t)
+
+            prescribed = follow
+        elif callable(motion):
+            prescribed = motion
+        else:
+            raise ValueError("drive: motion must be a potentia.RigidMotion or a callable t -> (positions, "
+                             f"velocities), got {type(motion).__name__}")  # fmt: skip
+        x, v = _prescribed(prescribed, self.time, len(idx))
+        self._x[idx], self._v[idx] = x, v
+        self._drives.append((idx, prescribed))
+        driven = self.driven.copy()
+        driven[idx] = True
+        fixed = self.fixed | driven
+        for a in (driven, fixed):
+            a.flags.writeable = False
+        self.driven, self.fixed = driven, fixed  # new arrays: caches keyed by the old ones are not reused
+        self._set_inverse_masses()
+
+    def prescribe(self, x: np.ndarray, v: np.ndarray, t: float) -> None:
+        """Write the driven particles' positions and velocities at time ``t`` into the (n, 3) arrays x, v."""
+        for idx, motion in self._drives:
+            x[idx], v[idx] = _prescribed(motion, t, len(idx))
+
+    @property
+    def has_drives(self) -> bool:
+        """Whether some particles are driven (:meth:`drive`)."""
+        return bool(self._drives)
+
+    def _set_inverse_masses(self) -> None:
+        inverse = np.zeros(self.n)
+        inverse[~self.fixed] = 1.0 / self.masses[~self.fixed]
+        inverse.flags.writeable = False
+        self._inverse_masses = inverse
 
     # -- terms -----------------------------------------------------------------------
     def add(self, term: Term) -> Term:
@@ -195,6 +273,17 @@ class ParticleSystem:
     def __repr__(self) -> str:
         names = ", ".join(repr(t) for t in self.terms) or "no terms"
         return f"ParticleSystem({self.n} particles, {int(self.fixed.sum())} fixed; {names})"
+
+
+def _prescribed(motion, t: float, k: int) -> tuple[np.ndarray, np.ndarray]:
+    """``motion(t)`` checked: two finite (k, 3) arrays, or a ValueError naming what is wrong."""
+    out = motion(t)
+    try:
+        x, v = out
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"drive: motion(t) must return (positions, velocities), each ({k}, 3): {exc}") from None
+    return (check.vectors(x, f"drive: motion({t:g}) positions", count=k),
+            check.vectors(v, f"drive: motion({t:g}) velocities", count=k))  # fmt: skip
 
 
 def _fixed_mask(fixed, n: int) -> np.ndarray:

@@ -15,9 +15,12 @@ class Integrator:
     fixed mask, and its derivative evaluations (``accelerations``, and for
     implicit methods ``forces`` and ``jacobians``). Subclasses override
     :meth:`advance`, which returns the new state without changing the system;
-    the :class:`~potentia.Simulator` checks it and commits it. Fixed particles
-    have zero acceleration (``ParticleSystem.accelerations``), so their
-    positions never change.
+    the :class:`~potentia.Simulator` checks it, puts the driven particles
+    where their motion is at the step's end, and commits it. Fixed and driven
+    particles have zero acceleration (``ParticleSystem.accelerations``), so an
+    integrator never moves a fixed one. The system's ``time`` is the step's
+    start; an integrator that evaluates at another time sets it first
+    (:func:`at`), and the simulator sets it back.
 
     The explicit integrators work in buffers kept between steps
     (:meth:`buffer`), so a step allocates nothing proportional to the system.
@@ -46,6 +49,13 @@ class Integrator:
 
     def __repr__(self) -> str:
         return f"{type(self).__name__}()"
+
+
+def at(system: ParticleSystem, x: np.ndarray, v: np.ndarray, t: float) -> None:
+    """Make t the system's time for the next evaluation, with its driven particles' state at t written into x, v."""
+    system.time = t
+    if system.has_drives:
+        system.prescribe(x, v, t)
 
 
 @njit(cache=True, parallel=True)

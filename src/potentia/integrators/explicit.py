@@ -1,12 +1,14 @@
 """Explicit integrators: Euler, symplectic Euler, velocity Verlet, RK4.
 
-All are written for ẋ = v, v̇ = a(x, v) = f(x, v) / m, in buffers kept
+All are written for ẋ = v, v̇ = a(x, v, t) = f(x, v, t) / m, in buffers kept
 between steps (``out = y + c a`` is :func:`~potentia.integrators.base.axpy`).
+An evaluation after the first is made at its own time, with the driven
+particles where their motion puts them then (:func:`~potentia.integrators.base.at`).
 """
 
 from __future__ import annotations
 
-from .base import Integrator, axpy
+from .base import Integrator, at, axpy
 
 
 class ExplicitEuler(Integrator):
@@ -59,6 +61,7 @@ class VelocityVerlet(Integrator):
         x1, v1 = self.buffer("x1", n), self.buffer("v1", n)
         axpy(v1, v, system.accelerations(x, v, out=a), 0.5 * dt)  # v½, in v1
         axpy(x1, x, v1, dt)
+        at(system, x1, v1, system.time + dt)
         axpy(v1, v1, system.accelerations(x1, v1, out=a), 0.5 * dt)
         return x1, v1
 
@@ -75,6 +78,7 @@ class RK4(Integrator):
     def advance(self, system, dt):
         x, v, n = system.x, system.v, system.n
         acc = system.accelerations
+        t0 = system.time
         xs, vs, a = self.buffer("xs", n), self.buffer("vs", n), self.buffer("a", n)
         x1, v1 = self.buffer("x1", n), self.buffer("v1", n)
         # stage 1: k1 = (v, a(x, v)); accumulate y1 = y + h/6 k1 as we go
@@ -84,18 +88,21 @@ class RK4(Integrator):
         # stage 2: y + h/2 k1
         axpy(xs, x, v, 0.5 * dt)
         axpy(vs, v, a, 0.5 * dt)
+        at(system, xs, vs, t0 + 0.5 * dt)
         acc(xs, vs, out=a)
         axpy(x1, x1, vs, dt / 3.0)
         axpy(v1, v1, a, dt / 3.0)
         # stage 3: y + h/2 k2, with k2 = (vs, a)
         axpy(xs, x, vs, 0.5 * dt)
         axpy(vs, v, a, 0.5 * dt)
+        at(system, xs, vs, t0 + 0.5 * dt)
         acc(xs, vs, out=a)
         axpy(x1, x1, vs, dt / 3.0)
         axpy(v1, v1, a, dt / 3.0)
         # stage 4: y + h k3
         axpy(xs, x, vs, dt)
         axpy(vs, v, a, dt)
+        at(system, xs, vs, t0 + dt)
         acc(xs, vs, out=a)
         axpy(x1, x1, vs, dt / 6.0)
         axpy(v1, v1, a, dt / 6.0)

@@ -35,10 +35,14 @@ class ImplicitEuler(Integrator):
 
         (M − h D − h² K) Δv = h (f0 + h K v0),    v1 = v0 + Δv,    x1 = x0 + h v1
 
-    with K = ∂f/∂x and D = ∂f/∂v at the start of the step. The degrees of
-    freedom of fixed particles are taken out of the solve (equivalent to Baraff
-    & Witkin's filtered CG): their rows and columns are replaced by the
-    identity, so their Δv is exactly 0 and no other unknown sees them.
+    with K = ∂f/∂x and D = ∂f/∂v at the start of the step, and f0 at the state
+    of the step's start and the time of its end (``system.time`` + h). The
+    degrees of freedom of fixed and driven particles are taken out of the
+    solve (equivalent to Baraff & Witkin's filtered CG): a driven particle's
+    prescribed change Δv_d (0 for a fixed one) moves to the right-hand side,
+    b −= A[:, d] Δv_d, and its row and column are replaced by the identity
+    with b_d = Δv_d, so its Δv is exactly the prescribed one and the particles
+    it pulls on feel its motion within the step.
 
     Parameters
     ----------
@@ -104,8 +108,10 @@ class ImplicitEuler(Integrator):
         self._pattern: tuple | None = None
 
     def advance(self, system, dt):
+        system.time += dt  # backward Euler evaluates at the step's end, f(x1, v1, t1), linearised at (x0, v0)
+        dvp = self._prescribed_change(system, dt)
         if self.solver in ("auto", "strands"):
-            out = self._strand_step(system, dt)
+            out = self._strand_step(system, dt, dvp)
             if out is not None:
                 self.last_solver = "strands"
                 return out
@@ -114,18 +120,33 @@ class ImplicitEuler(Integrator):
         K, D = system.jacobians(x0, v0, definite=self.definite)
         b = dt * (f0 + dt * (K @ v0.ravel()))
         fixed = np.repeat(system.fixed, 3)
+        prescribed = np.zeros(3 * system.n) if dvp is None else dvp.ravel()
+        if dvp is not None:  # the driven Δv_d moves to the right-hand side: b −= A[:, d] Δv_d, A = M − h D − h² K
+            b += dt * (D @ prescribed) + dt * dt * (K @ prescribed)
         A, diagonal, bandwidth = self._matrix(np.repeat(system.masses, 3), K, D, dt, system.fixed)
         del K, D
         dv = np.zeros(3 * system.n)
-        if diagonal is not None:  # fixed degrees of freedom decoupled in place: Δv = 0 there
-            b[fixed] = 0.0
+        if diagonal is not None:  # fixed degrees of freedom decoupled in place: Δv prescribed there (0 if fixed)
+            b[fixed] = prescribed[fixed]
             dv[:] = self.solve(A, b, diagonal=diagonal, half_bandwidth=bandwidth)
-            dv[fixed] = 0.0  # already 0 to rounding: the identity rows with b = 0
+            dv[fixed] = prescribed[fixed]  # already so to rounding: the identity rows
         else:  # a matrix of another pattern: remove the fixed degrees of freedom
             free = np.flatnonzero(~fixed)
             dv[free] = self.solve(A[free][:, free], b[free])
+            dv[fixed] = prescribed[fixed]
         v1 = v0 + dv.reshape(-1, 3)
         return x0 + dt * v1, v1
+
+    def _prescribed_change(self, system, dt) -> np.ndarray | None:
+        """Δv (n, 3) of the driven particles over the step (zero elsewhere), or None when none is driven."""
+        if not system.has_drives:
+            return None
+        xp, vp = self.buffer("xp", system.n), self.buffer("vp", system.n)
+        system.prescribe(xp, vp, system.time)
+        dvp = self.buffer("dvp", system.n)
+        dvp.fill(0.0)
+        dvp[system.driven] = vp[system.driven] - system.v[system.driven]
+        return dvp
 
     @property
     def parallel_min_particles(self) -> int | None:
@@ -139,7 +160,7 @@ class ImplicitEuler(Integrator):
         self._plan = None
         self._declined = None
 
-    def _strand_step(self, system, dt):
+    def _strand_step(self, system, dt, dvp=None):
         """(x1, v1) by the strand solver, or None where the general path is to take this step."""
         signature = plan_signature(system, self.definite)
         try:
@@ -147,7 +168,7 @@ class ImplicitEuler(Integrator):
                 if self._declined == signature:
                     return None
                 self._plan = StrandPlan(system, self.definite)
-            out = self._plan.step(system, dt)
+            out = self._plan.step(system, dt, dvp)
         except NotStrandShaped as exc:
             self._plan = None
             if self.solver == "strands":

@@ -79,6 +79,9 @@ def _overrides(term: Term, cls: type, *methods: str) -> bool:
 
 
 def _native(term: Term, cls: type) -> bool:
+    """Whether the pass evaluates ``term`` itself: a built-in class, not overridden, not moving."""
+    if getattr(term, "motion", None) is not None:  # a moving collider: its own methods, as a user term
+        return False
     return isinstance(term, cls) and not _overrides(term, cls, "add_forces", "add_jacobians")
 
 
@@ -368,9 +371,10 @@ class StrandPlan:
         return view
 
     # -- the step ----------------------------------------------------------------------
-    def step(self, system, h: float) -> tuple[np.ndarray, np.ndarray] | int:
+    def step(self, system, h: float, dvp: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray] | int:
         """(x1, v1) of one linearised backward Euler step, or the first strand whose matrix is not definite.
 
+        ``dvp`` (n, 3): the prescribed Δv of the driven particles (zero elsewhere), or None.
         The arrays are the plan's buffers, overwritten by the next step.
         """
         x, v = system.x, system.v
@@ -397,7 +401,8 @@ class StrandPlan:
         weights = _EMPTY_V if self.gravity is None else self.gravity._weights
         if self._vflat is None or self._vflat.base is not v:
             self._vflat = v.reshape(-1)  # a view of the same buffer, made once
-        inputs = (x, v, self._vflat, system.masses, system.fixed, self.offsets, self.blocks,
+        inputs = (x, v, self._vflat, system.masses, system.fixed, _EMPTY_V if dvp is None else dvp, self.offsets,
+                  self.blocks,
                   pk, pl, kinds, p0, p1, kd, pstart, *b, bstart, *self.spheres, *self.planes, self.drag, weights,
                   self.fext, *self._extra)  # fmt: skip
         strand_step(
@@ -481,7 +486,7 @@ def _gather_pair(B, slots, out):
 
 @njit(cache=True, parallel=True)
 def strand_step(
-    h, definite, q, x, v, vflat, m, fixed, offsets, blocks,
+    h, definite, q, x, v, vflat, m, fixed, dvp, offsets, blocks,
     pk, pl, pkind, pp0, pp1, pkd, pstart,
     bi0, bi1, bi2, bk, bcos0, bsin0, bstart,
     centers, radii, sks, skd, vzero,
@@ -496,8 +501,12 @@ def strand_step(
     For strand s, particles a0 … a0 + P − 1 and N = 3P unknowns::
 
         f = Σ_terms f_e,   K = Σ ∂f_e/∂x,   D = Σ ∂f_e/∂v         (element kernels, into the band)
-        A = M − h D − h² K,   b = h (f + h K v0)                  (fixed unknowns: A_ii = 1, b_i = 0)
+        A = M − h D − h² K,   b = h (f + h K v0)
+        fixed and driven unknowns d: b −= A[:, d] Δv_d, then A_dd = I, b_d = Δv_d, A's row and column d cleared
         A Δv = b (band Cholesky),   v1 = v0 + Δv,   x1 = x0 + h v1
+
+    ``dvp`` (n, 3) holds the prescribed Δv of driven particles (zero for fixed
+    ones), or is empty (0, 3) when nothing is driven.
 
     ``failed[block]`` receives the first strand of the block whose A is not
     positive definite (its x1, v1 are then not written), or −1.
@@ -509,7 +518,7 @@ def strand_step(
         failed[blk] = -1
         for s in range(blocks[blk], blocks[blk + 1]):
             ok = _strand(
-                s, blk, h, definite, x, v, vflat, m, fixed, offsets, q,
+                s, blk, h, definite, x, v, vflat, m, fixed, dvp, offsets, q,
                 pk, pl, pkind, pp0, pp1, pkd, pstart,
                 bi0, bi1, bi2, bk, bcos0, bsin0, bstart,
                 centers, radii, sks, skd, vzero,
@@ -525,7 +534,7 @@ def strand_step(
 
 @njit(cache=True, fastmath=kern.CONTRACT)
 def _strand(
-    s, blk, h, definite, x, v, vflat, m, fixed, offsets, q,
+    s, blk, h, definite, x, v, vflat, m, fixed, dvp, offsets, q,
     pk, pl, pkind, pp0, pp1, pkd, pstart,
     bi0, bi1, bi2, bk, bcos0, bsin0, bstart,
     centers, radii, sks, skd, vzero,
@@ -623,7 +632,23 @@ def _strand(
         for a in range(3):
             y[3 * p + a] = h * (f[a0 + p, a] + h * y[3 * p + a])
             K[p, q, a, a] += m[a0 + p]
-    # fixed particles: Δv = 0, decoupled from the others (their block row and column cleared)
+    # driven particles: their prescribed Δv_d moves to the right-hand side, b −= A[:, d] Δv_d, with
+    # A[k, d] = L[k, d − k + q] below the diagonal (k > d) and L[d, k − d + q]ᵀ above it (k < d)
+    if dvp.shape[0] > 0:
+        for d in range(P):
+            if not fixed[a0 + d]:
+                continue
+            for k in range(max(0, d - q), min(P, d + q + 1)):
+                if k == d or fixed[a0 + k]:
+                    continue
+                for a in range(3):
+                    acc = 0.0
+                    for b in range(3):
+                        Akd = K[k, d - k + q, a, b] if k > d else K[d, k - d + q, b, a]
+                        acc += Akd * dvp[a0 + d, b]
+                    y[3 * k + a] -= acc
+    # fixed and driven particles: Δv prescribed (0 when fixed), decoupled from the others (their block row and
+    # column cleared)
     for p in range(P):
         if fixed[a0 + p]:
             for t in range(q + 1):
@@ -636,14 +661,14 @@ def _strand(
                         K[k, p - k + q, a, b] = 0.0
             for a in range(3):
                 K[p, q, a, a] = 1.0
-                y[3 * p + a] = 0.0
+                y[3 * p + a] = dvp[a0 + p, a] if dvp.shape[0] > 0 else 0.0
     if cholesky(K, q, P, inv) >= 0:
         return False
     cholesky_solve(K, q, P, inv, y)
     for li in range(P):
         i = a0 + li
         for r in range(3):
-            dv = 0.0 if fixed[i] else y[3 * li + r]
+            dv = (dvp[i, r] if dvp.shape[0] > 0 else 0.0) if fixed[i] else y[3 * li + r]
             v1[i, r] = v[i, r] + dv
             x1[i, r] = x[i, r] + h * v1[i, r]
     return True

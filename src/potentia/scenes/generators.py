@@ -10,6 +10,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..io.hair import HairModel
+from ..motion import RigidMotion
 from ..terms import AllPairsPowerLaw, BendSpring, Sphere, Spring, Term
 from .strands import StrandMaterial
 from .strands import strands as material_strands
@@ -52,6 +53,7 @@ def hair(
     head_damping: float = 0.02,
     seed: int = 0,
     material: StrandMaterial | None = None,
+    head_motion: RigidMotion | None = None,
 ) -> Structure:
     """Strands rooted on the upper part of a spherical head (centre at the origin).
 
@@ -65,7 +67,9 @@ def hair(
     is per particle (kg). Given ``material`` (:class:`~potentia.StrandMaterial`),
     the strands are :func:`~potentia.strands` of their initial shape instead, which
     is then also their rest shape, and ``mass``, ``stretch_stiffness``,
-    ``stretch_damping`` and ``bend_stiffness`` are not used.
+    ``stretch_damping`` and ``bend_stiffness`` are not used. Given ``head_motion``
+    (:class:`~potentia.RigidMotion`), the head collider moves with it and the
+    fixed root points are driven by it: a head that turns and nods.
     """
     rng = np.random.default_rng(seed)
     i = np.arange(strands) + 0.5
@@ -88,13 +92,22 @@ def hair(
     idx = np.arange(strands * points).reshape(strands, points)
     fixed = np.zeros(len(x), dtype=bool)
     fixed[idx[:, :2].ravel()] = True
-    head = Sphere((0.0, 0.0, 0.0), head_radius, head_stiffness, head_damping)
+    head = Sphere((0.0, 0.0, 0.0), head_radius, head_stiffness, head_damping, motion=head_motion)
     if material is not None:
         st = material_strands(x.reshape(strands, points, 3), material, fixed_root_points=2)
-        return Structure(st.positions, st.velocities, st.masses, st.fixed, [*st.terms, head], {"strands": idx})
-    terms = _chain_terms(np.full(strands, points), stretch_stiffness, stretch_damping, bend_stiffness)
-    terms.append(head)
-    return Structure(x, np.zeros_like(x), np.full(len(x), float(mass)), fixed, terms, {"strands": idx})
+        out = Structure(st.positions, st.velocities, st.masses, st.fixed, [*st.terms, head], {"strands": idx})
+    else:
+        terms = _chain_terms(np.full(strands, points), stretch_stiffness, stretch_damping, bend_stiffness)
+        terms.append(head)
+        out = Structure(x, np.zeros_like(x), np.full(len(x), float(mass)), fixed, terms, {"strands": idx})
+    return _with_head_motion(out, head_motion)
+
+
+def _with_head_motion(structure: Structure, head_motion: RigidMotion | None) -> Structure:
+    """``structure`` with its fixed particles (the roots) driven by ``head_motion``, if any."""
+    if head_motion is not None:
+        structure.drives.append((np.flatnonzero(structure.fixed), head_motion))
+    return structure
 
 
 HAIR_UP = ("z", "y")
@@ -117,6 +130,7 @@ def hair_from_model(
     head_stiffness: float = 200.0,
     head_damping: float = 0.02,
     material: StrandMaterial | None = None,
+    head_motion: RigidMotion | None = None,
 ) -> Structure:
     """Strands of a ``.hair`` model (:func:`potentia.io.read_hair`) whose shape is their rest shape.
 
@@ -134,7 +148,8 @@ def hair_from_model(
     (:class:`~potentia.StrandMaterial`), the strands are :func:`~potentia.strands`
     of the kept points, so a model sampled more finely or coarsely (``subsample``)
     is the same hair, and ``mass``, ``stretch_stiffness``, ``stretch_damping``
-    and ``bend_stiffness`` are not used.
+    and ``bend_stiffness`` are not used. ``head_motion`` moves the head and
+    drives the roots, as in :func:`hair`.
     """
     if up not in HAIR_UP:
         raise ValueError(f"up = {up!r} must be one of {', '.join(HAIR_UP)}")
@@ -159,18 +174,21 @@ def hair_from_model(
     if not kept:
         raise ValueError(f"no strand of the {len(strands)} read has 3 or more distinct points after subsampling")
     counts = np.array([len(p) for p in kept])
-    head = [] if head_radius is None else [Sphere(head_center, head_radius, head_stiffness, head_damping)]
+    head = [] if head_radius is None else [Sphere(head_center, head_radius, head_stiffness, head_damping,
+                                                  motion=head_motion)]  # fmt: skip
     drawing = {"strands": strand_table(counts)}
     if material is not None:
         st = material_strands(kept, material, fixed_root_points=min(fixed_points, int(counts.min())))
-        return Structure(st.positions, st.velocities, st.masses, st.fixed, [*st.terms, *head], drawing)
+        return _with_head_motion(Structure(st.positions, st.velocities, st.masses, st.fixed, [*st.terms, *head],
+                                           drawing), head_motion)  # fmt: skip
     x = np.concatenate(kept)
     fixed = np.zeros(len(x), dtype=bool)
     starts = np.concatenate([[0], np.cumsum(counts)[:-1]])
     for start, c in zip(starts, counts, strict=True):
         fixed[start : start + min(fixed_points, c)] = True
     terms = _chain_terms(counts, stretch_stiffness, stretch_damping, bend_stiffness, rest_shape=x)
-    return Structure(x, np.zeros_like(x), np.full(len(x), float(mass)), fixed, [*terms, *head], drawing)
+    return _with_head_motion(Structure(x, np.zeros_like(x), np.full(len(x), float(mass)), fixed, [*terms, *head],
+                                       drawing), head_motion)  # fmt: skip
 
 
 def rope(

@@ -28,6 +28,7 @@ from .. import terms as term_classes
 from ..integrators import INTEGRATORS
 from ..io.h5md import PRECISIONS
 from ..io.hair import HairFileError, read_hair
+from ..motion import RigidMotion
 from ..system import ParticleSystem
 from ..terms import Sphere, Spring, ZeroLengthSpring
 from .generators import CLOTH_FIXED, GENERATORS, HAIR_UP, Structure, hair_from_model
@@ -88,6 +89,17 @@ _MATERIAL_DOC = (
 )
 _PER_ELEMENT_MASS = "mass of each particle (this key or the next three: per-element hair, no material)"
 _HAIR_MATERIAL_DEFAULT = "human hair, the defaults below, unless a per-element key is given"
+#: The keys of a ``motion = {...}`` inline table and of ``[[drives]]`` (:class:`~potentia.RigidMotion`).
+MOTION = {
+    "times": Field("array", None, "s", "keyframe times, increasing", required=True),
+    "translations": Field("array", None, "m", "(K, 3) translation at each keyframe (default none)"),
+    "rotations": Field("array", None, "rad", "(K, 3) rotation vectors (axis × angle) about center (default none)"),
+    "center": Field("vec3", (0.0, 0.0, 0.0), "m", "the point the rotations turn about"),
+}
+_MOTION_DOC = ("a rigid motion: an inline table of times, translations, rotations, center (potentia.RigidMotion; "
+               "cubic between keyframes, still outside them)")  # fmt: skip
+DRIVE = {"particles": Field("array", None, "", 'indices of the particles to drive, or "fixed" for every fixed one',
+                            required=True), **MOTION}  # fmt: skip
 #: Per-element keys of each generator that a material replaces (giving both is refused).
 PER_ELEMENT = {
     "hair": ("mass", "stretch_stiffness", "stretch_damping", "bend_stiffness"),
@@ -149,6 +161,13 @@ SCHEMA: dict[str, dict[str, Field]] = {
         "head_stiffness": _f(200.0, "N/m", "penalty stiffness of the head collider", minimum=0.0),
         "head_damping": _f(0.02, "N s/m", "damping of the head collider", minimum=0.0),
         "material": Field("material", None, "", _MATERIAL_DOC, shown_default=_HAIR_MATERIAL_DEFAULT),
+        "head_motion": Field(
+            "motion",
+            None,
+            "",
+            _MOTION_DOC + "; moves the head and drives the roots",
+            shown_default="none: the head stands still",
+        ),
     },
     "rope": {
         "start": Field("vec3", (0.0, 0.0, 0.0), "m", "first end"),
@@ -200,6 +219,8 @@ HAIR_FILE = {
     "head_stiffness": _f(200.0, "N/m", "penalty stiffness of the head collider", minimum=0.0),
     "head_damping": _f(0.02, "N s/m", "damping of the head collider", minimum=0.0),
     "material": Field("material", None, "", _MATERIAL_DOC, shown_default=_HAIR_MATERIAL_DEFAULT),
+    "head_motion": Field("motion", None, "", _MOTION_DOC + "; moves the head and drives the roots",
+                         shown_default="none: the head stands still"),
 }  # fmt: skip
 BODY = {
     "mass": _f(None, "kg", "mass", positive=True, required=True),
@@ -207,8 +228,8 @@ BODY = {
     "velocity": Field("vec3", (0.0, 0.0, 0.0), "m/s", "velocity"),
 }
 TERM_TYPES = ("Spring", "ZeroLengthSpring", "DistanceSquared", "Distance", "PowerLaw", "BendSpring", "BendDamper",
-              "Plane", "Sphere", "Gravity", "Drag")  # fmt: skip
-TOP_LEVEL = (*SCHEMA, "terms")
+              "Plane", "Sphere", "Gravity", "Drag", "Wind")  # fmt: skip
+TOP_LEVEL = (*SCHEMA, "terms", "drives")
 #: More particles than this are refused: 10⁹ particles need 24 GB for their positions alone.
 MAX_PARTICLES = 10**9
 #: A lower bound on the memory a generated particle takes (its state, mass, elements and
@@ -338,6 +359,7 @@ def scene_from_text(text: str, label: str, base_dir: Path, overrides: dict | Non
             system.add(term)
         except ValueError as exc:
             raise ctx.error(f"[[terms]] #{i + 1} ({spec['type']})", str(exc)) from None
+    _drives(ctx, data.get("drives", []), system)
     g = np.asarray(ctx.value(sim, "simulation", "gravity"))
     if np.any(g != 0):
         system.add(term_classes.Gravity(g))
@@ -382,7 +404,9 @@ def reference() -> str:
     tables = [(f"[{name}]", fields) for name, fields in SCHEMA.items()]
     tables += [("[hair] with file = '...': a .hair model instead of generated strands", HAIR_FILE),
                ("[[orbit.bodies]]", BODY),
-               ("material = { ... } of [hair] and [rope] (potentia.StrandMaterial; any subset)", MATERIAL)]  # fmt: skip
+               ("material = { ... } of [hair] and [rope] (potentia.StrandMaterial; any subset)", MATERIAL),
+               ("head_motion = { ... } of [hair], motion = { ... } of a collider in [[terms]]", MOTION),
+               ("[[drives]]: particles that follow a rigid motion (any number of tables)", DRIVE)]  # fmt: skip
     for header, fields in tables:
         lines.append(header)
         for key, fld in fields.items():
@@ -464,11 +488,26 @@ class _Context:
                 return StrandMaterial(**given)
             except ValueError as exc:
                 raise self.error(where, str(exc).removeprefix("StrandMaterial: ")) from None
+        if kind == "motion":
+            if not isinstance(value, dict):
+                raise self.error(where, "must be an inline table, e.g. { times = [0.0, 1.0], rotations = [...] }")
+            return self.motion(value, where)
         if kind == "tables":
             if not (isinstance(value, list) and all(isinstance(v, dict) for v in value)):
                 raise self.error(where, "must be an array of tables ([[...]])")
             return value
         raise AssertionError(kind)
+
+    def motion(self, table: dict, where: str, extra: tuple[str, ...] = ()) -> RigidMotion:
+        """A :class:`~potentia.RigidMotion` from a table of MOTION keys (and ``extra`` keys, not read here)."""
+        _unknown_keys(self, table, (*MOTION, *extra), where)
+        if "times" not in table:
+            raise self.error(where, "a motion needs times = [...] (s)")
+        given = {k: self.check(MOTION[k], v, f"{where}.{k}") for k, v in table.items() if k in MOTION}
+        try:
+            return RigidMotion(**given)
+        except ValueError as exc:
+            raise self.error(where, str(exc).removeprefix("RigidMotion: ")) from None
 
     def array(self, value, where: str) -> np.ndarray:
         """An inline array, a file name, or {file = ..., key = ...}, relative to the scene."""
@@ -664,9 +703,34 @@ def _build(ctx: _Context, structure: Structure, source: str) -> ParticleSystem:
         s = ParticleSystem(structure.positions, structure.velocities, structure.masses, structure.fixed)
         for term in structure.terms:
             s.add(term)
+        for indices, motion in structure.drives:
+            s.drive(indices, motion)
     except ValueError as exc:
         raise ctx.error(f"[{source}]", str(exc)) from None
     return s
+
+
+def _drives(ctx: _Context, specs, system: ParticleSystem) -> None:
+    """[[drives]]: particles (indices or "fixed") following a rigid motion."""
+    if not isinstance(specs, list) or not all(isinstance(d, dict) for d in specs):
+        raise ctx.error("drives", "must be an array of tables: write [[drives]]")
+    for i, spec in enumerate(specs):
+        where = f"[[drives]] #{i + 1}"
+        motion = ctx.motion(spec, where, extra=("particles",))
+        if "particles" not in spec:
+            raise ctx.error(where, "missing required key 'particles' (indices, or \"fixed\")")
+        chosen = spec["particles"]
+        if chosen == "fixed":
+            indices = np.flatnonzero(system.fixed & ~system.driven)
+        else:
+            arr = ctx.array(chosen, f"{where} particles")
+            if arr.ndim != 1 or arr.size == 0 or np.any(arr != np.round(arr)):
+                raise ctx.error(f"{where} particles", 'must be a list of particle indices, or "fixed"')
+            indices = arr.astype(np.int64)
+        try:
+            system.drive(indices, motion)
+        except ValueError as exc:
+            raise ctx.error(where, str(exc).removeprefix("drive: ")) from None
 
 
 def _term(ctx: _Context, spec, i: int):
@@ -687,6 +751,16 @@ def _term(ctx: _Context, spec, i: int):
     kwargs = {}
     for key, value in spec.items():
         if key == "type":
+            continue
+        if key == "motion":
+            kwargs[key] = ctx.check(Field("motion", None, "", _MOTION_DOC), value, f"{where} motion")
+            continue
+        if key == "gust" and isinstance(value, dict):  # Wind's gust = { amplitude = ..., length_scale = ..., ... }
+            _unknown_keys(ctx, value, tuple(inspect.signature(term_classes.Gust).parameters), f"{where} gust")
+            try:
+                kwargs[key] = term_classes.Gust(**value)
+            except (TypeError, ValueError) as exc:
+                raise ctx.error(f"{where} gust", str(exc)) from None
             continue
         kwargs[key] = ctx.array(value, f"{where} {key}") if isinstance(value, (str, dict, list)) else value
     try:

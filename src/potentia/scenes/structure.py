@@ -23,6 +23,8 @@ class Structure:
     drawing : dict of name -> int array, the connectivity to draw: ``strands``
         (S, P) polylines (a shorter strand padded with −1), ``grid`` (rows, cols)
         of a sheet, ``springs`` (m, 2).
+    drives : list of (indices, motion)
+        Particles to drive (:meth:`ParticleSystem.drive`) once the terms are added.
     """
 
     positions: np.ndarray
@@ -31,12 +33,15 @@ class Structure:
     fixed: np.ndarray
     terms: list[Term] = field(default_factory=list)
     drawing: dict[str, np.ndarray] = field(default_factory=dict)
+    drives: list[tuple[np.ndarray, object]] = field(default_factory=list)
 
     def system(self) -> ParticleSystem:
-        """A ParticleSystem with these particles and terms."""
+        """A ParticleSystem with these particles, terms and drives."""
         s = ParticleSystem(self.positions, self.velocities, self.masses, self.fixed)
         for term in self.terms:
             s.add(term)
+        for indices, motion in self.drives:
+            s.drive(indices, motion)
         return s
 
 

@@ -10,7 +10,8 @@ module             classes                                       note
 ``bend``           BendSpring, BendDamper                        §6
 ``constraint``     Constraint (a C(p) of your own)               §5
 ``fields``         Gravity, Drag                                 —
-``colliders``      Plane, Sphere                                 §5 (one-sided)
+``colliders``      Plane, Sphere (static or moving)              §5 (one-sided)
+``wind``           Wind, Gust (drag against moving air)          —
 =================  ============================================  ==========
 """
 
@@ -22,6 +23,7 @@ from .constraint import Constraint
 from .fields import Drag, Gravity
 from .pair import AllPairsPowerLaw, Distance, DistanceSquared, PowerLaw, RadialPair
 from .springs import Spring, ZeroLengthSpring
+from .wind import Gust, Wind
 
 __all__ = [
     "COINCIDENT",
@@ -33,11 +35,13 @@ __all__ = [
     "DistanceSquared",
     "Drag",
     "Gravity",
+    "Gust",
     "Plane",
     "PowerLaw",
     "RadialPair",
     "Sphere",
     "Spring",
     "Term",
+    "Wind",
     "ZeroLengthSpring",
 ]
