@@ -74,3 +74,20 @@ def test_drives_tables_and_their_refusals():
     ):  # fmt: skip
         with pytest.raises(SceneError, match=message):
             scene_from_text(text, "r.toml", Path("."))
+
+
+def test_a_head_mesh_replaces_the_sphere_and_moves_with_the_head(tmp_path):
+    import trimesh
+
+    trimesh.creation.icosphere(subdivisions=4, radius=0.1).export(tmp_path / "head.obj")
+    text = TURN.replace("[hair]\n", '[hair]\nhead_mesh = "head.obj"\n')
+    s = scene_from_text(text, "turn.toml", tmp_path).system
+    (mesh,) = [t for t in s.terms if isinstance(t, pt.MeshCollider)]
+    assert not any(isinstance(t, pt.Sphere) for t in s.terms) and mesh.motion is not None
+    pt.Simulator(s, 1 / 240).step(20)
+    assert mesh.signed_distance(s.x[~s.fixed]).min() >= -1e-3  # outside the turning mesh, to its penetration
+    with pytest.raises(SceneError, match=r"\[hair\] head_mesh: .*does not exist"):
+        scene_from_text(text.replace("head.obj", "nohead.obj"), "turn.toml", tmp_path)
+    spec = '[[terms]]\ntype = "MeshCollider"\nmesh = "head.obj"\nstiffness = 100.0\n'
+    rope = scene_from_text("[simulation]\nsteps = 1\n[rope]\npoints = 6\n" + spec, "r.toml", tmp_path).system
+    assert any(isinstance(t, pt.MeshCollider) for t in rope.terms)

@@ -146,7 +146,9 @@ def test_viewer_follows_a_running_simulation(tmp_path):
             assert viewer.n_frames == 2 and viewer._slider.max == 1
             writer.resume()
             deadline = time.monotonic() + 10
-            while viewer.n_frames < 5 and time.monotonic() < deadline:
+            # the follower thread counts the frames, then moves the slider: wait for both (a loaded machine
+            # showed the count at 5 with the slider not yet moved)
+            while (viewer.n_frames < 5 or viewer._slider.max < 4) and time.monotonic() < deadline:
                 time.sleep(0.1)
             assert viewer.n_frames == 5 and viewer._slider.max == 4
             assert "frame 1 of 5" in viewer._status.content

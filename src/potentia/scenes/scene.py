@@ -100,6 +100,8 @@ _MOTION_DOC = ("a rigid motion: an inline table of times, translations, rotation
                "cubic between keyframes, still outside them)")  # fmt: skip
 DRIVE = {"particles": Field("array", None, "", 'indices of the particles to drive, or "fixed" for every fixed one',
                             required=True), **MOTION}  # fmt: skip
+_HEAD_MESH_DOC = ("a closed mesh (OBJ, PLY, STL, relative to the scene) that collides with the hair in place of "
+                  "the sphere, with head_stiffness and head_damping (potentia.MeshCollider)")  # fmt: skip
 #: Per-element keys of each generator that a material replaces (giving both is refused).
 PER_ELEMENT = {
     "hair": ("mass", "stretch_stiffness", "stretch_damping", "bend_stiffness"),
@@ -161,6 +163,7 @@ SCHEMA: dict[str, dict[str, Field]] = {
         "head_stiffness": _f(200.0, "N/m", "penalty stiffness of the head collider", minimum=0.0),
         "head_damping": _f(0.02, "N s/m", "damping of the head collider", minimum=0.0),
         "material": Field("material", None, "", _MATERIAL_DOC, shown_default=_HAIR_MATERIAL_DEFAULT),
+        "head_mesh": Field("str", None, "", _HEAD_MESH_DOC, shown_default="none: the sphere of head_radius"),
         "head_motion": Field(
             "motion",
             None,
@@ -219,6 +222,7 @@ HAIR_FILE = {
     "head_stiffness": _f(200.0, "N/m", "penalty stiffness of the head collider", minimum=0.0),
     "head_damping": _f(0.02, "N s/m", "damping of the head collider", minimum=0.0),
     "material": Field("material", None, "", _MATERIAL_DOC, shown_default=_HAIR_MATERIAL_DEFAULT),
+    "head_mesh": Field("str", None, "", _HEAD_MESH_DOC, shown_default="none: the sphere of head_radius, if given"),
     "head_motion": Field("motion", None, "", _MOTION_DOC + "; moves the head and drives the roots",
                          shown_default="none: the head stands still"),
 }  # fmt: skip
@@ -228,7 +232,7 @@ BODY = {
     "velocity": Field("vec3", (0.0, 0.0, 0.0), "m/s", "velocity"),
 }
 TERM_TYPES = ("Spring", "ZeroLengthSpring", "DistanceSquared", "Distance", "PowerLaw", "BendSpring", "BendDamper",
-              "Plane", "Sphere", "Gravity", "Drag", "Wind")  # fmt: skip
+              "Plane", "Sphere", "MeshCollider", "Gravity", "Drag", "Wind")  # fmt: skip
 TOP_LEVEL = (*SCHEMA, "terms", "drives")
 #: More particles than this are refused: 10⁹ particles need 24 GB for their positions alone.
 MAX_PARTICLES = 10**9
@@ -624,14 +628,29 @@ def _hair_file(ctx: _Context, data: dict) -> Structure:
     _one_parameterisation(ctx, t, "hair")
     kwargs = {key: ctx.value(t, "hair", key, HAIR_FILE) for key in HAIR_FILE if key in t}
     _hair_default_material(t, kwargs)
+    mesh = kwargs.pop("head_mesh", None)
     try:
         model = read_hair(ctx.base_dir / kwargs.pop("file"))
     except HairFileError as exc:
         raise ctx.error("[hair] file", str(exc)) from None
     try:
-        return hair_from_model(model, **kwargs)
+        structure = hair_from_model(model, **kwargs)
     except ValueError as exc:
         raise ctx.error("[hair]", str(exc)) from None
+    return _head_mesh(ctx, structure, mesh, kwargs)
+
+
+def _head_mesh(ctx: _Context, structure: Structure, mesh: str | None, kwargs: dict) -> Structure:
+    """The structure with a MeshCollider of the file ``mesh`` as its head, in place of any Sphere, when one is given."""
+    if mesh is None:
+        return structure
+    ks, kd = kwargs.get("head_stiffness", 200.0), kwargs.get("head_damping", 0.02)
+    try:
+        collider = term_classes.MeshCollider(ctx.base_dir / mesh, ks, kd, motion=kwargs.get("head_motion"))
+    except ValueError as exc:
+        raise ctx.error("[hair] head_mesh", str(exc)) from None
+    structure.terms = [t for t in structure.terms if not isinstance(t, Sphere)] + [collider]
+    return structure
 
 
 def _one_parameterisation(ctx: _Context, t: dict, name: str) -> None:
@@ -666,8 +685,10 @@ def _generate(ctx: _Context, data: dict, name: str, seed: int) -> Structure:
     t = ctx.table(data, name)
     _one_parameterisation(ctx, t, name)
     kwargs = {key: ctx.value(t, name, key) for key in SCHEMA[name] if key in t}
+    mesh = None
     if name == "hair":
         _hair_default_material(t, kwargs)
+        mesh = kwargs.pop("head_mesh", None)
     if name in COUNTS:  # refuse absurd sizes before anything is allocated
         keys = COUNTS[name]
         sizes = [kwargs.get(key, SCHEMA[name][key].default) for key in keys]
@@ -693,9 +714,10 @@ def _generate(ctx: _Context, data: dict, name: str, seed: int) -> Structure:
     if "seed" in inspect.signature(GENERATORS[name]).parameters:
         kwargs["seed"] = seed
     try:
-        return GENERATORS[name](**kwargs)
+        structure = GENERATORS[name](**kwargs)
     except ValueError as exc:
         raise ctx.error(f"[{name}]", str(exc)) from None
+    return _head_mesh(ctx, structure, mesh, kwargs)
 
 
 def _build(ctx: _Context, structure: Structure, source: str) -> ParticleSystem:
@@ -754,6 +776,9 @@ def _term(ctx: _Context, spec, i: int):
             continue
         if key == "motion":
             kwargs[key] = ctx.check(Field("motion", None, "", _MOTION_DOC), value, f"{where} motion")
+            continue
+        if key == "mesh" and isinstance(value, str):  # MeshCollider's mesh file, relative to the scene
+            kwargs[key] = ctx.base_dir / value
             continue
         if key == "gust" and isinstance(value, dict):  # Wind's gust = { amplitude = ..., length_scale = ..., ... }
             _unknown_keys(ctx, value, tuple(inspect.signature(term_classes.Gust).parameters), f"{where} gust")

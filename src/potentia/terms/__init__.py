@@ -11,6 +11,7 @@ module             classes                                       note
 ``constraint``     Constraint (a C(p) of your own)               §5
 ``fields``         Gravity, Drag                                 —
 ``colliders``      Plane, Sphere (static or moving)              §5 (one-sided)
+``mesh``           MeshCollider (a closed mesh's signed distance)  §5 (one-sided)
 ``wind``           Wind, Gust (drag against moving air)          —
 =================  ============================================  ==========
 """
@@ -21,6 +22,7 @@ from .bend import BendDamper, BendSpring
 from .colliders import Plane, Sphere
 from .constraint import Constraint
 from .fields import Drag, Gravity
+from .mesh import MeshCollider
 from .pair import AllPairsPowerLaw, Distance, DistanceSquared, PowerLaw, RadialPair
 from .springs import Spring, ZeroLengthSpring
 from .wind import Gust, Wind
@@ -36,6 +38,7 @@ __all__ = [
     "Drag",
     "Gravity",
     "Gust",
+    "MeshCollider",
     "Plane",
     "PowerLaw",
     "RadialPair",
