@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -91,3 +92,18 @@ def test_a_head_mesh_replaces_the_sphere_and_moves_with_the_head(tmp_path):
     spec = '[[terms]]\ntype = "MeshCollider"\nmesh = "head.obj"\nstiffness = 100.0\n'
     rope = scene_from_text("[simulation]\nsteps = 1\n[rope]\npoints = 6\n" + spec, "r.toml", tmp_path).system
     assert any(isinstance(t, pt.MeshCollider) for t in rope.terms)
+
+
+def test_the_strand_solver_takes_a_moving_head_natively_and_agrees_with_the_general_path():
+    out = {}
+    for solver in ("strands", "general"):
+        scene = scene_from_text(TURN, "turn.toml", Path("."))
+        sim = pt.Simulator(scene.system, scene.dt, scene.integrator, solver=solver)
+        with warnings.catch_warnings():
+            warnings.simplefilter("error")
+            sim.step(40)
+        out[solver] = scene.system.x.copy()
+        if solver == "strands":
+            plan = sim.integrator._plan
+            assert len(plan.spheres[0]) == 1 and not any(isinstance(t, pt.Sphere) for t in plan.others)
+    assert np.abs(out["strands"] - out["general"]).max() <= 1e-9

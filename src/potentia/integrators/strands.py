@@ -79,8 +79,11 @@ def _overrides(term: Term, cls: type, *methods: str) -> bool:
 
 
 def _native(term: Term, cls: type) -> bool:
-    """Whether the pass evaluates ``term`` itself: a built-in class, not overridden, not moving."""
-    if getattr(term, "motion", None) is not None:  # a moving collider: its own methods, as a user term
+    """Whether the pass evaluates ``term`` itself: a built-in class, not overridden, and not a moving plane.
+
+    A moving sphere is the static one about its moving centre (``Sphere.anchor``), so the pass takes it too.
+    """
+    if getattr(term, "motion", None) is not None and cls is not Sphere:  # a moving plane: its own methods
         return False
     return isinstance(term, cls) and not _overrides(term, cls, "add_forces", "add_jacobians")
 
@@ -261,6 +264,7 @@ class StrandPlan:
             np.array([t.damping for t in spheres], dtype=float),
             np.zeros((len(spheres), 3)),
         )
+        self._moving_spheres = [(k, t) for k, t in enumerate(spheres) if t.motion is not None]
         self.planes = (
             np.array([t.point for t in planes]).reshape(-1, 3),
             np.array([t.normal for t in planes]).reshape(-1, 3),
@@ -378,6 +382,8 @@ class StrandPlan:
         The arrays are the plan's buffers, overwritten by the next step.
         """
         x, v = system.x, system.v
+        for k, sphere in self._moving_spheres:  # centre and centre velocity at the system's time
+            self.spheres[0][k], self.spheres[4][k] = sphere.anchor()
         if self.others:
             self.fext.fill(0.0)
             for t in self.others:

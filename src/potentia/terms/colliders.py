@@ -215,6 +215,11 @@ class Sphere(_Collider):
             self._c[...] = c
             self._vc[...] = vc
 
+    def anchor(self) -> tuple[np.ndarray, np.ndarray]:
+        """(centre, its velocity), each (3,), at the system's time: the sphere is the static one about them."""
+        self._follow()
+        return self._c[0], self._vc[0]
+
     def _kernel_args(self, x, v):
         return x, v, self._all, self._c, self._vc, self._zero, kern.CONTACT, self._p0, self._p1, self._kd
 
