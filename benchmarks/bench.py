@@ -26,6 +26,7 @@ import numpy as np
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE))
 
+import hair_interaction as hair_interaction_bench  # noqa: E402
 import strands as strand_bench  # noqa: E402
 import yardsticks  # noqa: E402
 
@@ -288,7 +289,15 @@ def table(results: dict) -> str:
 
 
 STRAND_CASES = ("hair-100k", "hair-16", "hair-scene", "strand-scaling")
-ALL = ("cloth-100", "cloth-1000", "hair-10k", "sheet-100k", "scaling", "nbody", "memory", "startup", *STRAND_CASES)
+ALL = ("cloth-100", "cloth-1000", "hair-10k", "sheet-100k", "scaling", "nbody", "memory", "startup", *STRAND_CASES,
+       "hair-interaction")  # fmt: skip
+
+
+def hair_interaction_table(r: dict) -> str:
+    return (f"hair-interaction: {r['strands']} strands x {r['points']} points, grid h = {r['cell_size_m']:g} m: "
+            f"step {r['step_s_without_term'] * 1e3:.0f} ms without the term, {r['step_s_with_term'] * 1e3:.0f} ms "
+            f"with it; the term {r['term_s_per_step'] * 1e3:.0f} ms, {100 * r['term_share_of_step']:.1f} % of the "
+            "step (target <= 25 %)")  # fmt: skip
 
 
 def main(argv=None) -> int:
@@ -324,7 +333,14 @@ def main(argv=None) -> int:
             results[case] = strand_bench.case_hair_scene()
         elif case == "strand-scaling":
             results[case] = strand_bench.case_scaling(results.get("hair-100k"))
-        text = strand_bench.table(case, results[case]) if case in STRAND_CASES else table({case: results[case]})
+        elif case == "hair-interaction":
+            results[case] = hair_interaction_bench.measure(10_000, 16, 0.01, 10.0, steps=5, rounds=4)
+        if case in STRAND_CASES:
+            text = strand_bench.table(case, results[case])
+        elif case == "hair-interaction":
+            text = hair_interaction_table(results[case])
+        else:
+            text = table({case: results[case]})
         print(text, f"\n  [{time.perf_counter() - t:.0f} s]", flush=True)
     meta = {"machine": platform.machine(), "cpus": os.cpu_count(), "python": platform.python_version(),
             "potentia": pt.__version__, "numpy": np.__version__, "date": time.strftime("%Y-%m-%d %H:%M")}  # fmt: skip

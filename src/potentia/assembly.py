@@ -33,8 +33,23 @@ class _Part:
 
     @property
     def elements(self) -> np.ndarray:
-        """Indices as (m, q)."""
-        return self.indices.reshape(-1, 1) if self.indices.ndim == 1 else self.indices
+        """Indices as (m, q): the same (m, 1) view of the same (m,) array on every call, so identity caches hold."""
+        return _column(self.indices) if self.indices.ndim == 1 else self.indices
+
+
+#: (m, 1) views of (m,) particle index arrays, by the array's identity (the array kept alive with its view).
+_COLUMNS: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+
+
+def _column(indices: np.ndarray) -> np.ndarray:
+    kept = _COLUMNS.get(id(indices))
+    if kept is not None and kept[0] is indices:
+        return kept[1]
+    if len(_COLUMNS) > 256:  # arrays made afresh for each call are not kept long
+        _COLUMNS.clear()
+    view = indices.reshape(-1, 1)
+    _COLUMNS[id(indices)] = (indices, view)
+    return view
 
 
 @dataclass

@@ -250,3 +250,20 @@ def test_block_band_cholesky_reports_the_first_bad_pivot():
     A, L = block_band(6, 2, rng)
     L[4, 2] -= 1e6 * np.eye(3)  # particle 4's diagonal block made negative
     assert _band.cholesky(L, 2, 6, np.zeros(18)) == 12
+
+
+def test_per_particle_blocks_of_a_user_term_are_laid_out_once(monkeypatch):
+    """add_particle_blocks hands the strand plan the same (m, 1) elements each step, so its layout is kept."""
+    from potentia.integrators import strands as strand_module
+    from potentia.scenes import generators
+
+    s = generators.hair(strands=20, points=8, material=pt.StrandMaterial()).system()
+    s.add(pt.Gravity())
+    s.add(pt.Wind([0.5, 0.0, 0.0], 1e-6))  # per-particle ∂f/∂v blocks through add_particle_blocks
+    layouts = []
+    original = strand_module.StrandPlan._layout_extra
+    monkeypatch.setattr(
+        strand_module.StrandPlan, "_layout_extra", lambda self, p: (layouts.append(1), original(self, p))
+    )
+    pt.Simulator(s, 1 / 240, "implicit_euler", solver="strands").step(10)
+    assert len(layouts) == 1

@@ -232,7 +232,8 @@ BODY = {
     "velocity": Field("vec3", (0.0, 0.0, 0.0), "m/s", "velocity"),
 }
 TERM_TYPES = ("Spring", "ZeroLengthSpring", "DistanceSquared", "Distance", "PowerLaw", "BendSpring", "BendDamper",
-              "Plane", "Sphere", "MeshCollider", "Gravity", "Drag", "Wind")  # fmt: skip
+              "Plane", "Sphere", "MeshCollider", "Gravity", "Drag", "Wind",
+              "HairInteraction")  # fmt: skip
 TOP_LEVEL = (*SCHEMA, "terms", "drives")
 #: More particles than this are refused: 10⁹ particles need 24 GB for their positions alone.
 MAX_PARTICLES = 10**9

@@ -1,19 +1,21 @@
 """Force terms: one module per family.
 
-=================  ============================================  ==========
-module             classes                                       note
-=================  ============================================  ==========
-``pair``           DistanceSquared, Distance, PowerLaw,          §4
-                   AllPairsPowerLaw (n bodies),
-                   RadialPair (lift a φ(l) of your own)
-``springs``        ZeroLengthSpring, Spring                      §5
-``bend``           BendSpring, BendDamper                        §6
-``constraint``     Constraint (a C(p) of your own)               §5
-``fields``         Gravity, Drag                                 —
-``colliders``      Plane, Sphere (static or moving)              §5 (one-sided)
-``mesh``           MeshCollider (a closed mesh's signed distance)  §5 (one-sided)
-``wind``           Wind, Gust (drag against moving air)          —
-=================  ============================================  ==========
+====================  ==============================================  ======================
+module                classes                                         note
+====================  ==============================================  ======================
+``pair``              DistanceSquared, Distance, PowerLaw,            §4
+                      AllPairsPowerLaw (n bodies),
+                      RadialPair (lift a φ(l) of your own)
+``springs``           ZeroLengthSpring, Spring                        §5
+``bend``              BendSpring, BendDamper                          §6
+``constraint``        Constraint (a C(p) of your own)                 §5
+``fields``            Gravity, Drag                                   —
+``wind``              Wind, Gust (drag against moving air)            —
+``colliders``         Plane, Sphere (static or moving)                §5 (one-sided)
+``mesh``              MeshCollider (a closed mesh's signed distance)  §5 (one-sided)
+``hair_interaction``  HairInteraction (friction and repulsion         Petrovic et al. 2005
+                      between strands, through a grid)
+====================  ==============================================  ======================
 """
 
 from ._kernels import COINCIDENT
@@ -22,6 +24,7 @@ from .bend import BendDamper, BendSpring
 from .colliders import Plane, Sphere
 from .constraint import Constraint
 from .fields import Drag, Gravity
+from .hair_interaction import HairInteraction
 from .mesh import MeshCollider
 from .pair import AllPairsPowerLaw, Distance, DistanceSquared, PowerLaw, RadialPair
 from .springs import Spring, ZeroLengthSpring
@@ -38,6 +41,7 @@ __all__ = [
     "Drag",
     "Gravity",
     "Gust",
+    "HairInteraction",
     "MeshCollider",
     "Plane",
     "PowerLaw",
