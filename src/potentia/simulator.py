@@ -142,6 +142,8 @@ class Simulator:
                     " Try a smaller dt, or integrator='implicit_euler' for stiff systems.",
                 )
             s._commit(x1, v1)
+            if s.box is not None:
+                s.wrap()
             self.step_count += 1
             self.time = t1
 

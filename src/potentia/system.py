@@ -29,6 +29,13 @@ class ParticleSystem:
         Fixed particles never move: their velocity is held at zero and the
         integrators leave their positions unchanged. They are the driven
         particles (:meth:`drive`) that stand still.
+    box : None or (3,) array of float
+        (Lx, Ly, Lz) (m) of an orthorhombic periodic box [0, L) with its corner
+        at the origin; None (default): open space. Particles that leave the
+        box are wrapped back in after each step, and :attr:`images` counts the
+        box lengths each has been moved by, so that x + images·L is the
+        unwrapped position. Pair terms that support a box (the cutoff pair
+        terms) measure minimum-image separations.
 
     Attributes
     ----------
@@ -39,6 +46,9 @@ class ParticleSystem:
         at construction and those given to :meth:`drive`.
     driven : (n,) bool
         The particles given to :meth:`drive` (a subset of ``fixed``).
+    box : None or (3,) float64 (read-only)
+    images : (n, 3) int64
+        Box lengths each particle has been wrapped by (zeros without a box).
     terms : list of :class:`~potentia.Term`
     time : float
         Simulated time t (s) at which the terms are evaluated, 0 to start
@@ -48,7 +58,7 @@ class ParticleSystem:
         colliders, wind gusts) keep the system they are bound to and read it.
     """
 
-    def __init__(self, positions, velocities=None, masses=1.0, fixed=None) -> None:
+    def __init__(self, positions, velocities=None, masses=1.0, fixed=None, box=None) -> None:
         x = check.vectors(positions, "positions")
         n = x.shape[0]
         if n == 0:
@@ -71,6 +81,10 @@ class ParticleSystem:
         self.terms: list[Term] = []
         self._pattern_cache: dict = {}
         self.time = 0.0
+        self.box = None if box is None else _box(box)
+        self.images = np.zeros((n, 3), dtype=np.int64)
+        if self.box is not None:
+            self.wrap()
 
     # -- state ---------------------------------------------------------------------
     @property
@@ -108,6 +122,22 @@ class ParticleSystem:
     def _commit(self, x: np.ndarray, v: np.ndarray) -> None:
         """Copy an integrator's (n, 3) float64 result into the state, unchecked (no allocation)."""
         kern.copy_state(self._x, self._v, x, v)
+
+    def wrap(self) -> None:
+        """Move particles outside the periodic box back into [0, L), counting the move in :attr:`images`."""
+        if self.box is None:
+            return
+        shift = np.floor(self._x / self.box).astype(np.int64)
+        if shift.any():
+            self._x -= shift * self.box
+            over = self._x >= self.box  # x − shift·L rounded up to L itself
+            self._x[over] = 0.0
+            shift[over] += 1
+            self.images += shift
+
+    def unwrapped(self) -> np.ndarray:
+        """x + images · L, (n, 3): the positions as if never wrapped (a copy of x without a box)."""
+        return self._x + self.images * self.box if self.box is not None else self._x.copy()
 
     # -- driven particles ---------------------------------------------------------------
     def drive(self, indices, motion) -> None:
@@ -273,6 +303,17 @@ class ParticleSystem:
     def __repr__(self) -> str:
         names = ", ".join(repr(t) for t in self.terms) or "no terms"
         return f"ParticleSystem({self.n} particles, {int(self.fixed.sum())} fixed; {names})"
+
+
+def _box(value) -> np.ndarray:
+    """A periodic box (Lx, Ly, Lz): three finite numbers > 0, read-only."""
+    box = check.vector3(value, "box")
+    small = box <= 0
+    if small.any():
+        i = int(np.argmax(small))
+        raise ValueError(f"box[{i}] = {box[i]:g} must be > 0 (the box's edge lengths, m)")
+    box.flags.writeable = False
+    return box
 
 
 def _prescribed(motion, t: float, k: int) -> tuple[np.ndarray, np.ndarray]:

@@ -3,7 +3,7 @@
 Layout (H5MD 1.1, de Buyl et al., Comput. Phys. Commun. 185 (2014) 1546)::
 
     /h5md                            version, creator (potentia and its version)
-    /particles/all/box               dimension 3, no periodic boundary
+    /particles/all/box               dimension 3; boundary "none", or "periodic" with edges (3,) [m]
     /particles/all/position/         step (F,), time (F,), value (F, n, 3)   [m]
     /particles/all/velocity/         step, time, value (F, n, 3)            [m/s]
     /particles/all/mass              (n,) [kg]
@@ -172,7 +172,7 @@ class TrajectoryWriter:
 
     def __init__(self, path, masses, fixed, parameters: dict, connectivity: dict | None = None,
                  geometry: dict | None = None, *, precision: str = "float64",
-                 lock: WriterLock | None = None) -> None:  # fmt: skip
+                 lock: WriterLock | None = None, box=None) -> None:  # fmt: skip
         self.path = Path(path)
         precision = _precision(precision)
         n = len(masses)
@@ -193,7 +193,7 @@ class TrajectoryWriter:
                 self._tmp.unlink(missing_ok=True)
                 raise
             try:
-                _write_layout(f, masses, fixed, parameters, connectivity, geometry, precision)
+                _write_layout(f, masses, fixed, parameters, connectivity, geometry, precision, box)
                 f.swmr_mode = True
             except BaseException:
                 _abandon(f)
@@ -398,7 +398,7 @@ def acquire_lock(path: str | os.PathLike) -> WriterLock:
 
 
 def _write_layout(f: h5py.File, masses, fixed, parameters: dict, connectivity: dict | None,
-                  geometry: dict | None, precision: str = "float64") -> None:  # fmt: skip
+                  geometry: dict | None, precision: str = "float64", box=None) -> None:  # fmt: skip
     """Create the H5MD groups and datasets of a new file (see the module docstring)."""
     from .. import __version__
 
@@ -407,9 +407,11 @@ def _write_layout(f: h5py.File, masses, fixed, parameters: dict, connectivity: d
     h5.attrs["version"] = np.array(H5MD_VERSION, dtype=np.int32)
     h5.create_group("creator").attrs.update({"name": "potentia", "version": __version__})
     h5.create_group("author").attrs["name"] = os.environ.get("USER", "potentia user")
-    box = f.create_group("particles/all/box")
-    box.attrs["dimension"] = 3
-    box.attrs["boundary"] = np.array([b"none"] * 3)
+    group = f.create_group("particles/all/box")
+    group.attrs["dimension"] = 3
+    group.attrs["boundary"] = np.array([b"none" if box is None else b"periodic"] * 3)
+    if box is not None:  # H5MD's fixed rectangular box: its edge lengths
+        group["edges"] = np.asarray(box, dtype=np.float64)
     f["particles/all/mass"] = np.asarray(masses, dtype=np.float64)
     f["particles/all/fixed"] = np.asarray(fixed, dtype=np.int8)
     step = time = None
@@ -536,6 +538,15 @@ class TrajectoryFile:
         f = self._f
         self.masses = f["particles/all/mass"][()].astype(np.float64, copy=False)
         self.fixed = f["particles/all/fixed"][()].astype(bool)
+        edges = f["particles/all/box"].get("edges") if "particles/all/box" in f else None
+        #: (3,) edge lengths of a periodic box (m), or None for open space.
+        self.box = None if edges is None else edges[()]
+        if self.box is not None:
+            if not (isinstance(edges, h5py.Dataset) and edges.shape == (3,) and edges.dtype.kind == "f"
+                    and np.all(np.isfinite(self.box)) and np.all(self.box > 0)):  # fmt: skip
+                raise TrajectoryFileError(f"{self.path}: inconsistent file: /particles/all/box/edges is not three "
+                                          "positive edge lengths")  # fmt: skip
+            self.box = self.box.astype(np.float64)
         self.n_particles = len(self.masses)
         #: How the file stores positions and velocities: "float64" or "float32" (read as float64 either way).
         self.precision = str(f["particles/all/position/value"].dtype)
