@@ -297,4 +297,63 @@ def orbit(bodies: list[dict], G: float = 6.674e-11) -> Structure:
     return Structure(x, v, m, np.zeros(len(m), dtype=bool), terms, {})
 
 
-GENERATORS = {"hair": hair, "rope": rope, "cloth": cloth, "orbit": orbit}
+#: Basis of each lattice's cubic unit cell, in units of the cell edge a.
+LATTICE_BASES = {
+    "sc": np.zeros((1, 3)),
+    "fcc": np.array([[0.0, 0.0, 0.0], [0.5, 0.5, 0.0], [0.5, 0.0, 0.5], [0.0, 0.5, 0.5]]),
+}
+
+
+def lattice(
+    kind: str = "fcc",
+    cells=(10, 10, 10),
+    density: float = 0.8442,
+    temperature: float = 1.44,
+    mass: float = 1.0,
+    boltzmann: float = 1.0,
+    seed: int = 0,
+) -> Structure:
+    """A cubic lattice filling a periodic box, with Maxwell–Boltzmann velocities.
+
+    ``cells`` (nx, ny, nz) unit cells of edge a, with the basis of ``kind``
+    (``"fcc"``: 4 atoms per cell, ``"sc"``: 1), so that the number density
+    is ``density`` = atoms per cell / a³; the box is (nx a, ny a, nz a) and
+    atom i sits at a (cell + basis). Velocities are drawn from
+    N(0, k_B T / m) per component (``numpy.random.default_rng(seed)``), the
+    net momentum is removed, and they are scaled so that the kinetic
+    temperature 2 K / (k_B (3N − 3)) is exactly ``temperature`` (as LAMMPS's
+    ``velocity create`` does). ``boltzmann`` is k_B: 1 in reduced units
+    (ε = σ = m = k_B = 1, the default), 1.380649e-23 J/K in SI.
+
+    Returns
+    -------
+    Structure
+        N = nx ny nz · len(basis) atoms, no terms, and ``box``.
+    """
+    if kind not in LATTICE_BASES:
+        raise ValueError(f"kind = {kind!r} must be one of {', '.join(LATTICE_BASES)}")
+    cells = np.asarray(cells)
+    if cells.shape != (3,) or cells.dtype.kind not in "iu" or np.any(cells < 1):
+        raise ValueError(f"cells must be three integers >= 1, got {cells.tolist()}")
+    for name, value in (("density", density), ("mass", mass), ("boltzmann", boltzmann)):
+        if not value > 0:
+            raise ValueError(f"{name} = {value:g} must be > 0")
+    if not temperature >= 0:
+        raise ValueError(f"temperature = {temperature:g} must be >= 0")
+    basis = LATTICE_BASES[kind]
+    a = (len(basis) / density) ** (1.0 / 3.0)
+    grid = np.stack(np.meshgrid(*(np.arange(c) for c in cells), indexing="ij"), axis=-1).reshape(-1, 1, 3)
+    x = (a * (grid + basis[None])).reshape(-1, 3)
+    n = len(x)
+    rng = np.random.default_rng(seed)
+    v = rng.normal(0.0, np.sqrt(boltzmann * temperature / mass), (n, 3))
+    v -= v.mean(axis=0)
+    if n > 1 and temperature > 0:
+        current = mass * np.sum(v * v) / (boltzmann * (3 * n - 3))
+        v *= np.sqrt(temperature / current)
+    else:
+        v[:] = 0.0
+    return Structure(x, v, np.full(n, float(mass)), np.zeros(n, dtype=bool), [], {}, box=a * cells.astype(float))
+
+
+GENERATORS = {"hair": hair, "rope": rope, "cloth": cloth, "orbit": orbit, "lattice": lattice}

@@ -197,6 +197,18 @@ SCHEMA: dict[str, dict[str, Field]] = {
         "damping": _f(0.02, "N s/m", "damping of every spring", minimum=0.0),
         "fixed": Field("choice", "top-corners", "", "which particles are fixed", choices=CLOTH_FIXED),
     },
+    "lattice": {
+        "kind": Field("choice", "fcc", "", "lattice of the cubic unit cell", choices=("fcc", "sc")),
+        "cells": Field("array", (10, 10, 10), "", "unit cells along x, y, z (the box is cells × a)"),
+        "density": _f(
+            0.8442, "atoms per volume", "number density (a = (atoms per cell / density)^(1/3))", positive=True
+        ),
+        "temperature": _f(1.44, "energy / k_B", "Maxwell–Boltzmann temperature, zero net momentum", minimum=0.0),
+        "mass": _f(1.0, "mass", "mass of each atom", positive=True),
+        "boltzmann": _f(
+            1.0, "energy per temperature", "k_B: 1 in reduced units, 1.380649e-23 J/K in SI", positive=True
+        ),
+    },
     "orbit": {
         "G": _f(6.674e-11, "m³/(kg s²)", "gravitational constant", positive=True),
         "bodies": Field(
@@ -243,6 +255,8 @@ MAX_PARTICLES = 10**9
 BYTES_PER_PARTICLE = 1024
 #: The keys whose product is a generator's particle count.
 COUNTS = {"rope": ("points",), "cloth": ("nx", "ny"), "hair": ("strands", "points")}
+#: Atoms per cubic unit cell of each lattice, for the size check.
+LATTICE_ATOMS = {"sc": 1, "fcc": 4}
 #: More steps than this are refused (duration / dt that large is a typo, and overflows step counts).
 MAX_STEPS = 2**53
 
@@ -349,7 +363,7 @@ def scene_from_text(text: str, label: str, base_dir: Path, overrides: dict | Non
         found = ", ".join(f"[{k}]" for k in sources) or "none"
         raise SceneError(
             f"{label}: a scene needs exactly one source of particles: [particles], [hair], [rope], "
-            f"[cloth] or [orbit] (found {found})"
+            f"[cloth], [orbit] or [lattice] (found {found})"
         )
     source = sources[0]
     seed = ctx.value(sim, "simulation", "seed")
@@ -690,11 +704,21 @@ def _generate(ctx: _Context, data: dict, name: str, seed: int) -> Structure:
     if name == "hair":
         _hair_default_material(t, kwargs)
         mesh = kwargs.pop("head_mesh", None)
-    if name in COUNTS:  # refuse absurd sizes before anything is allocated
+    given = n = None
+    if name in COUNTS:
         keys = COUNTS[name]
         sizes = [kwargs.get(key, SCHEMA[name][key].default) for key in keys]
         n = math.prod(sizes)
         given = " × ".join(f"{key} {size}" for key, size in zip(keys, sizes, strict=True))
+    if name == "lattice":
+        cells = np.asarray(kwargs.get("cells", SCHEMA["lattice"]["cells"].default), dtype=float)
+        if cells.shape != (3,) or np.any(cells < 1) or np.any(cells != np.round(cells)) or np.any(cells > 2**40):
+            raise ctx.error("[lattice] cells", f"must be three integers >= 1, got {cells.tolist()}")
+        kwargs["cells"] = cells.astype(np.int64)
+        atoms = LATTICE_ATOMS[kwargs.get("kind", "fcc")]
+        n = int(np.prod(kwargs["cells"])) * atoms
+        given = f"cells {' × '.join(str(c) for c in kwargs['cells'])} × {atoms} atoms"
+    if n is not None:  # refuse absurd sizes before anything is allocated
         if n > MAX_PARTICLES:
             raise ctx.error(f"[{name}]", f"{given} is {n:.3g} particles, more than the {MAX_PARTICLES:.0e} a scene "
                             "may have")  # fmt: skip
@@ -723,7 +747,8 @@ def _generate(ctx: _Context, data: dict, name: str, seed: int) -> Structure:
 
 def _build(ctx: _Context, structure: Structure, source: str) -> ParticleSystem:
     try:
-        s = ParticleSystem(structure.positions, structure.velocities, structure.masses, structure.fixed)
+        s = ParticleSystem(structure.positions, structure.velocities, structure.masses, structure.fixed,
+                           box=structure.box)  # fmt: skip
         for term in structure.terms:
             s.add(term)
         for indices, motion in structure.drives:

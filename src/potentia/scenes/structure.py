@@ -25,6 +25,8 @@ class Structure:
         of a sheet, ``springs`` (m, 2).
     drives : list of (indices, motion)
         Particles to drive (:meth:`ParticleSystem.drive`) once the terms are added.
+    box : None or (3,) array
+        A periodic box (:class:`ParticleSystem`'s ``box``), or None for open space.
     """
 
     positions: np.ndarray
@@ -34,10 +36,11 @@ class Structure:
     terms: list[Term] = field(default_factory=list)
     drawing: dict[str, np.ndarray] = field(default_factory=dict)
     drives: list[tuple[np.ndarray, object]] = field(default_factory=list)
+    box: np.ndarray | None = None
 
     def system(self) -> ParticleSystem:
         """A ParticleSystem with these particles, terms and drives."""
-        s = ParticleSystem(self.positions, self.velocities, self.masses, self.fixed)
+        s = ParticleSystem(self.positions, self.velocities, self.masses, self.fixed, box=self.box)
         for term in self.terms:
             s.add(term)
         for indices, motion in self.drives:
