@@ -28,6 +28,7 @@ sys.path.insert(0, str(HERE))
 
 import hair_interaction as hair_interaction_bench  # noqa: E402
 import strands as strand_bench  # noqa: E402
+import sweep as sweep_bench  # noqa: E402
 import yardsticks  # noqa: E402
 
 import potentia as pt  # noqa: E402
@@ -290,7 +291,7 @@ def table(results: dict) -> str:
 
 STRAND_CASES = ("hair-100k", "hair-16", "hair-scene", "strand-scaling")
 ALL = ("cloth-100", "cloth-1000", "hair-10k", "sheet-100k", "scaling", "nbody", "memory", "startup", *STRAND_CASES,
-       "hair-interaction")  # fmt: skip
+       "hair-interaction", "sweep")  # fmt: skip
 
 
 def hair_interaction_table(r: dict) -> str:
@@ -335,10 +336,14 @@ def main(argv=None) -> int:
             results[case] = strand_bench.case_scaling(results.get("hair-100k"))
         elif case == "hair-interaction":
             results[case] = hair_interaction_bench.measure(10_000, 16, 0.01, 10.0, steps=5, rounds=4)
+        elif case == "sweep":
+            results[case] = sweep_bench.case_sweep()
         if case in STRAND_CASES:
             text = strand_bench.table(case, results[case])
         elif case == "hair-interaction":
             text = hair_interaction_table(results[case])
+        elif case == "sweep":
+            text = sweep_bench.table(results[case])
         else:
             text = table({case: results[case]})
         print(text, f"\n  [{time.perf_counter() - t:.0f} s]", flush=True)

@@ -14,6 +14,7 @@ from .io.exports import export
 from .motion import RigidMotion
 from .scenes.strands import StrandMaterial, strands
 from .simulator import Simulator, Trajectory
+from .sweep import sweep
 from .system import ParticleSystem
 from .terms import (
     AllPairsPowerLaw,
@@ -74,4 +75,5 @@ __all__ = [
     "export",
     "load",
     "strands",
+    "sweep",
 ]

@@ -163,6 +163,9 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("name", nargs="?", help="a built-in scene name")
     p.add_argument("--reference", action="store_true", help="list every table and key of the format")
+    from .sweep import add_parser as add_sweep
+
+    add_sweep(command)
     return parser
 
 
@@ -491,10 +494,16 @@ def cmd_scene(args) -> int:
     return 0
 
 
+def cmd_sweep(args) -> int:
+    from .sweep import cmd_sweep as sweep
+
+    return sweep(args)
+
+
 COMMANDS = {
     "run": cmd_run, "resume": cmd_resume, "render": cmd_render, "export": cmd_export, "view": cmd_view,
     "info": cmd_info,
-    "check": cmd_check, "scenes": cmd_scenes, "scene": cmd_scene,
+    "check": cmd_check, "scenes": cmd_scenes, "scene": cmd_scene, "sweep": cmd_sweep,
 }  # fmt: skip
 
 

@@ -1,0 +1,143 @@
+"""One member, run in this process as a worker runs it: an ordinary run, resumed bit for bit, failing in one line."""
+
+from __future__ import annotations
+
+import threading
+import time
+
+import numpy as np
+import pytest
+
+import potentia as pt
+from potentia.cli import main
+from potentia.io import TrajectoryFile
+from potentia.scenes import builtin_text, load_scene
+from potentia.sweep.members import expand
+from potentia.sweep.run import RESULT, MemberRun, read_result, run_member
+
+FIELDS = ("times", "steps", "positions", "velocities", "kinetic_energy", "potential_energy")
+BASE = load_scene("rope")
+
+
+def member_run(out, vary, steps=120, stop_file=None, seeds=1, index=0):
+    member = expand(BASE.text, BASE.label, vary, seeds=seeds)[index]
+    return MemberRun(member, str(out), BASE.label, str(BASE.base_dir), {"steps": steps}, False, stop_file)
+
+
+def same(a, b):
+    return all(np.array_equal(getattr(a, f), getattr(b, f)) for f in FIELDS)
+
+
+def test_a_member_is_an_ordinary_run_with_its_overrides_recorded(tmp_path, capsys):
+    run = member_run(tmp_path / "sweep", {"rope.stiffness": [500.0]}, seeds=2, index=1)
+    row = run_member(run)
+    assert row["status"] == "done" and row["reason"] == "" and row["steps"] == 120 and row["resumed_from"] == 0
+    path = tmp_path / "sweep" / "rope.stiffness=500.0_seed=1" / "rope.h5"
+    scene_file = tmp_path / "member.toml"
+    scene_file.write_text(run.member.text)  # the member's scene, run as any scene is
+    assert main(["run", str(scene_file), "--steps", "120", "--out", str(tmp_path / "direct"), "--no-preview",
+                 "--quiet"]) == 0  # fmt: skip
+    assert same(pt.load(path), pt.load(tmp_path / "direct" / "rope.h5"))
+    with TrajectoryFile(path) as f:
+        p = f.parameters
+        assert p["sweep_member"] == "rope.stiffness=500.0_seed=1" and p["seed"] == 1 and p["steps"] == 120
+        assert p["sweep_overrides"] == '{"rope.stiffness" = 500.0, seed = 1}'
+        assert "stiffness = 500.0" in f.scene
+        x = f.frame(-1)[0]
+        assert row["kinetic_energy"] == f.kinetic_energy[-1] and row["potential_energy"] == f.potential_energy[-1]
+        assert row["bbox_min_z"] == x[:, 2].min() and row["bbox_max_x"] == x[:, 0].max()
+    assert main(["resume", str(path)]) == 0  # an ordinary file for the other commands too
+    assert "already complete" in capsys.readouterr().out
+    assert read_result(run)["status"] == "done"
+
+
+def test_the_stretch_column_is_the_largest_spring_stretch_of_every_frame(tmp_path):
+    row = run_member(member_run(tmp_path, {"rope.stiffness": [300.0]}, steps=200))
+    traj = pt.load(tmp_path / "rope.stiffness=300.0_seed=0" / "rope.h5")
+    with TrajectoryFile(tmp_path / "rope.stiffness=300.0_seed=0" / "rope.h5") as f:
+        pairs = f.connectivity["springs"]
+    rest = 1.2 / 39  # the rope's rest length over its 39 segments
+    lengths = np.linalg.norm(traj.positions[:, pairs[:, 0]] - traj.positions[:, pairs[:, 1]], axis=-1)
+    assert row["max_stretch"] == pytest.approx((lengths / rest - 1).max(), rel=1e-12)
+    assert row["max_stretch"] > (lengths[-1] / rest - 1).max()  # the largest is not in the last frame
+
+
+def test_an_interrupted_member_resumes_bit_identically(tmp_path):
+    whole = member_run(tmp_path / "one", {"rope.stiffness": [800.0]}, steps=600)
+    assert run_member(whole)["status"] == "done"
+    stop = tmp_path / "stop"
+    halves = member_run(tmp_path / "two", {"rope.stiffness": [800.0]}, steps=600, stop_file=str(stop))
+    path = halves.folder / "rope.h5"
+
+    def stop_after_frames():
+        end = time.monotonic() + 60
+        while time.monotonic() < end:
+            try:
+                with TrajectoryFile(path) as f:
+                    if f.n_frames >= 20:
+                        break
+            except Exception:
+                pass
+            time.sleep(0.01)
+        stop.touch()
+
+    watcher = threading.Thread(target=stop_after_frames)
+    watcher.start()
+    first = run_member(halves)
+    watcher.join()
+    assert first["status"] == "stopped" and 0 < first["steps"] < 600, first
+    assert not (halves.folder / RESULT).exists() and read_result(halves) is None
+    stop.unlink()
+    second = run_member(halves)
+    assert second["status"] == "done" and second["resumed_from"] == first["steps"] - first["steps"] % 4, second
+    assert same(pt.load(path), pt.load(whole.folder / "rope.h5"))
+    assert second["max_stretch"] == run_member(whole)["max_stretch"]  # over the frames of both attempts
+
+
+def test_a_bad_value_fails_the_member_in_one_line(tmp_path):
+    row = run_member(member_run(tmp_path, {"rope.points": [-3]}))
+    assert row["status"] == "failed" and "\n" not in row["reason"]
+    assert row["reason"] == "built-in scene rope: [rope] points: must be >= 2, got -3"
+    assert np.isnan(row["total_energy"])
+
+
+def test_a_blow_up_fails_the_member_and_keeps_its_frames(tmp_path):
+    run = member_run(tmp_path, {"simulation.integrator": ["explicit_euler"], "simulation.dt": [0.02]}, steps=400)
+    row = run_member(run)
+    assert row["status"] == "failed" and "non-finite" in row["reason"] and "Frames recorded so far" in row["reason"]
+    assert "\n" not in row["reason"]
+    with TrajectoryFile(run.folder / "rope.h5") as f:
+        assert 0 < f.n_frames < 101 and row["steps"] == f.steps[-1] > 0 and row["time"] == f.times[-1]
+    assert read_result(run) is None  # a failed member runs again when the sweep does
+
+
+def test_a_complete_member_is_reported_without_running(tmp_path):
+    run = member_run(tmp_path, {"rope.stiffness": [500.0]})
+    first = run_member(run)
+    before = (run.folder / "rope.h5").read_bytes()
+    (run.folder / RESULT).unlink()  # as when a worker dies between the last frame and the result
+    again = run_member(run)
+    assert (run.folder / "rope.h5").read_bytes() == before
+    for key in ("status", "steps", "time", "kinetic_energy", "max_stretch", "bbox_min_z"):
+        assert again[key] == first[key], key
+
+
+def test_a_file_of_another_run_is_left_alone(tmp_path):
+    assert run_member(member_run(tmp_path, {"rope.stiffness": [500.0]}, steps=40))["status"] == "done"
+    before = (tmp_path / "rope.stiffness=500.0_seed=0" / "rope.h5").read_bytes()
+    row = run_member(member_run(tmp_path, {"rope.stiffness": [500.0]}, steps=80))
+    assert row["status"] == "failed" and "holds another run (its steps differs" in row["reason"]
+    assert (tmp_path / "rope.stiffness=500.0_seed=0" / "rope.h5").read_bytes() == before
+
+
+def test_a_folder_that_cannot_be_written_fails_the_member(tmp_path):
+    (tmp_path / "file").write_text("")
+    row = run_member(member_run(tmp_path / "file", {"rope.stiffness": [500.0]}))
+    assert row["status"] == "failed" and "\n" not in row["reason"] and "file" in row["reason"]
+
+
+def test_previews_are_drawn_as_potentia_run_draws_them(tmp_path):
+    member = expand(builtin_text("oscillator"), "built-in scene oscillator", {"simulation.dt": [0.01]})[0]
+    run = MemberRun(member, str(tmp_path), "built-in scene oscillator", str(BASE.base_dir), {"steps": 20}, True)
+    assert run_member(run)["status"] == "done"
+    assert (run.folder / "oscillator.gif").is_file() and (run.folder / "oscillator_energy.png").is_file()
