@@ -2,9 +2,6 @@
 
 from __future__ import annotations
 
-import threading
-import time
-
 import numpy as np
 import pytest
 
@@ -62,29 +59,27 @@ def test_the_stretch_column_is_the_largest_spring_stretch_of_every_frame(tmp_pat
     assert row["max_stretch"] > (lengths[-1] / rest - 1).max()  # the largest is not in the last frame
 
 
-def test_an_interrupted_member_resumes_bit_identically(tmp_path):
+def test_an_interrupted_member_resumes_bit_identically(tmp_path, monkeypatch):
+    from potentia.sweep import run as member_module
+
     whole = member_run(tmp_path / "one", {"rope.stiffness": [800.0]}, steps=600)
     assert run_member(whole)["status"] == "done"
     stop = tmp_path / "stop"
     halves = member_run(tmp_path / "two", {"rope.stiffness": [800.0]}, steps=600, stop_file=str(stop))
     path = halves.folder / "rope.h5"
+    # the sweep's stop file appears once 20 frames are on disk, and the member looks for it before every frame
+    # (a watcher thread polling the file raced a member that finished first on a loaded machine)
+    append = member_module._append
 
-    def stop_after_frames():
-        end = time.monotonic() + 60
-        while time.monotonic() < end:
-            try:
-                with TrajectoryFile(path) as f:
-                    if f.n_frames >= 20:
-                        break
-            except Exception:
-                pass
-            time.sleep(0.01)
-        stop.touch()
+    def append_then_stop(writer, sim):
+        append(writer, sim)
+        if writer.frames >= 20:
+            stop.touch()
 
-    watcher = threading.Thread(target=stop_after_frames)
-    watcher.start()
+    monkeypatch.setattr(member_module, "_append", append_then_stop)
+    monkeypatch.setattr(member_module, "STOP_POLL", 0.0)
     first = run_member(halves)
-    watcher.join()
+    monkeypatch.undo()
     assert first["status"] == "stopped" and 0 < first["steps"] < 600, first
     assert not (halves.folder / RESULT).exists() and read_result(halves) is None
     stop.unlink()
