@@ -27,6 +27,7 @@ HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE))
 
 import hair_interaction as hair_interaction_bench  # noqa: E402
+import lj as lj_bench  # noqa: E402
 import strands as strand_bench  # noqa: E402
 import sweep as sweep_bench  # noqa: E402
 import yardsticks  # noqa: E402
@@ -291,7 +292,7 @@ def table(results: dict) -> str:
 
 STRAND_CASES = ("hair-100k", "hair-16", "hair-scene", "strand-scaling")
 ALL = ("cloth-100", "cloth-1000", "hair-10k", "sheet-100k", "scaling", "nbody", "memory", "startup", *STRAND_CASES,
-       "hair-interaction", "sweep")  # fmt: skip
+       "hair-interaction", "sweep", "lj-32k")  # fmt: skip
 
 
 def hair_interaction_table(r: dict) -> str:
@@ -338,12 +339,16 @@ def main(argv=None) -> int:
             results[case] = hair_interaction_bench.measure(10_000, 16, 0.01, 10.0, steps=5, rounds=4)
         elif case == "sweep":
             results[case] = sweep_bench.case_sweep()
+        elif case == "lj-32k":  # the lj scene's atoms, side by side with LAMMPS; and 10⁶ atoms' memory
+            results[case] = {"lj": lj_bench.speed(20, 100, 5, 20), "memory": lj_bench.memory(63, 3)}
         if case in STRAND_CASES:
             text = strand_bench.table(case, results[case])
         elif case == "hair-interaction":
             text = hair_interaction_table(results[case])
         elif case == "sweep":
             text = sweep_bench.table(results[case])
+        elif case == "lj-32k":
+            text = "lj-32k: " + json.dumps(results[case])
         else:
             text = table({case: results[case]})
         print(text, f"\n  [{time.perf_counter() - t:.0f} s]", flush=True)

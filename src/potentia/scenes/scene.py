@@ -245,7 +245,7 @@ BODY = {
 }
 TERM_TYPES = ("Spring", "ZeroLengthSpring", "DistanceSquared", "Distance", "PowerLaw", "BendSpring", "BendDamper",
               "Plane", "Sphere", "MeshCollider", "Gravity", "Drag", "Wind",
-              "HairInteraction")  # fmt: skip
+              "HairInteraction", "LennardJones")  # fmt: skip
 TOP_LEVEL = (*SCHEMA, "terms", "drives")
 #: More particles than this are refused: 10⁹ particles need 24 GB for their positions alone.
 MAX_PARTICLES = 10**9

@@ -11,6 +11,8 @@ module                classes                                         note
 ``constraint``        Constraint (a C(p) of your own)                 §5
 ``fields``            Gravity, Drag                                   —
 ``wind``              Wind, Gust (drag against moving air)            —
+``cutoff``            LennardJones, CutoffPair (every pair within     §4
+                      a cutoff: cell-list Verlet lists, periodic box)
 ``colliders``         Plane, Sphere (static or moving)                §5 (one-sided)
 ``mesh``              MeshCollider (a closed mesh's signed distance)  §5 (one-sided)
 ``hair_interaction``  HairInteraction (friction and repulsion         Petrovic et al. 2005
@@ -23,6 +25,7 @@ from .base import Term
 from .bend import BendDamper, BendSpring
 from .colliders import Plane, Sphere
 from .constraint import Constraint
+from .cutoff import CutoffPair, LennardJones
 from .fields import Drag, Gravity
 from .hair_interaction import HairInteraction
 from .mesh import MeshCollider
@@ -36,12 +39,14 @@ __all__ = [
     "BendDamper",
     "BendSpring",
     "Constraint",
+    "CutoffPair",
     "Distance",
     "DistanceSquared",
     "Drag",
     "Gravity",
     "Gust",
     "HairInteraction",
+    "LennardJones",
     "MeshCollider",
     "Plane",
     "PowerLaw",

@@ -1,0 +1,764 @@
+"""Cell-list Verlet neighbour lists, and the cutoff pair kernels that walk them (compiled).
+
+Notation (as in :mod:`potentia.terms._kernels`): for a pair (i, j), d = p_i − p_j,
+l = |d|, u = d / l, r_s = rc + skin. In a periodic box of edges L = (Lx, Ly, Lz) a
+separation is the minimum image, componentwise::
+
+    d ← d − L rint(d / L)
+
+the nearest image as long as l < L/2: the terms refuse boxes with an edge shorter than
+2 r_s, so that each pair has at most one image closer than r_s.
+
+**The list** (Verlet 1967) is a half list: each unordered pair closer than r_s at the
+build is stored once, in CSR form over the particles in *cell order* (``order[k]`` is
+the particle at sorted position k; the partners of k are the sorted positions
+``nbr[start[k]:start[k + 1]]``, int32). A build (:class:`VerletList`) sorts the
+particles into cells of edge h ≥ r_s / 2 by a counting sort (:func:`cell_of`,
+:func:`sort_by_cell`), gathers their positions in that order, wrapped into the box
+(``xb``), and searches for each particle the cells of a stencil: the offsets o with
+|o_a| ≤ ⌈r_s / h_a⌉ and Σ_a (max(|o_a| − 1, 0) h_a)² < r_s² (the cells' least
+distance). The stencil is searched by rows along the last axis, contiguous in the sort,
+each at one image t of the box, so that no candidate needs a rounding
+(:func:`search_rows`; :func:`search_cells` for boxes of so few cells that a row would
+meet a cell twice). O(n) time, O(n × partners) memory. It is rebuilt when some
+particle has moved more than skin / 2 since the build: two particles then approach by
+at most the skin, and no pair closer than rc can be missing.
+
+**Images.** Each particle's partners listed without an image (t = 0) come first
+(``plain[k]`` of them). Positions are gathered for each evaluation as a continuation of
+the build's, x − L rint((x − x_b) / L) (:func:`gather_moved`), so that a particle that
+has wrapped round the box since is where the build expects it: the plain partners then
+need no minimum image until the next build, and only the others (a few per cent) are
+rounded.
+
+**Slabs: parallel and deterministic.** The cell layers along the axis of most cells are
+grouped into S slabs at least r_s thick, so that a pair joins particles of one slab or of
+two adjacent ones. A pair is kept by the particle of the slab that the other's follows
+(``next_slab``), or, within one slab, by the one earlier in the sort. Slab s then writes
+only into itself and ``next_slab[s]``; with S even in a periodic box (a ring), the even
+slabs write into pairwise disjoint particles, and so do the odd ones. The force kernel
+adds the even slabs in parallel, then the odd ones: no two threads ever add into one
+particle, and every particle receives its contributions in one fixed order, the same
+bits on any number of threads (S depends on the geometry only; a multiple of 4 from 8
+on, so that two or four threads share each colour evenly). The search runs over all slabs
+in parallel, each filling its own region of the buffer, which is then compacted in slab
+order.
+
+**The lifting.** The kernels make the shared kernels' frame (l, u, Δv = 0) of each
+separation (:func:`image_frame`, the minimum-image variant of
+:func:`~potentia.terms._kernels.axial_frame`) and lift φ′ and φ″ through
+:func:`~potentia.terms._kernels.axial_force_at` and
+:func:`~potentia.terms._kernels.axial_blocks_at` with the per-element profile
+``_kernels.TABLE``: the formulas of every radial term (note §4), written once. φ′ and φ″
+come either from the compiled Lennard-Jones profile (:func:`lj_profile`) or, for a
+profile written in NumPy, from per-entry arrays.
+
+References
+----------
+L. Verlet, "Computer 'experiments' on classical fluids. I.", Phys. Rev. 159, 98 (1967).
+M. P. Allen and D. J. Tildesley, *Computer Simulation of Liquids*, 2nd ed. (2017), §5.3 (Verlet lists and cell lists).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+
+import numpy as np
+from numba import njit, prange
+
+from . import _kernels as kern
+
+#: Where the kernels take φ′ and φ″ from: per-entry arrays (a profile written in NumPy) ...
+PER_ENTRY = 0
+#: ... or the compiled Lennard-Jones profile, φ = 4ε[(σ/l)¹² − (σ/l)⁶] − U(rc) (:func:`lj_profile`).
+LENNARD_JONES = 1
+
+#: Particles per chunk of the block kernel (each chunk has its own scratch blocks).
+BLOCK_CHUNK = 256
+
+
+# -- separations --------------------------------------------------------------------------
+@njit(cache=True, inline="always")
+def image_separation(xa, i, xb, j, box, inv_box, periodic):
+    """d = xa[i] − xb[j], by minimum image when ``periodic``: d ← d − L rint(d / L), componentwise."""
+    d0 = xa[i, 0] - xb[j, 0]
+    d1 = xa[i, 1] - xb[j, 1]
+    d2 = xa[i, 2] - xb[j, 2]
+    if periodic:
+        d0 -= box[0] * np.rint(d0 * inv_box[0])
+        d1 -= box[1] * np.rint(d1 * inv_box[1])
+        d2 -= box[2] * np.rint(d2 * inv_box[2])
+    return d0, d1, d2
+
+
+@njit(cache=True, inline="always")
+def entry_separation(xs, k, j, image, box, inv_box):
+    """d = xs[k] − xs[j] of a list entry, by minimum image if the entry is one listed with an ``image``."""
+    d0 = xs[k, 0] - xs[j, 0]
+    d1 = xs[k, 1] - xs[j, 1]
+    d2 = xs[k, 2] - xs[j, 2]
+    if image:
+        d0 -= box[0] * np.rint(d0 * inv_box[0])
+        d1 -= box[1] * np.rint(d1 * inv_box[1])
+        d2 -= box[2] * np.rint(d2 * inv_box[2])
+    return d0, d1, d2
+
+
+@njit(cache=True, inline="always")
+def image_frame(d0, d1, d2, r2):
+    """The shared kernels' frame (l, u, Δv) of :func:`~potentia.terms._kernels.axial_frame` for a separation d.
+
+    l = √r2 with r2 = |d|², u = d (1 / l), Δv = 0 (cutoff pairs have no damping); u = 0 for
+    coincident points (l ≤ COINCIDENT), where the lifting gives no force and zero blocks.
+    The separation is given (a minimum image, say) rather than taken from two positions.
+    """
+    l = math.sqrt(r2)
+    if l <= kern.COINCIDENT:
+        return l, (0.0, 0.0, 0.0), (0.0, 0.0, 0.0)
+    inv = 1.0 / l
+    return l, (d0 * inv, d1 * inv, d2 * inv), (0.0, 0.0, 0.0)
+
+
+@njit(cache=True, inline="always")
+def lj_profile(l, eps4, sigma2, shift):
+    """(φ, φ′, φ″) of the Lennard-Jones profile at l > 0, with s = (σ/l)⁶::
+
+        φ   = 4ε (s² − s) − shift
+        φ′  = −4ε (12 s² − 6 s) / l
+        φ″  = 4ε (156 s² − 42 s) / l²
+
+    ``eps4`` = 4ε, ``sigma2`` = σ², ``shift`` = U(rc) or 0 (Lennard-Jones 1924; Allen &
+    Tildesley, *Computer Simulation of Liquids*, §1.4.2).
+    """
+    inv = 1.0 / l
+    s2 = sigma2 * inv * inv
+    s6 = s2 * s2 * s2
+    s12 = s6 * s6
+    phi = eps4 * (s12 - s6) - shift
+    dphi = -eps4 * (12.0 * s12 - 6.0 * s6) * inv
+    d2phi = eps4 * (156.0 * s12 - 42.0 * s6) * (inv * inv)
+    return phi, dphi, d2phi
+
+
+# -- building -----------------------------------------------------------------------------
+@njit(cache=True, parallel=True)
+def cell_of(x, lo, inv_h, nc, axes, box, inv_box, periodic, cells):
+    """cells[i] = (c_a n_b + c_b) n_c + c_c, the linear cell of particle i, with (a, b, c) = ``axes``.
+
+    c_t = ⌊(y − lo_t) / h_t⌋ clamped to [0, n_t − 1] (0 if not finite), y the coordinate along axis t,
+    wrapped into [0, L) first in a periodic box (lo = 0). The slab axis a varies slowest,
+    so that each slab's cells, and after the sort its particles, are contiguous.
+    """
+    for i in prange(x.shape[0]):
+        lin = 0
+        for t in range(3):
+            r = axes[t]
+            y = x[i, r]
+            if periodic:
+                y -= box[r] * math.floor(y * inv_box[r])
+            f = math.floor((y - lo[t]) * inv_h[t])
+            c = 0  # and for a position that is not finite (its forces will not be either)
+            if f >= nc[t] - 1:
+                c = nc[t] - 1
+            elif f > 0:
+                c = int(f)
+            lin = lin * nc[t] + c
+        cells[i] = lin
+
+
+@njit(cache=True)
+def sort_by_cell(cells, ncells, order, cell_start):
+    """Stable counting sort: order[k] = the k-th particle by cell; cell c holds order[cell_start[c]:cell_start[c+1]]."""
+    cell_start[:] = 0
+    for i in range(cells.shape[0]):
+        cell_start[cells[i] + 1] += 1
+    for c in range(ncells):
+        cell_start[c + 1] += cell_start[c]
+    fill = cell_start[:-1].copy()
+    for i in range(cells.shape[0]):
+        c = cells[i]
+        order[fill[c]] = i
+        fill[c] += 1
+
+
+@njit(cache=True, parallel=True)
+def gather_wrapped(x, order, box, inv_box, periodic, out):
+    """out[k] = x[order[k]], wrapped into the box, x − L ⌊x / L⌋, in a periodic one (the build's positions)."""
+    for k in prange(order.shape[0]):
+        i = order[k]
+        for r in range(3):
+            y = x[i, r]
+            if periodic:
+                y -= box[r] * math.floor(y * inv_box[r])
+            out[k, r] = y
+
+
+@njit(cache=True, inline="always")
+def excluded(i, j, ex_start, ex_list):
+    """Whether the pair (i, j) of particles is among the exclusions (CSR over i, both orders stored)."""
+    for t in range(ex_start[i], ex_start[i + 1]):
+        if ex_list[t] == j:
+            return True
+    return False
+
+
+@njit(cache=True, inline="always")
+def _scan(xb, k, lo, hi, seg_t, g, reach2, has_ex, order, ex_start, ex_list, nbr, pos, end):
+    """Append to nbr[pos:end] the j in [lo, hi) with |(x_k − x_j) − t|² < reach2 (t = seg_t[g]); return how many."""
+    y0, y1, y2 = xb[k, 0], xb[k, 1], xb[k, 2]
+    t0, t1, t2 = seg_t[g, 0], seg_t[g, 1], seg_t[g, 2]
+    found = 0
+    for j in range(lo, hi):  # j is written at the next slot whether kept or not: no branch on the distance
+        d0 = (y0 - xb[j, 0]) - t0
+        d1 = (y1 - xb[j, 1]) - t1
+        d2 = (y2 - xb[j, 2]) - t2
+        inside = d0 * d0 + d1 * d1 + d2 * d2 < reach2
+        if has_ex and inside and excluded(order[k], order[j], ex_start, ex_list):
+            inside = False
+        if pos + found < end:
+            nbr[pos + found] = j
+        found += 1 if inside else 0
+    return found
+
+
+@njit(cache=True, parallel=True)
+def search_rows(xb, cell_start, nc, axes, rows, slab_cells, slab_of_layer, next_slab, box, periodic, reach2, order,
+                ex_start, ex_list, base, cap, nbr, count, plain, needed):  # fmt: skip
+    """Fill the half list of every slab into its region nbr[base[s]:base[s] + cap[s]], in parallel over slabs.
+
+    The stencil is searched by rows along the last axis: row (o0, o1, w) is the cells
+    (c0 + o0, c1 + o1, c2 − w … c2 + w), contiguous in the sort, so each row is one or
+    two ranges of particles, each at one image t of the box (t_a = ±L_a where the row
+    wraps round axis a, else 0). The rows kept for home cell c of slab s are those in s
+    whose cells follow c in the sort (from c itself: only the particles after k), and
+    those in ``next_slab[s]``. A partner j of sorted particle k (positions ``xb``,
+    wrapped into the box) is kept when |d|² < ``reach2`` = (rc + skin)², with
+    d = (x_k − x_j) − t, and the pair is not excluded. The partners found without an
+    image (t = 0) come first: plain[k] of them, then the others. count[k] is the number
+    of partners of k, needed[s] that of slab s; a slab whose partners exceed cap[s] stops
+    writing but keeps counting (the caller grows the regions and searches again). Needs
+    2 w + 1 <= n_a along every periodic axis (no cell met twice): see :func:`search_cells`.
+    Cell coordinates are along the permuted ``axes``, positions and t along the system's.
+    """
+    S = slab_cells.shape[0] - 1
+    R = rows.shape[0]
+    n0, n1, n2 = nc[0], nc[1], nc[2]
+    a0, a1, a2 = axes[0], axes[1], axes[2]
+    L0, L1, L2 = box[a0], box[a1], box[a2]
+    has_ex = ex_list.shape[0] > 0
+    for s in prange(S):
+        seg_lo = np.empty(2 * R, dtype=np.int64)  # first partner; −1: the home cell, from k + 1
+        seg_hi = np.empty(2 * R, dtype=np.int64)
+        seg_t = np.empty((2 * R, 3))
+        pos = base[s]
+        end = base[s] + cap[s]
+        for c in range(slab_cells[s], slab_cells[s + 1]):
+            c0, c1, c2 = c // (n1 * n2), (c // n2) % n1, c % n2
+            home = c0 * n1 + c1
+            m = 0  # segments without an image fill from the front, those with one from the back
+            mi = 2 * R
+            for r in range(R):
+                q0, q1, w = c0 + rows[r, 0], c1 + rows[r, 1], rows[r, 2]
+                t0 = 0.0
+                t1 = 0.0
+                if q0 < 0 or q0 >= n0:
+                    if not periodic:
+                        continue
+                    t0 = -L0 if q0 < 0 else L0
+                    q0 = q0 + n0 if q0 < 0 else q0 - n0
+                if q1 < 0 or q1 >= n1:
+                    if not periodic:
+                        continue
+                    t1 = -L1 if q1 < 0 else L1
+                    q1 = q1 + n1 if q1 < 0 else q1 - n1
+                row = q0 * n1 + q1
+                sq = slab_of_layer[q0]
+                if sq == s:
+                    if row < home:
+                        continue
+                    own = row == home
+                elif sq == next_slab[s]:
+                    own = False
+                else:
+                    continue
+                first = row * n2
+                lo2, hi2 = c2 - w, c2 + w
+                a_lo = c2 if own else max(lo2, 0)
+                a_hi = min(hi2, n2 - 1)
+                if a_lo <= a_hi:  # the cells of the row inside [0, n2)
+                    if t0 == 0.0 and t1 == 0.0:
+                        g = m
+                        m += 1
+                    else:
+                        mi -= 1
+                        g = mi
+                    seg_lo[g] = -1 if own else cell_start[first + a_lo]
+                    seg_hi[g] = cell_start[first + a_hi + 1]
+                    seg_t[g, a0], seg_t[g, a1], seg_t[g, a2] = t0, t1, 0.0
+                if periodic and lo2 < 0:  # cells n2 + lo2 … n2 − 1, one box below (they follow c on its own row too)
+                    mi -= 1
+                    seg_lo[mi] = cell_start[first + n2 + lo2]
+                    seg_hi[mi] = cell_start[first + n2]
+                    seg_t[mi, a0], seg_t[mi, a1], seg_t[mi, a2] = t0, t1, -L2
+                if periodic and hi2 >= n2 and not own:  # cells 0 … hi2 − n2, one box above
+                    mi -= 1
+                    seg_lo[mi] = cell_start[first]
+                    seg_hi[mi] = cell_start[first + hi2 - n2 + 1]
+                    seg_t[mi, a0], seg_t[mi, a1], seg_t[mi, a2] = t0, t1, L2
+            for k in range(cell_start[c], cell_start[c + 1]):
+                found = 0
+                for g in range(m):
+                    found += _scan(xb, k, k + 1 if seg_lo[g] < 0 else seg_lo[g], seg_hi[g], seg_t, g, reach2, has_ex,
+                                   order, ex_start, ex_list, nbr, pos + found, end)  # fmt: skip
+                plain[k] = found
+                for g in range(mi, 2 * R):
+                    found += _scan(xb, k, seg_lo[g], seg_hi[g], seg_t, g, reach2, has_ex, order, ex_start, ex_list,
+                                   nbr, pos + found, end)  # fmt: skip
+                count[k] = found
+                pos += found
+        needed[s] = pos - base[s]
+
+
+@njit(cache=True, parallel=True)
+def search_cells(xb, cell_start, nc, stencil, slab_cells, slab_of_layer, next_slab, box, inv_box, reach2, order,
+                 ex_start, ex_list, base, cap, nbr, count, plain, needed):  # fmt: skip
+    """:func:`search_rows` for a periodic box of few cells along some axis (2 w + 1 > n_a), cell by cell.
+
+    Each residue of the stencil's offsets modulo the cell counts is searched once, and
+    every candidate measured by minimum image; the cells kept for home cell c of slab s
+    are those of s from c on and those of ``next_slab[s]``. Every partner counts as one
+    with an image (plain[k] = 0): the force kernels take the minimum image of each.
+    """
+    S = slab_cells.shape[0] - 1
+    T = stencil.shape[0]
+    n0, n1, n2 = nc[0], nc[1], nc[2]
+    has_ex = ex_list.shape[0] > 0
+    for s in prange(S):
+        nb = np.empty(T, dtype=np.int64)
+        pos = base[s]
+        end = base[s] + cap[s]
+        for c in range(slab_cells[s], slab_cells[s + 1]):
+            c0, c1, c2 = c // (n1 * n2), (c // n2) % n1, c % n2
+            m = 0
+            for t in range(T):
+                q0, q1, q2 = (c0 + stencil[t, 0]) % n0, (c1 + stencil[t, 1]) % n1, (c2 + stencil[t, 2]) % n2
+                q = (q0 * n1 + q1) * n2 + q2
+                sq = slab_of_layer[q0]
+                if (sq == s and q >= c) or (sq != s and sq == next_slab[s]):
+                    nb[m] = q
+                    m += 1
+            for k in range(cell_start[c], cell_start[c + 1]):
+                found = 0
+                for t in range(m):
+                    q = nb[t]
+                    for j in range(k + 1 if q == c else cell_start[q], cell_start[q + 1]):
+                        d0, d1, d2 = image_separation(xb, k, xb, j, box, inv_box, True)
+                        inside = d0 * d0 + d1 * d1 + d2 * d2 < reach2
+                        if has_ex and inside and excluded(order[k], order[j], ex_start, ex_list):
+                            inside = False
+                        if pos + found < end:
+                            nbr[pos + found] = j
+                        found += 1 if inside else 0
+                plain[k] = 0
+                count[k] = found
+                pos += found
+        needed[s] = pos - base[s]
+
+
+@njit(cache=True)
+def compact(nbr, base, slab_lo, count, start):
+    """Move each slab's region of nbr down to follow the previous one: start[k] = first partner of k (CSR)."""
+    at = 0
+    for s in range(slab_lo.shape[0] - 1):
+        src = base[s]
+        for k in range(slab_lo[s], slab_lo[s + 1]):
+            start[k] = at
+            for e in range(count[k]):  # at <= src: a forward copy never overwrites what it has still to read
+                nbr[at + e] = nbr[src + e]
+            at += count[k]
+            src += count[k]
+    start[start.shape[0] - 1] = at
+
+
+@njit(cache=True, parallel=True)
+def gather_moved(x, order, xb, xs, box, inv_box, periodic, limit2):
+    """xs[k] = x[order[k]], moved by whole box lengths to lie nearest xb[k]; the number farther than √limit2 from it.
+
+    In a periodic box xs[k] = x − L rint((x − xb[k]) / L): the positions continue those
+    of the build (``xb``, wrapped into the box) through any wrap since, so that a pair
+    listed without an image (see :func:`search_rows`) needs none until the next build.
+    """
+    moved = 0
+    for k in prange(order.shape[0]):
+        i = order[k]
+        r2 = 0.0
+        for r in range(3):
+            y = x[i, r]
+            if periodic:
+                y -= box[r] * np.rint((y - xb[k, r]) * inv_box[r])
+            xs[k, r] = y
+            r2 += (y - xb[k, r]) ** 2
+        if not (r2 <= limit2):  # NaN counts as moved
+            moved += 1
+    return moved
+
+
+@njit(cache=True, parallel=True)
+def differing_wrapped(x, order, xs, box, inv_box, periodic, tolerance):
+    """How many coordinates of x[order[k]] differ from xs[k], other than by a wrap into the box.
+
+    A coordinate is the same when it is equal, or, in a periodic box, when it differs by
+    a non-zero multiple of the edge L to within ``tolerance`` (the particle was wrapped).
+    """
+    bad = 0
+    for k in prange(order.shape[0]):
+        i = order[k]
+        for r in range(3):
+            d = x[i, r] - xs[k, r]
+            if d == 0.0:
+                continue
+            if periodic:
+                w = np.rint(d * inv_box[r])
+                if w != 0.0 and abs(d - box[r] * w) <= tolerance:
+                    continue
+            bad += 1
+    return bad
+
+
+# -- evaluation ---------------------------------------------------------------------------
+@njit(cache=True, parallel=True)
+def entry_lengths(xs, nbr, start, plain, box, inv_box, rc2, out):
+    """out[e] = l of list entry e when |d|² < rc2, else −1 (beyond the cutoff): the lengths for a NumPy profile."""
+    for k in prange(start.shape[0] - 1):
+        for e in range(start[k], start[k + 1]):
+            d0, d1, d2 = entry_separation(xs, k, nbr[e], e >= start[k] + plain[k], box, inv_box)
+            r2 = d0 * d0 + d1 * d1 + d2 * d2
+            out[e] = math.sqrt(r2) if r2 < rc2 else -1.0
+
+
+@njit(cache=True, parallel=True)
+def pair_forces(xs, nbr, start, plain, slab_lo, next_slab, box, inv_box, rc2, kind, eps4, sigma2, shift, dphi, energy,
+                fs, slab_energy):  # fmt: skip
+    """fs[k] = Σ the forces of the pairs of k closer than rc; slab_energy[s] = Σ φ over slab s's pairs (if ``energy``).
+
+    For each pair (k, j) of the list with l < rc, the force of the radial φ(l) lifted by
+    ``_kernels.axial_force_at``::
+
+        f_k −= φ′(l) u,   f_j += φ′(l) u
+
+    φ′ from :func:`lj_profile` (``kind`` = LENNARD_JONES) or dphi[e] (PER_ENTRY; energy 0
+    then, the caller sums φ itself). Even slabs in parallel, then odd slabs: see the module.
+    """
+    S = slab_lo.shape[0] - 1
+    for colour in range(2):
+        for t in prange((S - colour + 1) // 2):
+            s = 2 * t + colour
+            if colour == 0:  # slab s and the next are written by s first: s clears them (every slab is one of them)
+                for q in (s, next_slab[s]):
+                    if q >= 0:
+                        for k in range(slab_lo[q], slab_lo[q + 1]):
+                            fs[k, 0] = 0.0
+                            fs[k, 1] = 0.0
+                            fs[k, 2] = 0.0
+            U = 0.0
+            for k in range(slab_lo[s], slab_lo[s + 1]):
+                y0, y1, y2 = xs[k, 0], xs[k, 1], xs[k, 2]  # (entry_separation, with x_k loaded once)
+                g0 = 0.0
+                g1 = 0.0
+                g2 = 0.0
+                split = start[k] + plain[k]  # the partners listed with an image of the box follow
+                for e in range(start[k], start[k + 1]):
+                    j = nbr[e]
+                    d0 = y0 - xs[j, 0]
+                    d1 = y1 - xs[j, 1]
+                    d2 = y2 - xs[j, 2]
+                    if e >= split:
+                        d0 -= box[0] * np.rint(d0 * inv_box[0])
+                        d1 -= box[1] * np.rint(d1 * inv_box[1])
+                        d2 -= box[2] * np.rint(d2 * inv_box[2])
+                    r2 = d0 * d0 + d1 * d1 + d2 * d2
+                    if r2 >= rc2:
+                        continue
+                    frame = image_frame(d0, d1, d2, r2)
+                    if kind == LENNARD_JONES:
+                        phi, dp, _ = lj_profile(frame[0], eps4, sigma2, shift)
+                        if energy:
+                            U += phi
+                    else:
+                        dp = dphi[e]
+                    F0, F1, F2 = kern.axial_force_at(frame, kern.TABLE, dp, 0.0, 0.0)
+                    g0 -= F0
+                    g1 -= F1
+                    g2 -= F2
+                    fs[j, 0] += F0
+                    fs[j, 1] += F1
+                    fs[j, 2] += F2
+                fs[k, 0] += g0
+                fs[k, 1] += g1
+                fs[k, 2] += g2
+            slab_energy[s] = U
+
+
+@njit(cache=True, parallel=True)
+def pair_blocks(xs, nbr, start, plain, box, inv_box, rc2, kind, eps4, sigma2, dphi, d2phi, definite, K):
+    """K[e] = ∂f_k/∂p_k of every list entry e = (k, j), by ``_kernels.axial_blocks_at`` (zero beyond rc)::
+
+        ∂f_k/∂p_k = −[φ″(l) u uᵀ + (φ′(l) / l) (I − u uᵀ)]
+
+    With ``definite`` φ″ and φ′/l are clamped at 0 (negative semi-definite). The other
+    blocks of the pair are ±K[e] (``assembly.PAIR_SIGNS``).
+    """
+    n = start.shape[0] - 1
+    for c in prange((n + BLOCK_CHUNK - 1) // BLOCK_CHUNK):
+        Kt = np.empty((1, 3, 3))
+        Dt = np.empty((1, 3, 3))
+        for k in range(c * BLOCK_CHUNK, min(n, (c + 1) * BLOCK_CHUNK)):
+            for e in range(start[k], start[k + 1]):
+                d0, d1, d2 = entry_separation(xs, k, nbr[e], e >= start[k] + plain[k], box, inv_box)
+                r2 = d0 * d0 + d1 * d1 + d2 * d2
+                if r2 >= rc2:
+                    for r in range(3):
+                        for q in range(3):
+                            K[e, r, q] = 0.0
+                    continue
+                frame = image_frame(d0, d1, d2, r2)
+                if kind == LENNARD_JONES:
+                    _, dp, d2p = lj_profile(frame[0], eps4, sigma2, 0.0)
+                else:
+                    dp, d2p = dphi[e], d2phi[e]
+                kern.axial_blocks_at(frame, kern.TABLE, dp, d2p, 0.0, definite, Kt, Dt, 0)
+                for r in range(3):
+                    for q in range(3):
+                        K[e, r, q] = Kt[0, r, q]
+
+
+@njit(cache=True, parallel=True)
+def scatter_add(fs, order, f):
+    """f[order[k]] += fs[k] (order is a permutation: no two threads write one row)."""
+    for k in prange(order.shape[0]):
+        i = order[k]
+        f[i, 0] += fs[k, 0]
+        f[i, 1] += fs[k, 1]
+        f[i, 2] += fs[k, 2]
+
+
+# -- the list -----------------------------------------------------------------------------
+#: Cells have an edge of at least (rc + skin) / CELLS_PER_REACH (a stencil of ±CELLS_PER_REACH cells).
+CELLS_PER_REACH = 2
+#: At most CELL_LIMIT_PER_PARTICLE n + 64 cells (a sparse gas gets larger cells, not a huge grid).
+CELL_LIMIT_PER_PARTICLE = 2
+#: Relative margin on the cell edge and the stencil, so that rounding never loses a partner.
+MARGIN = 1e-8
+#: Regions of the search buffer hold this much more than the partners per particle of the last build, plus 4.
+SLACK = 1.15
+
+
+class Grid:
+    """The cells, stencil and slabs of one build (see the module's docstring).
+
+    Attributes (axes permuted: the slab axis first, the rows' axis last)
+    ----------
+    axes : (3,) int64, the axes in that order
+    lo, inv_h : (3,) float64, the grid's corner and 1 / cell edge along each permuted axis
+    nc : (3,) int64, cells along each permuted axis
+    stencil : (T, 3) int64, the cell offsets searched
+    rows : (R, 3) int64, the stencil as rows (o0, o1, w): offsets (o0, o1, −w … w)
+    by_rows : bool, whether :func:`search_rows` applies (no periodic axis of fewer than 2 w + 1 cells)
+    slab_of_layer : (nc[0],) int64, the slab of each cell layer
+    next_slab : (S,) int64, the slab into which each slab's pairs reach (−1: none)
+    slab_cells : (S + 1,) int64, slab s holds the cells slab_cells[s]:slab_cells[s + 1]
+    """
+
+    def __init__(self, x: np.ndarray, box: np.ndarray | None, reach: float) -> None:
+        n = x.shape[0]
+        limit = CELL_LIMIT_PER_PARTICLE * n + 64
+        h0 = reach / CELLS_PER_REACH * (1.0 + MARGIN)
+        if box is not None:
+            lo = np.zeros(3)
+            while True:
+                nc = np.maximum(1, np.floor(box / h0)).astype(np.int64)
+                if nc.prod() <= limit:
+                    break
+                h0 *= 1.25
+            h = box / nc
+        else:
+            finite = x[np.isfinite(x).all(axis=1)]
+            lo = finite.min(axis=0) if len(finite) else np.zeros(3)
+            extent = finite.max(axis=0) - lo if len(finite) else np.zeros(3)
+            while True:
+                nc = (np.floor(extent / h0) + 1).astype(np.int64)
+                if nc.prod() <= limit:
+                    break
+                h0 *= 1.25
+            h = np.full(3, h0)
+        # ⌈reach / h⌉ cells reach every partner; h > reach / 2 (1 + MARGIN) keeps this at 2 through rounding
+        reaches = np.maximum(1, np.ceil(reach / h * (1.0 + 0.1 * MARGIN))).astype(np.int64)
+        a = int(np.argmax(nc // reaches))
+        axes = np.array([a] + [d for d in range(3) if d != a], dtype=np.int64)
+        self.axes = axes
+        self.lo, self.inv_h, self.nc = lo[axes].copy(), 1.0 / h[axes], nc[axes].copy()
+        h, reaches = h[axes], reaches[axes]
+        few = (2 * reaches + 1 > self.nc) if box is not None else np.zeros(3, dtype=bool)
+        self.by_rows = not few.any()
+        ranges = []
+        for t in range(3):
+            if few[t]:  # each residue modulo nc once, nearest to 0
+                first = -((int(self.nc[t]) - 1) // 2)
+                ranges.append(np.arange(first, first + self.nc[t]))
+            else:
+                ranges.append(np.arange(-reaches[t], reaches[t] + 1))
+        o = np.stack(np.meshgrid(*ranges, indexing="ij"), axis=-1).reshape(-1, 3)
+        gap = np.maximum(np.abs(o) - 1, 0) * h  # the least distance between the home cell and the cell at o
+        o = o[(gap**2).sum(axis=1) < reach**2 * (1.0 + MARGIN)]
+        self.stencil = np.ascontiguousarray(o, dtype=np.int64)
+        heads, inverse = np.unique(o[:, :2], axis=0, return_inverse=True)
+        widths = np.zeros(len(heads), dtype=np.int64)
+        np.maximum.at(widths, inverse.ravel(), np.abs(o[:, 2]))
+        self.rows = np.ascontiguousarray(np.column_stack([heads, widths]), dtype=np.int64)
+        s0 = max(1, int(self.nc[0] // reaches[0]))  # slabs at least (rc + skin) thick, at most
+        if s0 >= 8:  # a multiple of 4: an even number of slabs of each colour, to share between threads
+            S = s0 - s0 % 4
+        elif box is not None:  # a ring of slabs: even, so that the two colours alternate round it
+            S = s0 - s0 % 2 if s0 >= 4 else min(s0, 2)
+        else:
+            S = s0
+        if box is not None and S >= 3:
+            nxt = [(s + 1) % S for s in range(S)]
+        else:
+            nxt = [s + 1 if s + 1 < S else -1 for s in range(S)]
+        self.slabs = S
+        self.slab_of_layer = np.arange(self.nc[0], dtype=np.int64) * S // self.nc[0]
+        first_layer = np.searchsorted(self.slab_of_layer, np.arange(S + 1))
+        self.slab_cells = (first_layer * self.nc[1] * self.nc[2]).astype(np.int64)
+        self.next_slab = np.array(nxt, dtype=np.int64)
+
+    @property
+    def cells(self) -> int:
+        """Number of cells."""
+        return int(self.nc.prod())
+
+
+class VerletList:
+    """A half Verlet list of the pairs closer than r_s = cutoff + skin, rebuilt when needed.
+
+    The list is rebuilt (:meth:`build`) when some particle has moved more than skin / 2
+    since the last build (positions continued through wraps, :func:`gather_moved`): then
+    no pair closer than the cutoff can be missing, since the two particles have each
+    moved at most skin / 2 (Verlet 1967).
+
+    Parameters
+    ----------
+    cutoff, skin : float (length)
+    n : int, the number of particles
+    box : None or (3,) float64, the periodic box
+    exclude : (m, 2) int64, pairs never listed
+
+    Attributes
+    ----------
+    order : (n,) int64, order[k] = the particle at sorted position k (None before the first build)
+    xs : (n, 3) float64, the positions of the last evaluation in sorted order, continued from ``xb``
+    xb : (n, 3) float64, the positions of the last build in sorted order, wrapped into the box
+    start, nbr : the CSR list over sorted positions (int64 (n + 1,), int32 (capacity,))
+    plain : (n,) int32, how many of each particle's partners come first, listed without an image
+    builds : int, number of builds; build_seconds : float, time spent in them
+    """
+
+    def __init__(self, cutoff: float, skin: float, n: int, box: np.ndarray | None, exclude: np.ndarray) -> None:
+        self.cutoff, self.skin, self.reach = cutoff, skin, cutoff + skin
+        self.n = n
+        self.periodic = box is not None
+        self.box = np.array(box, dtype=np.float64) if self.periodic else np.zeros(3)
+        self.inv_box = 1.0 / self.box if self.periodic else np.zeros(3)
+        #: Two positions are the same one wrapped when they differ by a multiple of L to this.
+        self.tolerance = 8.0 * np.finfo(float).eps * float(self.box.max()) if self.periodic else 0.0
+        both = np.concatenate([exclude, exclude[:, ::-1]]) if len(exclude) else np.zeros((0, 2), dtype=np.int64)
+        both = both[np.lexsort((both[:, 1], both[:, 0]))]
+        self.ex_start = np.concatenate([[0], np.cumsum(np.bincount(both[:, 0], minlength=n))]).astype(np.int64)
+        self.ex_list = np.ascontiguousarray(both[:, 1], dtype=np.int64)
+        self.builds = 0
+        self.build_seconds = 0.0
+        self.order: np.ndarray | None = None
+        self.xs = np.empty((n, 3))
+        self.xb = np.empty((n, 3))
+        self.start = np.zeros(n + 1, dtype=np.int64)
+        self.plain = np.zeros(n, dtype=np.int32)
+        self.nbr = np.empty(0, dtype=np.int32)
+        self.slab_lo = np.zeros(2, dtype=np.int64)
+        self.grid: Grid | None = None
+        self._per_particle: float | None = None
+        self._pairs: np.ndarray | None = None
+
+    @property
+    def size(self) -> int:
+        """Number of pairs in the list."""
+        return int(self.start[-1])
+
+    def update(self, x: np.ndarray) -> bool:
+        """Make ``xs`` hold x in sorted order and the list valid for x; True if ``xs`` held x already.
+
+        "Already" means every coordinate equal to the last evaluation's, or, in a periodic
+        box, differing by a non-zero multiple of the edge to within ``tolerance`` (the
+        particle wrapped back into the box): the same physical positions.
+        """
+        if self.order is None:
+            self.build(x)
+            return False
+        if differing_wrapped(x, self.order, self.xs, self.box, self.inv_box, self.periodic, self.tolerance) == 0:
+            return True
+        limit = 0.5 * self.skin
+        if gather_moved(x, self.order, self.xb, self.xs, self.box, self.inv_box, self.periodic, limit * limit):
+            self.build(x)
+        return False
+
+    def build(self, x: np.ndarray) -> None:
+        """Sort the particles into cells and search the stencil of each (the module's docstring)."""
+        t0 = time.perf_counter()
+        n = self.n
+        g = Grid(x, self.box if self.periodic else None, self.reach)
+        cells = np.empty(n, dtype=np.int64)
+        cell_of(x, g.lo, g.inv_h, g.nc, g.axes, self.box, self.inv_box, self.periodic, cells)
+        order = np.empty(n, dtype=np.int64)
+        cell_start = np.empty(g.cells + 1, dtype=np.int64)
+        sort_by_cell(cells, g.cells, order, cell_start)
+        del cells
+        gather_wrapped(x, order, self.box, self.inv_box, self.periodic, self.xb)
+        self.xs[...] = self.xb
+        slab_lo = np.ascontiguousarray(cell_start[g.slab_cells])
+        if self._per_particle is None:  # the first build: half the partners of a uniform density
+            volume = float(np.prod(g.nc / g.inv_h))  # the box, or the grid round the particles
+            self._per_particle = min(n, 2.0 * np.pi / 3.0 * self.reach**3 * n / volume)
+        cap = np.diff(slab_lo) * int(np.ceil(SLACK * self._per_particle + 4)) + 64
+        count = np.empty(n, dtype=np.int64)
+        needed = np.zeros(g.slabs, dtype=np.int64)
+        reach2 = self.reach**2
+        for _ in range(2):
+            base = np.concatenate([[0], np.cumsum(cap)[:-1]]).astype(np.int64)
+            total = int(cap.sum())
+            if self.nbr.shape[0] < total:
+                self.nbr = np.empty(0, dtype=np.int32)  # the old one freed before the larger one is made
+                self.nbr = np.empty(total, dtype=np.int32)
+            if g.by_rows:
+                search_rows(self.xb, cell_start, g.nc, g.axes, g.rows, g.slab_cells, g.slab_of_layer, g.next_slab,
+                            self.box, self.periodic, reach2, order, self.ex_start, self.ex_list, base, cap, self.nbr,
+                            count, self.plain, needed)  # fmt: skip
+            else:
+                search_cells(self.xb, cell_start, g.nc, g.stencil, g.slab_cells, g.slab_of_layer, g.next_slab,
+                             self.box, self.inv_box, reach2, order, self.ex_start, self.ex_list, base, cap, self.nbr,
+                             count, self.plain, needed)  # fmt: skip
+            if (needed <= cap).all():
+                break
+            cap = needed + 64  # the exact need, found by the first search
+        compact(self.nbr, base, slab_lo, count, self.start)
+        self.order, self.slab_lo, self.grid = order, slab_lo, g
+        self._per_particle = self.size / n
+        self._pairs = None
+        self.builds += 1
+        self.build_seconds += time.perf_counter() - t0
+
+    def pairs(self) -> np.ndarray:
+        """The listed pairs as particle indices, (m, 2) int64: one new array per build, the same one until the next."""
+        if self._pairs is None:
+            k = np.repeat(self.order, np.diff(self.start))
+            self._pairs = np.stack([k, self.order[self.nbr[: self.size]]], axis=1)
+        return self._pairs
