@@ -95,14 +95,7 @@ def image_separation(xa, i, xb, j, box, inv_box, periodic):
 @njit(cache=True, inline="always")
 def entry_separation(xs, k, j, image, box, inv_box):
     """d = xs[k] − xs[j] of a list entry, by minimum image if the entry is one listed with an ``image``."""
-    d0 = xs[k, 0] - xs[j, 0]
-    d1 = xs[k, 1] - xs[j, 1]
-    d2 = xs[k, 2] - xs[j, 2]
-    if image:
-        d0 -= box[0] * np.rint(d0 * inv_box[0])
-        d1 -= box[1] * np.rint(d1 * inv_box[1])
-        d2 -= box[2] * np.rint(d2 * inv_box[2])
-    return d0, d1, d2
+    return image_separation(xs, k, xs, j, box, inv_box, image)
 
 
 @njit(cache=True, inline="always")
