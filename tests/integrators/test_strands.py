@@ -267,3 +267,18 @@ def test_per_particle_blocks_of_a_user_term_are_laid_out_once(monkeypatch):
     )
     pt.Simulator(s, 1 / 240, "implicit_euler", solver="strands").step(10)
     assert len(layouts) == 1
+
+
+def test_a_system_coupled_far_along_its_numbering_is_not_a_strand():
+    """A liquid numbered as one chain would be one band as wide as the system: the general path takes it."""
+    from potentia.integrators.strands import MAX_BANDWIDTH
+
+    x = np.stack([np.arange(40.0), np.zeros(40), np.zeros(40)], axis=1)
+    pairs = np.array([[i, i + 1] for i in range(39)] + [[0, MAX_BANDWIDTH + 5]])
+    s = pt.ParticleSystem(x)
+    s.add(pt.Spring(pairs, 1.0))
+    with pytest.raises(ValueError, match=rf"Spring couples particles {MAX_BANDWIDTH + 5} places apart"):
+        pt.Simulator(s, 0.01, "implicit_euler", solver="strands").step()
+    sim = pt.Simulator(s, 0.01, "implicit_euler")
+    sim.step()
+    assert sim.integrator.last_solver != "strands"

@@ -59,6 +59,8 @@ from ._band import add_block, cholesky, cholesky_solve, symv
 #: An element joining particles at most this many places apart along the
 #: numbering holds them on one strand (bend triples span 2).
 MAX_SPAN = 3
+#: Widest half-bandwidth (in particles) of a strand the band solver takes; wider systems take the general path.
+MAX_BANDWIDTH = 16
 #: Elements of a term of the user's own whose blocks are not symmetric to this
 #: relative tolerance make the strand solver decline (Cholesky needs A = Aᵀ).
 SYMMETRY_TOLERANCE = 1e-10
@@ -247,6 +249,10 @@ class StrandPlan:
             if problem:
                 raise NotStrandShaped(problem, user_term=not _is_builtin(t))
         self.q = max([1] + [int((hi - lo).max(initial=0)) for lo, hi in bounds])  # half-bandwidth in particles
+        if self.q > MAX_BANDWIDTH:  # a liquid or a sheet numbered as one "strand": not a band worth solving
+            widest = max(range(len(bounds)), key=lambda k: int((bounds[k][1] - bounds[k][0]).max(initial=0)))
+            raise NotStrandShaped(f"{labelled[widest][0].label} couples particles {self.q} places apart along the "
+                                  f"numbering, more than the {MAX_BANDWIDTH} a strand's band may span")  # fmt: skip
         S = len(self.offsets) - 1
         # families, in strand order (the pairs' bounds come first in ``bounds``, then the bends')
         lows = [lo for lo, _ in bounds]
