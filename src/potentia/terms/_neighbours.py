@@ -197,21 +197,30 @@ def excluded(i, j, ex_start, ex_list):
 
 
 @njit(cache=True, inline="always")
+def _candidate(d0, d1, d2, k, j, reach2, has_ex, order, ex_start, ex_list, nbr, at, end):
+    """Write j at nbr[at] (if there is room) and return 1 if |d|² < reach2 and (k, j) is not excluded, else 0.
+
+    j is written whether kept or not, so that the scan has no branch on the distance.
+    """
+    inside = d0 * d0 + d1 * d1 + d2 * d2 < reach2
+    if has_ex and inside and excluded(order[k], order[j], ex_start, ex_list):
+        inside = False
+    if at < end:
+        nbr[at] = j
+    return 1 if inside else 0
+
+
+@njit(cache=True, inline="always")
 def _scan(xb, k, lo, hi, seg_t, g, reach2, has_ex, order, ex_start, ex_list, nbr, pos, end):
     """Append to nbr[pos:end] the j in [lo, hi) with |(x_k − x_j) − t|² < reach2 (t = seg_t[g]); return how many."""
     y0, y1, y2 = xb[k, 0], xb[k, 1], xb[k, 2]
     t0, t1, t2 = seg_t[g, 0], seg_t[g, 1], seg_t[g, 2]
     found = 0
-    for j in range(lo, hi):  # j is written at the next slot whether kept or not: no branch on the distance
+    for j in range(lo, hi):
         d0 = (y0 - xb[j, 0]) - t0
         d1 = (y1 - xb[j, 1]) - t1
         d2 = (y2 - xb[j, 2]) - t2
-        inside = d0 * d0 + d1 * d1 + d2 * d2 < reach2
-        if has_ex and inside and excluded(order[k], order[j], ex_start, ex_list):
-            inside = False
-        if pos + found < end:
-            nbr[pos + found] = j
-        found += 1 if inside else 0
+        found += _candidate(d0, d1, d2, k, j, reach2, has_ex, order, ex_start, ex_list, nbr, pos + found, end)
     return found
 
 
@@ -347,12 +356,8 @@ def search_cells(xb, cell_start, nc, stencil, slab_cells, slab_of_layer, next_sl
                     q = nb[t]
                     for j in range(k + 1 if q == c else cell_start[q], cell_start[q + 1]):
                         d0, d1, d2 = image_separation(xb, k, xb, j, box, inv_box, True)
-                        inside = d0 * d0 + d1 * d1 + d2 * d2 < reach2
-                        if has_ex and inside and excluded(order[k], order[j], ex_start, ex_list):
-                            inside = False
-                        if pos + found < end:
-                            nbr[pos + found] = j
-                        found += 1 if inside else 0
+                        found += _candidate(d0, d1, d2, k, j, reach2, has_ex, order, ex_start, ex_list, nbr,
+                                            pos + found, end)  # fmt: skip
                 plain[k] = 0
                 count[k] = found
                 pos += found
