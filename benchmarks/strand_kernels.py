@@ -29,7 +29,7 @@ from potentia.terms import _kernels as kern
 def _springs(x, v, pk, pl, p0, p1, kd, f, tK, tD):
     for e in range(pk.shape[0]):
         i, j = pk[e], pl[e]
-        frame = kern.axial_frame(x, v, i, x, v, j)
+        frame = kern.axial_frame(x, v, i, x, v, j, kern.OPEN_SPACE)
         F0, F1, F2 = kern.axial_force_at(frame, kern.SPRING, p0[e], p1[e], kd[e])
         f[i, 0] -= F0
         f[j, 0] += F0
@@ -39,7 +39,7 @@ def _springs(x, v, pk, pl, p0, p1, kd, f, tK, tD):
 @njit
 def _bends(x, i0, i1, i2, k, c0, s0, f, t9):
     for e in range(i0.shape[0]):
-        frame = kern.bend_frame(x, i0[e], i1[e], i2[e])
+        frame = kern.bend_frame(x, i0[e], i1[e], i2[e], kern.OPEN_SPACE)
         kern.bend_forces_at(frame, i0[e], i1[e], i2[e], k[e], c0[e], s0[e], f)
         kern.bend_blocks_gauss_newton_at(frame, k[e], c0[e], s0[e], t9, e % 64)
 

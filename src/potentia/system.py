@@ -34,8 +34,9 @@ class ParticleSystem:
         at the origin; None (default): open space. Particles that leave the
         box are wrapped back in after each step, and :attr:`images` counts the
         box lengths each has been moved by, so that x + images·L is the
-        unwrapped position. Pair terms that support a box (the cutoff pair
-        terms) measure minimum-image separations.
+        unwrapped position. Every pair and triple term measures its
+        separations by minimum image (``terms._kernels.separation``);
+        colliders, fields and hair interaction are in open space.
 
     Attributes
     ----------

@@ -306,6 +306,7 @@ class StrandPlan:
         self.fext = np.zeros((n, 3)) if others else _EMPTY_V
         self.x1 = np.zeros((n, 3))
         self.v1 = np.zeros((n, 3))
+        self._box = kern.image_box(system.box)
 
     @property
     def strands(self) -> int:
@@ -413,7 +414,8 @@ class StrandPlan:
         weights = _EMPTY_V if self.gravity is None else self.gravity._weights
         if self._vflat is None or self._vflat.base is not v:
             self._vflat = v.reshape(-1)  # a view of the same buffer, made once
-        inputs = (x, v, self._vflat, system.masses, system.fixed, _EMPTY_V if dvp is None else dvp, self.offsets,
+        inputs = (x, v, self._vflat, system.masses, system.fixed, _EMPTY_V if dvp is None else dvp, self._box,
+                  self.offsets,
                   self.blocks,
                   pk, pl, kinds, p0, p1, kd, pstart, *b, bstart, *self.spheres, *self.planes, self.drag, weights,
                   self.fext, *self._extra)  # fmt: skip
@@ -498,7 +500,7 @@ def _gather_pair(B, slots, out):
 
 @njit(cache=True, parallel=True)
 def strand_step(
-    h, definite, q, x, v, vflat, m, fixed, dvp, offsets, blocks,
+    h, definite, q, x, v, vflat, m, fixed, dvp, box, offsets, blocks,
     pk, pl, pkind, pp0, pp1, pkd, pstart,
     bi0, bi1, bi2, bk, bcos0, bsin0, bstart,
     centers, radii, sks, skd, vzero,
@@ -518,7 +520,8 @@ def strand_step(
         A Δv = b (band Cholesky),   v1 = v0 + Δv,   x1 = x0 + h v1
 
     ``dvp`` (n, 3) holds the prescribed Δv of driven particles (zero for fixed
-    ones), or is empty (0, 3) when nothing is driven.
+    ones), or is empty (0, 3) when nothing is driven. ``box`` is the kernels' periodic box
+    (``_kernels.image_box``): pairs and bends measure minimum images in it.
 
     ``failed[block]`` receives the first strand of the block whose A is not
     positive definite (its x1, v1 are then not written), or −1.
@@ -530,7 +533,7 @@ def strand_step(
         failed[blk] = -1
         for s in range(blocks[blk], blocks[blk + 1]):
             ok = _strand(
-                s, blk, h, definite, x, v, vflat, m, fixed, dvp, offsets, q,
+                s, blk, h, definite, x, v, vflat, m, fixed, dvp, box, offsets, q,
                 pk, pl, pkind, pp0, pp1, pkd, pstart,
                 bi0, bi1, bi2, bk, bcos0, bsin0, bstart,
                 centers, radii, sks, skd, vzero,
@@ -546,7 +549,7 @@ def strand_step(
 
 @njit(cache=True, fastmath=kern.CONTRACT)
 def _strand(
-    s, blk, h, definite, x, v, vflat, m, fixed, dvp, offsets, q,
+    s, blk, h, definite, x, v, vflat, m, fixed, dvp, box, offsets, q,
     pk, pl, pkind, pp0, pp1, pkd, pstart,
     bi0, bi1, bi2, bk, bcos0, bsin0, bstart,
     centers, radii, sks, skd, vzero,
@@ -583,7 +586,7 @@ def _strand(
     # radial pairs: springs (note §5) and power laws (note §4)
     for e in range(pstart[s], pstart[s + 1]):
         i, j = pk[e], pl[e]
-        frame = kern.axial_frame(x, v, i, x, v, j)
+        frame = kern.axial_frame(x, v, i, x, v, j, box)
         F0, F1, F2 = kern.axial_force_at(frame, pkind[e], pp0[e], pp1[e], pkd[e])
         f[i, 0] -= F0
         f[i, 1] -= F1
@@ -600,7 +603,7 @@ def _strand(
             add_block(L, q, lj, li, B, -1.0)
     # bend triples (note §6)
     for e in range(bstart[s], bstart[s + 1]):
-        frame = kern.bend_frame(x, bi0[e], bi1[e], bi2[e])
+        frame = kern.bend_frame(x, bi0[e], bi1[e], bi2[e], box)
         kern.bend_forces_at(frame, bi0[e], bi1[e], bi2[e], bk[e], bcos0[e], bsin0[e], f)
         if definite:
             kern.bend_blocks_gauss_newton_at(frame, bk[e], bcos0[e], bsin0[e], t9, blk)
@@ -615,7 +618,7 @@ def _strand(
         for i in range(a0, a0 + P):
             if kern.contact_free(x, i, centers, c, radii[c]):
                 continue  # outside: no force and zero blocks (the CONTACT profile)
-            frame = kern.axial_frame(x, v, i, centers, vzero, c)
+            frame = kern.axial_frame(x, v, i, centers, vzero, c, kern.OPEN_SPACE)  # a collider: no images
             F0, F1, F2 = kern.axial_force_at(frame, kern.CONTACT, sks[c], radii[c], skd[c])
             f[i, 0] -= F0
             f[i, 1] -= F1

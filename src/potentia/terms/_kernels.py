@@ -21,6 +21,12 @@ Kernels take the two end points from separate arrays (``xa[ia]`` and
 particles against a fixed point (the sphere collider, where xb holds the
 centre).
 
+**Periodic boxes.** Every kernel of a pair or a triple measures its
+separations with :func:`separation`, the minimum image d − L rint(d / L) in
+an orthorhombic periodic box. The box reaches the kernels as the (2, 3) array
+``box`` = [L; 1/L] of :func:`image_box`, rows of zeros in open space (and for
+a particle against a collider's own point, which is not a pair of particles).
+
 Degenerate geometry (NOTES.md, "Degenerate cases"): when ``l <=
 COINCIDENT`` the direction u is undefined. The element then exerts no force
 and contributes zero blocks: the force's average over all directions, and
@@ -40,6 +46,40 @@ CONTRACT = {"contract"}
 
 #: Separation (length units) at or below which two points count as coincident.
 COINCIDENT = 1e-30
+
+#: The kernels' ``box`` of open space (see :func:`image_box`).
+OPEN_SPACE = np.zeros((2, 3))
+OPEN_SPACE.flags.writeable = False
+
+
+def image_box(box) -> np.ndarray:
+    """The kernels' (2, 3) ``box`` argument [L; 1/L] of a periodic box's edges L (3,); :data:`OPEN_SPACE` for None."""
+    if box is None:
+        return OPEN_SPACE
+    edges = np.asarray(box, dtype=np.float64)
+    return np.ascontiguousarray(np.stack([edges, 1.0 / edges]))
+
+
+@njit(cache=True, inline="always")
+def minimum_image(d0, d1, d2, L, inv):
+    """d − L rint(d / L), componentwise (inv = 1/L): the shortest of the separations d + nL, n integer.
+
+    It is the separation of the two nearest images in an orthorhombic periodic box, exact
+    while every |d_r| < L_r / 2 is as far as any pair term reaches.
+    """
+    return d0 - L[0] * np.rint(d0 * inv[0]), d1 - L[1] * np.rint(d1 * inv[1]), d2 - L[2] * np.rint(d2 * inv[2])
+
+
+@njit(cache=True, inline="always")
+def separation(xa, i, xb, j, box):
+    """d = xa[i] − xb[j], by :func:`minimum_image` in a periodic box (``box`` of :func:`image_box`)."""
+    d0 = xa[i, 0] - xb[j, 0]
+    d1 = xa[i, 1] - xb[j, 1]
+    d2 = xa[i, 2] - xb[j, 2]
+    if box[1, 0] != 0.0:
+        return minimum_image(d0, d1, d2, box[0], box[1])
+    return d0, d1, d2
+
 
 # Radial profiles φ(l) of :func:`radial_profile`, selected per kernel call.
 SPRING = 0  # φ = p0/2 (l − p1)²: a spring of stiffness p0 and rest length p1
@@ -85,13 +125,17 @@ def partition(elements, n, blocks):
 
 
 @njit(cache=True, parallel=True)
-def element_lengths(xa, ia, xb, ib, out):
-    """out[e] = l = |xa[ia[e]] − xb[ib[e]]|."""
+def element_separations(xa, ia, xb, ib, box, out):
+    """out[e] = d = xa[ia[e]] − xb[ib[e]] (m, 3), minimum images in a periodic ``box`` (:func:`separation`)."""
     for e in prange(ia.shape[0]):
-        i, j = ia[e], ib[e]
-        d0 = xa[i, 0] - xb[j, 0]
-        d1 = xa[i, 1] - xb[j, 1]
-        d2 = xa[i, 2] - xb[j, 2]
+        out[e, 0], out[e, 1], out[e, 2] = separation(xa, ia[e], xb, ib[e], box)
+
+
+@njit(cache=True, parallel=True)
+def element_lengths(xa, ia, xb, ib, box, out):
+    """out[e] = l = |xa[ia[e]] − xb[ib[e]]| (minimum image in a periodic ``box``)."""
+    for e in prange(ia.shape[0]):
+        d0, d1, d2 = separation(xa, ia[e], xb, ib[e], box)
         out[e] = math.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
 
 
@@ -134,14 +178,11 @@ def contact_free(xa, i, xb, j, radius):
 
 
 @njit(cache=True)
-def radial_energy(xa, ia, xb, ib, kind, p0, p1):
+def radial_energy(xa, ia, xb, ib, box, kind, p0, p1):
     """U = Σ_e φ(l_e) for the SPRING, POWER and CONTACT profiles (serial: a fixed summation order)."""
     U = 0.0
     for e in range(ia.shape[0]):
-        i, j = ia[e], ib[e]
-        d0 = xa[i, 0] - xb[j, 0]
-        d1 = xa[i, 1] - xb[j, 1]
-        d2 = xa[i, 2] - xb[j, 2]
+        d0, d1, d2 = separation(xa, ia[e], xb, ib[e], box)
         l = math.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
         if kind == SPRING:
             U += 0.5 * p0[e] * (l - p1[e]) ** 2
@@ -153,11 +194,12 @@ def radial_energy(xa, ia, xb, ib, kind, p0, p1):
 
 
 @njit(cache=True, inline="always")
-def axial_frame(xa, va, i, xb, vb, j):
-    """(l, u, Δv) of the element xa[i] − xb[j]: l = |d|, u = d / l, Δv = va[i] − vb[j]; u = 0 for coincident points."""
-    d0 = xa[i, 0] - xb[j, 0]
-    d1 = xa[i, 1] - xb[j, 1]
-    d2 = xa[i, 2] - xb[j, 2]
+def axial_frame(xa, va, i, xb, vb, j, box):
+    """(l, u, Δv) of the element d = xa[i] − xb[j] (:func:`separation`): l = |d|, u = d / l, Δv = va[i] − vb[j].
+
+    u = 0 for coincident points.
+    """
+    d0, d1, d2 = separation(xa, i, xb, j, box)
     l = math.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
     dv = (va[i, 0] - vb[j, 0], va[i, 1] - vb[j, 1], va[i, 2] - vb[j, 2])
     if l <= COINCIDENT:
@@ -186,15 +228,15 @@ def axial_force_at(frame, kind, p0, p1, kd):
 
 
 @njit(cache=True, inline="always")
-def axial_force(xa, va, i, xb, vb, j, kind, p0, p1, kd):
+def axial_force(xa, va, i, xb, vb, j, box, kind, p0, p1, kd):
     """:func:`axial_force_at` of the element xa[i] − xb[j]."""
-    return axial_force_at(axial_frame(xa, va, i, xb, vb, j), kind, p0, p1, kd)
+    return axial_force_at(axial_frame(xa, va, i, xb, vb, j, box), kind, p0, p1, kd)
 
 
 @njit(cache=True, inline="always")
-def _add_axial(xa, va, ia, xb, vb, ib, kind, p0, p1, kd, e, fa, fb, both):
+def _add_axial(xa, va, ia, xb, vb, ib, box, kind, p0, p1, kd, e, fa, fb, both):
     i, j = ia[e], ib[e]
-    F0, F1, F2 = axial_force(xa, va, i, xb, vb, j, kind, p0[e], p1[e], kd[e])
+    F0, F1, F2 = axial_force(xa, va, i, xb, vb, j, box, kind, p0[e], p1[e], kd[e])
     fa[i, 0] -= F0
     fa[i, 1] -= F1
     fa[i, 2] -= F2
@@ -205,7 +247,7 @@ def _add_axial(xa, va, ia, xb, vb, ib, kind, p0, p1, kd, e, fa, fb, both):
 
 
 @njit(cache=True, parallel=True)
-def axial_forces(xa, va, ia, xb, vb, ib, kind, p0, p1, kd, order, starts, fa, fb, both):
+def axial_forces(xa, va, ia, xb, vb, ib, box, kind, p0, p1, kd, order, starts, fa, fb, both):
     """Add :func:`axial_force` of every element into fa (and, if ``both``, −it into fb).
 
     Blocks of :func:`partition` in parallel, then the boundary elements.
@@ -213,9 +255,9 @@ def axial_forces(xa, va, ia, xb, vb, ib, kind, p0, p1, kd, order, starts, fa, fb
     B = starts.shape[0] - 2
     for b in prange(B):
         for k in range(starts[b], starts[b + 1]):
-            _add_axial(xa, va, ia, xb, vb, ib, kind, p0, p1, kd, order[k], fa, fb, both)
+            _add_axial(xa, va, ia, xb, vb, ib, box, kind, p0, p1, kd, order[k], fa, fb, both)
     for k in range(starts[B], starts[B + 1]):
-        _add_axial(xa, va, ia, xb, vb, ib, kind, p0, p1, kd, order[k], fa, fb, both)
+        _add_axial(xa, va, ia, xb, vb, ib, box, kind, p0, p1, kd, order[k], fa, fb, both)
 
 
 @njit(cache=True, inline="always")
@@ -263,32 +305,33 @@ def axial_blocks_at(frame, kind, p0, p1, kd, definite, K, D, e):
 
 
 @njit(cache=True, inline="always")
-def axial_element_blocks(xa, va, i, xb, vb, j, kind, p0, p1, kd, definite, K, D, e):
+def axial_element_blocks(xa, va, i, xb, vb, j, box, kind, p0, p1, kd, definite, K, D, e):
     """:func:`axial_blocks_at` of the element xa[i] − xb[j]."""
-    axial_blocks_at(axial_frame(xa, va, i, xb, vb, j), kind, p0, p1, kd, definite, K, D, e)
+    axial_blocks_at(axial_frame(xa, va, i, xb, vb, j, box), kind, p0, p1, kd, definite, K, D, e)
 
 
 @njit(cache=True, parallel=True)
-def axial_blocks(xa, va, ia, xb, vb, ib, kind, p0, p1, kd, definite, K, D):
+def axial_blocks(xa, va, ia, xb, vb, ib, box, kind, p0, p1, kd, definite, K, D):
     """Blocks K[e] = ∂f_k/∂p_k and D[e] = ∂f_k/∂v_k of every element of :func:`axial_forces`.
 
     Each is :func:`axial_element_blocks`; the other blocks of an element are ±B (PAIR_SIGNS).
     """
     for e in prange(ia.shape[0]):
-        axial_element_blocks(xa, va, ia[e], xb, vb, ib[e], kind, p0[e], p1[e], kd[e], definite, K, D, e)
+        axial_element_blocks(xa, va, ia[e], xb, vb, ib[e], box, kind, p0[e], p1[e], kd[e], definite, K, D, e)
 
 
 @njit(cache=True, inline="always")
-def _add_linear(x, v, ik, il, ks, kd, e, f):
+def _add_linear(x, v, ik, il, box, ks, kd, e, f):
     i, j = ik[e], il[e]
+    d = separation(x, i, x, j, box)
     for r in range(3):
-        fr = ks[e] * (x[i, r] - x[j, r]) + kd[e] * (v[i, r] - v[j, r])
+        fr = ks[e] * d[r] + kd[e] * (v[i, r] - v[j, r])
         f[i, r] -= fr
         f[j, r] += fr
 
 
 @njit(cache=True, parallel=True)
-def linear_pair_forces(x, v, ik, il, ks, kd, order, starts, f):
+def linear_pair_forces(x, v, ik, il, box, ks, kd, order, starts, f):
     """Forces of the zero-rest-length damped spring C = p_k − p_l (note §5), added into f.
 
     f_k = −(ks (p_k − p_l) + kd (v_k − v_l)),   f_l = −f_k
@@ -296,19 +339,20 @@ def linear_pair_forces(x, v, ik, il, ks, kd, order, starts, f):
     B = starts.shape[0] - 2
     for b in prange(B):
         for k in range(starts[b], starts[b + 1]):
-            _add_linear(x, v, ik, il, ks, kd, order[k], f)
+            _add_linear(x, v, ik, il, box, ks, kd, order[k], f)
     for k in range(starts[B], starts[B + 1]):
-        _add_linear(x, v, ik, il, ks, kd, order[k], f)
+        _add_linear(x, v, ik, il, box, ks, kd, order[k], f)
 
 
 @njit(cache=True, inline="always")
-def bend_frame(x, p, q, s):
+def bend_frame(x, p, q, s, box):
     """(|a|, |b|, â·b̂, â, b̂) of a = p_q − p_p, b = p_s − p_q (note §6); â, b̂ as 3-tuples.
 
-    Returns |a| = |b| = 0 and â·b̂ = 1 when a segment is degenerate (length <= COINCIDENT).
+    a and b are minimum-image separations (:func:`separation`) in a periodic ``box``. Returns
+    |a| = |b| = 0 and â·b̂ = 1 when a segment is degenerate (length <= COINCIDENT).
     """
-    a0, a1, a2 = x[q, 0] - x[p, 0], x[q, 1] - x[p, 1], x[q, 2] - x[p, 2]
-    b0, b1, b2 = x[s, 0] - x[q, 0], x[s, 1] - x[q, 1], x[s, 2] - x[q, 2]
+    a0, a1, a2 = separation(x, q, x, p, box)
+    b0, b1, b2 = separation(x, s, x, q, box)
     la = math.sqrt(a0 * a0 + a1 * a1 + a2 * a2)
     lb = math.sqrt(b0 * b0 + b1 * b1 + b2 * b2)
     if la <= COINCIDENT or lb <= COINCIDENT:
@@ -366,13 +410,13 @@ def bend_weights(k, c, s, cos0, sin0):
 
 
 @njit(cache=True)
-def bend_angles(x, i0, i1, i2, cos_out, sin_out):
+def bend_angles(x, i0, i1, i2, box, cos_out, sin_out):
     """cos θ = â·b̂ and sin θ = |â × b̂| of every triple, a = p1 − p0, b = p2 − p1 (note §6).
 
     A degenerate triple has cos θ = 1, sin θ = 0.
     """
     for e in range(i0.shape[0]):
-        la, lb, c, ah, bh = bend_frame(x, i0[e], i1[e], i2[e])
+        la, lb, c, ah, bh = bend_frame(x, i0[e], i1[e], i2[e], box)
         cos_out[e] = c
         sin_out[e] = bend_sine(ah, bh) if la != 0.0 else 0.0
 
@@ -394,14 +438,14 @@ def bend_forces_at(frame, p, q, s, k, cos0, sin0, f):
 
 
 @njit(cache=True, inline="always")
-def bend_element_forces(x, i0, i1, i2, k, cos0, sin0, e, f):
+def bend_element_forces(x, i0, i1, i2, box, k, cos0, sin0, e, f):
     """Add the forces of triple e of :func:`bend_forces` into f."""
     p, q, s = i0[e], i1[e], i2[e]
-    bend_forces_at(bend_frame(x, p, q, s), p, q, s, k[e], cos0[e], sin0[e], f)
+    bend_forces_at(bend_frame(x, p, q, s, box), p, q, s, k[e], cos0[e], sin0[e], f)
 
 
 @njit(cache=True, parallel=True)
-def bend_forces(x, i0, i1, i2, k, cos0, sin0, order, starts, f):
+def bend_forces(x, i0, i1, i2, box, k, cos0, sin0, order, starts, f):
     """Forces of the bend spring U = k/2 (1 − cos(θ − θ0)) (note §6 for θ0 = 0), added into f.
 
     With c = â·b̂, g_a = ∂c/∂a = (b̂ − c â)/|a|, g_b = ∂c/∂b = (â − c b̂)/|b|
@@ -415,9 +459,9 @@ def bend_forces(x, i0, i1, i2, k, cos0, sin0, order, starts, f):
     B = starts.shape[0] - 2
     for b in prange(B):
         for j in range(starts[b], starts[b + 1]):
-            bend_element_forces(x, i0, i1, i2, k, cos0, sin0, order[j], f)
+            bend_element_forces(x, i0, i1, i2, box, k, cos0, sin0, order[j], f)
     for j in range(starts[B], starts[B + 1]):
-        bend_element_forces(x, i0, i1, i2, k, cos0, sin0, order[j], f)
+        bend_element_forces(x, i0, i1, i2, box, k, cos0, sin0, order[j], f)
 
 
 @njit(cache=True, fastmath=CONTRACT)
@@ -534,29 +578,29 @@ def bend_blocks_gauss_newton_at(frame, k, cos0, sin0, K, e):
 
 
 @njit(cache=True)
-def bend_element_blocks(x, p, q, s, k, cos0, sin0, K, e):
+def bend_element_blocks(x, p, q, s, box, k, cos0, sin0, K, e):
     """:func:`bend_blocks_at` of the triple (p, q, s)."""
-    bend_blocks_at(bend_frame(x, p, q, s), k, cos0, sin0, K, e)
+    bend_blocks_at(bend_frame(x, p, q, s, box), k, cos0, sin0, K, e)
 
 
 @njit(cache=True)
-def bend_element_blocks_gauss_newton(x, p, q, s, k, cos0, sin0, K, e):
+def bend_element_blocks_gauss_newton(x, p, q, s, box, k, cos0, sin0, K, e):
     """:func:`bend_blocks_gauss_newton_at` of the triple (p, q, s)."""
-    bend_blocks_gauss_newton_at(bend_frame(x, p, q, s), k, cos0, sin0, K, e)
+    bend_blocks_gauss_newton_at(bend_frame(x, p, q, s, box), k, cos0, sin0, K, e)
 
 
 @njit(cache=True, parallel=True)
-def bend_blocks(x, i0, i1, i2, k, cos0, sin0, K):
+def bend_blocks(x, i0, i1, i2, box, k, cos0, sin0, K):
     """Exact blocks K[e] (m, 3, 3, 3, 3) of every triple: :func:`bend_element_blocks`."""
     for e in prange(i0.shape[0]):
-        bend_element_blocks(x, i0[e], i1[e], i2[e], k[e], cos0[e], sin0[e], K, e)
+        bend_element_blocks(x, i0[e], i1[e], i2[e], box, k[e], cos0[e], sin0[e], K, e)
 
 
 @njit(cache=True, parallel=True)
-def bend_blocks_gauss_newton(x, i0, i1, i2, k, cos0, sin0, K):
+def bend_blocks_gauss_newton(x, i0, i1, i2, box, k, cos0, sin0, K):
     """Negative semi-definite blocks K[e] of every triple: :func:`bend_element_blocks_gauss_newton`."""
     for e in prange(i0.shape[0]):
-        bend_element_blocks_gauss_newton(x, i0[e], i1[e], i2[e], k[e], cos0[e], sin0[e], K, e)
+        bend_element_blocks_gauss_newton(x, i0[e], i1[e], i2[e], box, k[e], cos0[e], sin0[e], K, e)
 
 
 @njit(cache=True, inline="always")
@@ -601,18 +645,18 @@ def bend_damping_forces_at(frame, v, p, q, s, kd, f):
 
 
 @njit(cache=True, parallel=True)
-def bend_damping_forces(x, v, i0, i1, i2, kd, order, starts, f):
+def bend_damping_forces(x, v, i0, i1, i2, box, kd, order, starts, f):
     """:func:`bend_damping_forces_at` of every triple, added into f (blocks of :func:`partition` in parallel)."""
     B = starts.shape[0] - 2
     for b in prange(B):
         for j in range(starts[b], starts[b + 1]):
             e = order[j]
             p, q, s = i0[e], i1[e], i2[e]
-            bend_damping_forces_at(bend_frame(x, p, q, s), v, p, q, s, kd[e], f)
+            bend_damping_forces_at(bend_frame(x, p, q, s, box), v, p, q, s, kd[e], f)
     for j in range(starts[B], starts[B + 1]):
         e = order[j]
         p, q, s = i0[e], i1[e], i2[e]
-        bend_damping_forces_at(bend_frame(x, p, q, s), v, p, q, s, kd[e], f)
+        bend_damping_forces_at(bend_frame(x, p, q, s, box), v, p, q, s, kd[e], f)
 
 
 @njit(cache=True, fastmath=CONTRACT)
@@ -670,11 +714,11 @@ def bend_damping_blocks_at(frame, v, p, q, s, kd, definite, K, D, e):
 
 
 @njit(cache=True, parallel=True)
-def bend_damping_blocks(x, v, i0, i1, i2, kd, definite, K, D):
+def bend_damping_blocks(x, v, i0, i1, i2, box, kd, definite, K, D):
     """:func:`bend_damping_blocks_at` of every triple."""
     for e in prange(i0.shape[0]):
         p, q, s = i0[e], i1[e], i2[e]
-        bend_damping_blocks_at(bend_frame(x, p, q, s), v, p, q, s, kd[e], definite, K, D, e)
+        bend_damping_blocks_at(bend_frame(x, p, q, s, box), v, p, q, s, kd[e], definite, K, D, e)
 
 
 @njit(cache=True, parallel=True)
@@ -714,9 +758,9 @@ def copy_state(x, v, x1, v1):
 
 
 @njit(cache=True, inline="always")
-def _add_power_pair(x, w, i, j, k, alpha, f):
+def _add_power_pair(x, w, i, j, box, k, alpha, f):
     """f_i += F, f_j −= F with F = −k w_i w_j α l^(α−2) d, d = p_i − p_j (note §4, power law)."""
-    d0, d1, d2 = x[i, 0] - x[j, 0], x[i, 1] - x[j, 1], x[i, 2] - x[j, 2]
+    d0, d1, d2 = separation(x, i, x, j, box)
     l = math.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
     if l <= COINCIDENT:
         return
@@ -731,7 +775,7 @@ def _add_power_pair(x, w, i, j, k, alpha, f):
 
 
 @njit(cache=True, parallel=True)
-def all_pairs_power_forces(x, w, k, alpha, bounds, schedule, f):
+def all_pairs_power_forces(x, w, box, k, alpha, bounds, schedule, f):
     """Forces of U = Σ_{i<j} k w_i w_j |p_i − p_j|^α over all pairs, each pair evaluated once.
 
     The particles are cut into B blocks (``bounds``, B + 1 offsets) and the block
@@ -748,17 +792,17 @@ def all_pairs_power_forces(x, w, k, alpha, bounds, schedule, f):
             for i in range(bounds[I], bounds[I + 1]):
                 start = i + 1 if I == J else bounds[J]
                 for j in range(start, bounds[J + 1]):
-                    _add_power_pair(x, w, i, j, k, alpha, f)
+                    _add_power_pair(x, w, i, j, box, k, alpha, f)
 
 
 @njit(cache=True)
-def all_pairs_power_energy(x, w, k, alpha):
+def all_pairs_power_energy(x, w, box, k, alpha):
     """U = Σ_{i<j} k w_i w_j |p_i − p_j|^α (serial: a fixed summation order)."""
     U = 0.0
     n = x.shape[0]
     for i in range(n):
         for j in range(i + 1, n):
-            d0, d1, d2 = x[i, 0] - x[j, 0], x[i, 1] - x[j, 1], x[i, 2] - x[j, 2]
+            d0, d1, d2 = separation(x, i, x, j, box)
             U += k * w[i] * w[j] * power(math.sqrt(d0 * d0 + d1 * d1 + d2 * d2), alpha)
     return U
 

@@ -81,14 +81,15 @@ BLOCK_CHUNK = 256
 # -- separations --------------------------------------------------------------------------
 @njit(cache=True, inline="always")
 def image_separation(xa, i, xb, j, box, inv_box, periodic):
-    """d = xa[i] − xb[j], by minimum image when ``periodic``: d ← d − L rint(d / L), componentwise."""
+    """d = xa[i] − xb[j], by minimum image (``_kernels.minimum_image``) when ``periodic``.
+
+    The per-entry flag spares the rounding for the partners listed without an image.
+    """
     d0 = xa[i, 0] - xb[j, 0]
     d1 = xa[i, 1] - xb[j, 1]
     d2 = xa[i, 2] - xb[j, 2]
     if periodic:
-        d0 -= box[0] * np.rint(d0 * inv_box[0])
-        d1 -= box[1] * np.rint(d1 * inv_box[1])
-        d2 -= box[2] * np.rint(d2 * inv_box[2])
+        return kern.minimum_image(d0, d1, d2, box, inv_box)
     return d0, d1, d2
 
 

@@ -74,7 +74,7 @@ class BendSpring(Term):
         x = check.vectors(positions, "BendSpring: positions")
         check.indices_in_range(triples, "BendSpring: triples", len(x))
         c, s = np.empty(len(triples)), np.empty(len(triples))
-        kern.bend_angles(x, *[np.ascontiguousarray(triples[:, a]) for a in range(3)], c, s)
+        kern.bend_angles(x, *[np.ascontiguousarray(triples[:, a]) for a in range(3)], kern.OPEN_SPACE, c, s)
         return cls(triples, stiffness, np.arctan2(s, c))
 
     @property
@@ -85,11 +85,12 @@ class BendSpring(Term):
     def bind(self, system) -> None:
         check.indices_in_range(self.triples, "BendSpring: triples", system.n)
         self._partition = ElementPartition(self.triples, system.n)
+        self._box = kern.image_box(system.box)
 
     def angles(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(cos θ, sin θ) of every triple, each of shape (m,)."""
         c, s = np.empty(self.size), np.empty(self.size)
-        kern.bend_angles(x, *self._i, c, s)
+        kern.bend_angles(x, *self._i, self._box, c, s)
         return c, s
 
     def energy(self, x, v) -> float:
@@ -98,12 +99,12 @@ class BendSpring(Term):
 
     def add_forces(self, x, v, f) -> None:
         p = self._partition
-        kern.bend_forces(x, *self._i, self.stiffness, self._cos0, self._sin0, p.order, p.starts, f)
+        kern.bend_forces(x, *self._i, self._box, self.stiffness, self._cos0, self._sin0, p.order, p.starts, f)
 
     def add_jacobians(self, x, v, jac, definite) -> None:
         K = np.empty((self.size, 3, 3, 3, 3))
         blocks = kern.bend_blocks_gauss_newton if definite else kern.bend_blocks
-        blocks(x, *self._i, self.stiffness, self._cos0, self._sin0, K)
+        blocks(x, *self._i, self._box, self.stiffness, self._cos0, self._sin0, K)
         jac.add_blocks(self.triples, dfdx=K)
 
 
@@ -151,16 +152,17 @@ class BendDamper(Term):
     def bind(self, system) -> None:
         check.indices_in_range(self.triples, "BendDamper: triples", system.n)
         self._partition = ElementPartition(self.triples, system.n)
+        self._box = kern.image_box(system.box)
 
     def energy(self, x, v) -> float:
         return 0.0
 
     def add_forces(self, x, v, f) -> None:
         p = self._partition
-        kern.bend_damping_forces(x, v, *self._i, self.damping, p.order, p.starts, f)
+        kern.bend_damping_forces(x, v, *self._i, self._box, self.damping, p.order, p.starts, f)
 
     def add_jacobians(self, x, v, jac, definite) -> None:
         K = np.empty((self.size, 3, 3, 3, 3))
         D = np.empty((self.size, 3, 3, 3, 3))
-        kern.bend_damping_blocks(x, v, *self._i, self.damping, definite, K, D)
+        kern.bend_damping_blocks(x, v, *self._i, self._box, self.damping, definite, K, D)
         jac.add_blocks(self.triples, dfdx=None if definite else K, dfdv=D)

@@ -221,18 +221,19 @@ class Sphere(_Collider):
         return self._c[0], self._vc[0]
 
     def _kernel_args(self, x, v):
-        return x, v, self._all, self._c, self._vc, self._zero, kern.CONTACT, self._p0, self._p1, self._kd
+        c, vc, kd = self._c, self._vc, self._kd  # the centre is the collider's own point: no images
+        return x, v, self._all, c, vc, self._zero, kern.OPEN_SPACE, kern.CONTACT, self._p0, self._p1, kd
 
     def distance(self, x: np.ndarray) -> np.ndarray:
         """r = |p − center| of every particle, shape (n,) (moving: to the centre at the system's time)."""
         self._follow()
         out = np.empty(len(x))
-        kern.element_lengths(x, self._all, self._c, self._zero, out)
+        kern.element_lengths(x, self._all, self._c, self._zero, kern.OPEN_SPACE, out)
         return out
 
     def energy(self, x, v) -> float:
         self._follow()
-        return kern.radial_energy(x, self._all, self._c, self._zero, kern.CONTACT, self._p0, self._p1)
+        return kern.radial_energy(x, self._all, self._c, self._zero, kern.OPEN_SPACE, kern.CONTACT, self._p0, self._p1)
 
     def add_forces(self, x, v, f) -> None:
         self._follow()

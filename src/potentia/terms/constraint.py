@@ -7,6 +7,7 @@ from collections.abc import Callable
 import numpy as np
 
 from .. import _validate as check
+from . import _kernels as kern
 from ._hyperdual import HyperDual
 from .base import Term
 
@@ -29,6 +30,10 @@ class Constraint(Term):
         ∂f/∂x = −ks (JᵀJ + Σ_r C_r ∇²C_r) − kd Σ_r Ċ_r ∇²C_r − kd Jᵀ ∂(J v)/∂x
 
     With ``definite=True`` only the Gauss–Newton part −ks JᵀJ is kept.
+
+    **In a periodic box** ``function`` sees each instance's particles at the
+    images nearest its first one (p_a = p_0 + minimum image of p_a − p_0), so a
+    constraint on separations is measured as every pair term measures them.
 
     **How J and ∇²C are obtained.** ``function`` is evaluated once more on
     hyper-dual numbers (:mod:`potentia.terms._hyperdual`, Fike & Alonso 2011),
@@ -63,6 +68,8 @@ class Constraint(Term):
     >>> s.forces().round(6)
     array([[  0.,   0., -50.]])
     """
+
+    _box = kern.OPEN_SPACE
 
     def __init__(
         self,
@@ -99,7 +106,8 @@ class Constraint(Term):
     # -- validation ------------------------------------------------------------
     def bind(self, system) -> None:
         check.indices_in_range(self.indices, f"{self.label}: indices", system.n)
-        p = system.x[self.indices]
+        self._box = kern.image_box(system.box)
+        p = self._positions(system.x, self.indices)
         C = self._values(p)
         self.rows = C.shape[1]
         try:
@@ -108,6 +116,18 @@ class Constraint(Term):
             raise ValueError(f"{self.label}: cannot differentiate function: {exc}") from None
         if self.jacobian is not None:
             self._check_jacobian(p, C, J)
+
+    def _positions(self, x: np.ndarray, indices: np.ndarray) -> np.ndarray:
+        """p = x[indices] (m, k, 3), each instance's particles at the images nearest its first (periodic box)."""
+        p = x[indices]
+        m, k = indices.shape
+        if self._box is kern.OPEN_SPACE or k == 1:
+            return p
+        d = np.empty((m * (k - 1), 3))
+        kern.element_separations(x, np.ascontiguousarray(indices[:, 1:]).reshape(-1), x,
+                                 np.repeat(indices[:, 0], k - 1), self._box, d)  # fmt: skip
+        p[:, 1:] = p[:, :1] + d.reshape(m, k - 1, 3)
+        return p
 
     def _values(self, p: np.ndarray) -> np.ndarray:
         try:
@@ -150,7 +170,7 @@ class Constraint(Term):
         chunk = max(1, _CHUNK_FLOATS // (N * (N if second else 1) * max(r, N)))
         out = [], [], []
         for start in range(0, m, chunk):
-            p = x[self.indices[start : start + chunk]]
+            p = self._positions(x, self.indices[start : start + chunk])
             C, J, H = self._chunk(p, second)
             for lst, val in zip(out, (C, J, H), strict=True):
                 lst.append(val)
@@ -197,7 +217,7 @@ class Constraint(Term):
 
     # -- Term interface ------------------------------------------------------------
     def energy(self, x, v) -> float:
-        C = self._values(x[self.indices])
+        C = self._values(self._positions(x, self.indices))
         return float(0.5 * np.dot(self.stiffness, np.sum(C * C, axis=1)))
 
     def _velocities(self, v):

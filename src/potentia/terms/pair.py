@@ -18,7 +18,13 @@ from .base import ElementPartition, Term
 
 
 class PairTerm(Term):
-    """Common base of two-particle terms: holds and validates ``pairs`` (m, 2)."""
+    """Common base of two-particle terms: holds and validates ``pairs`` (m, 2).
+
+    Each pair's separation d = p_k − p_l is the minimum image in a periodic box
+    (``ParticleSystem(..., box=...)``; ``_kernels.separation``).
+    """
+
+    _box = kern.OPEN_SPACE
 
     def __init__(self, pairs) -> None:
         self.pairs = check.index_tuples(pairs, f"{type(self).__name__}: pairs", 2)
@@ -33,6 +39,7 @@ class PairTerm(Term):
     def bind(self, system) -> None:
         check.indices_in_range(self.pairs, f"{self.label}: pairs", system.n)
         self._partition = ElementPartition(self.pairs, system.n)
+        self._box = kern.image_box(system.box)
 
     def _coefficient(self, value, name: str, **kw) -> np.ndarray:
         return check.coefficient(value, f"{self.label}: {name}", self.size, **kw)
@@ -40,7 +47,7 @@ class PairTerm(Term):
     def lengths(self, x: np.ndarray) -> np.ndarray:
         """l_e = |p_k − p_l| for every pair, shape (m,)."""
         out = np.empty(self.size)
-        kern.element_lengths(x, self._k, x, self._l, out)
+        kern.element_lengths(x, self._k, x, self._l, self._box, out)
         return out
 
 
@@ -90,21 +97,21 @@ class RadialPair(PairTerm):
 
     def energy(self, x, v) -> float:
         if self.kind != kern.TABLE:
-            return kern.radial_energy(x, self._k, x, self._l, self.kind, self._p0, self._p1)
+            return kern.radial_energy(x, self._k, x, self._l, self._box, self.kind, self._p0, self._p1)
         with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
             return float(np.sum(self.phi(self.lengths(x))))
 
     def add_forces(self, x, v, f) -> None:
         p0, p1 = self._profile(x)
         part = self._partition
-        kern.axial_forces(x, v, self._k, x, v, self._l, self.kind, p0, p1, self.damping, part.order, part.starts,
-                          f, f, True)  # fmt: skip
+        kern.axial_forces(x, v, self._k, x, v, self._l, self._box, self.kind, p0, p1, self.damping, part.order,
+                          part.starts, f, f, True)  # fmt: skip
 
     def add_jacobians(self, x, v, jac, definite) -> None:
         p0, p1 = self._profile(x)
         K = np.empty((self.size, 3, 3))
         D = np.empty((self.size, 3, 3))
-        kern.axial_blocks(x, v, self._k, x, v, self._l, self.kind, p0, p1, self.damping, definite, K, D)
+        kern.axial_blocks(x, v, self._k, x, v, self._l, self._box, self.kind, p0, p1, self.damping, definite, K, D)
         jac.add_pair_blocks(self.pairs, dfdx=K, dfdv=D if self.damping.any() else None)
 
 
@@ -162,12 +169,13 @@ class LinearPair(PairTerm):
         self._D = -kd[:, None, None] * eye if kd.any() else None
 
     def energy(self, x, v) -> float:
-        d = x[self._k] - x[self._l]
+        d = np.empty((self.size, 3))
+        kern.element_separations(x, self._k, x, self._l, self._box, d)
         return float(0.5 * np.einsum("e,ei,ei->", self._ks, d, d))
 
     def add_forces(self, x, v, f) -> None:
         part = self._partition
-        kern.linear_pair_forces(x, v, self._k, self._l, self._ks, self._kd, part.order, part.starts, f)
+        kern.linear_pair_forces(x, v, self._k, self._l, self._box, self._ks, self._kd, part.order, part.starts, f)
 
     def add_jacobians(self, x, v, jac, definite) -> None:
         jac.add_pair_blocks(self.pairs, dfdx=self._K_definite if definite else self._K, dfdv=self._D)
@@ -221,6 +229,11 @@ class AllPairsPowerLaw(Term):
     O(n) memory. Its Jacobian is dense (all n² blocks) and is assembled only
     when asked for, from :class:`PowerLaw` on the explicit pair list.
 
+    In a periodic box each pair acts through its nearest image only (the minimum
+    image of every pair term), which truncates the sum at the box rather than
+    summing all images as an Ewald sum would: U jumps as a pair's separation
+    crosses L/2, so use it there only for interactions that are negligible at L/2.
+
     Parameters
     ----------
     exponent : float, α
@@ -242,6 +255,7 @@ class AllPairsPowerLaw(Term):
         self._bounds = np.linspace(0, n, blocks + 1).round().astype(np.int64)
         self._schedule = tournament(blocks)
         self._n = n
+        self._box = kern.image_box(system.box)
 
     @property
     def size(self) -> int:
@@ -249,15 +263,16 @@ class AllPairsPowerLaw(Term):
         return self._n * (self._n - 1) // 2
 
     def energy(self, x, v) -> float:
-        return kern.all_pairs_power_energy(x, self.weights, self.k, self.exponent)
+        return kern.all_pairs_power_energy(x, self.weights, self._box, self.k, self.exponent)
 
     def add_forces(self, x, v, f) -> None:
-        kern.all_pairs_power_forces(x, self.weights, self.k, self.exponent, self._bounds, self._schedule, f)
+        kern.all_pairs_power_forces(x, self.weights, self._box, self.k, self.exponent, self._bounds, self._schedule, f)
 
     def add_jacobians(self, x, v, jac, definite) -> None:
         if self._pairwise is None:  # the dense Jacobian needs the pair list: built on first use
             i, j = np.triu_indices(self._n, k=1)
             pw = PowerLaw(np.stack([i, j], 1), self.exponent, self.k * self.weights[i] * self.weights[j])
             pw._partition = None
+            pw._box = self._box
             self._pairwise = pw
         self._pairwise.add_jacobians(x, v, jac, definite)
