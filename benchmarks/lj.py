@@ -48,26 +48,12 @@ SKIN = 0.3
 DT = 0.005
 
 
-def fcc(cells: int, density: float = DENSITY) -> tuple[np.ndarray, float]:
-    """Positions of an fcc lattice of cells³ unit cells (4 cells³ atoms, float64) and the box edge."""
-    a = (4.0 / density) ** (1.0 / 3.0)
-    basis = np.array([[0.0, 0.0, 0.0], [0.5, 0.5, 0.0], [0.5, 0.0, 0.5], [0.0, 0.5, 0.5]])
-    c = np.arange(cells, dtype=np.float64)
-    x = np.empty((cells, cells, cells, 4, 3))
-    x[..., 0] = c[:, None, None, None]
-    x[..., 1] = c[None, :, None, None]
-    x[..., 2] = c[None, None, :, None]
-    x += basis
-    x *= a
-    return x.reshape(-1, 3), a * cells
+def lattice(cells: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(x, v, box) of cells³ fcc unit cells at ρ* and T* from the scenes' own generator (when LAMMPS is absent)."""
+    from potentia.scenes import generators
 
-
-def maxwell_boltzmann(n: int, temperature: float, seed: int = 87287) -> np.ndarray:
-    """Unit-mass velocities at ``temperature`` with zero net momentum."""
-    v = np.random.default_rng(seed).standard_normal((n, 3))
-    v -= v.mean(axis=0)
-    v *= np.sqrt(3 * (n - 1) * temperature / np.einsum("ij,ij->", v, v))
-    return v
+    st = generators.lattice("fcc", cells=(cells,) * 3, density=DENSITY, temperature=TEMPERATURE, seed=87287)
+    return st.positions, st.velocities, st.box
 
 
 # -- LAMMPS ------------------------------------------------------------------------------------
@@ -213,8 +199,7 @@ def speed(cells: int, steps: int, rounds: int, warmup: int) -> dict:
     except Exception as exc:  # noqa: BLE001 - any failure to load or run LAMMPS is reported, not fatal
         lmp = None
         result["lammps_error"] = f"{type(exc).__name__}: {exc}"
-        x, L = fcc(cells)
-        v, box = maxwell_boltzmann(len(x), TEMPERATURE), np.full(3, L)
+        x, v, box = lattice(cells)
     s, lj, sim = potentia_system(x, v, box)
     sim.step(warmup)  # compilation (or the Numba cache), the first builds
     if lmp is not None:
@@ -299,10 +284,9 @@ def memory_child(cells: int, steps: int) -> dict:
     import potentia as pt  # noqa: F401
 
     base = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss  # KiB on Linux
-    x, L = fcc(cells)
-    v = maxwell_boltzmann(len(x), TEMPERATURE)
+    x, v, box = lattice(cells)
     n = len(x)
-    s, lj, sim = potentia_system(x, v, np.full(3, L))
+    s, lj, sim = potentia_system(x, v, box)
     del x, v
     t = time.perf_counter()
     sim.step(steps)
