@@ -35,6 +35,7 @@ import shutil
 import signal
 import subprocess
 import sys
+import tempfile
 import threading
 import time
 import xml.etree.ElementTree as ET
@@ -727,6 +728,34 @@ def function_lines(spec: str) -> list[int]:
     first = inspect.getsourcelines(code)[1]
     body = sorted({line for *_, line in code.co_lines() if line is not None and line > first})
     return [*body, 0]  # 0: on return
+
+
+def append_line_runs(**writer) -> tuple[Counter, range]:
+    """How often each line of ``TrajectoryWriter.append`` runs in one frame of a writer made with ``writer``
+    (0: its return), and the lines from the checkpoint's writes to the flush: where a kill leaves a frame half
+    written. The frame is of two particles, with image counts when the writer has a box."""
+    from potentia.io import TrajectoryWriter
+
+    source, first = inspect.getsourcelines(TrajectoryWriter.append)
+    start = first + next(i for i, s in enumerate(source) if "self._checkpoint is not None" in s)
+    end = first + next(i for i, s in enumerate(source) if "f.flush()" in s)
+    runs: Counter = Counter()
+    code = TrajectoryWriter.append.__code__
+
+    def local(frame, event, arg):
+        runs[frame.f_lineno if event == "line" else 0 if event == "return" else None] += 1
+        return local
+
+    images = np.zeros((2, 3), int) if writer.get("box") is not None else None
+    with tempfile.TemporaryDirectory() as tmp:
+        w = TrajectoryWriter(Path(tmp) / "t.h5", np.ones(2), np.zeros(2, bool), {}, **writer)
+        sys.settrace(lambda frame, event, arg: local if frame.f_code is code else None)
+        try:
+            w.append(0, 0.0, np.zeros((2, 3)), np.zeros((2, 3)), 0.0, 0.0, images=images)
+        finally:
+            sys.settrace(None)
+            w.close()
+    return runs, range(start, end + 1)
 
 
 def sweep_points(targets=SWEEP, seed: int = 0) -> list[Kill]:

@@ -88,6 +88,54 @@ def test_resume_of_a_float32_file_is_bit_identical_to_one_float32_run(tmp_path, 
     assert "stored as float32, the last frame also in float64" in capsys.readouterr().out
 
 
+#: 27 atoms in a periodic box under drag, hot enough to cross it twice within the run. (No pair term: a
+#: cutoff pair term's forces round differently after a resume, whose neighbour list is built afresh.)
+PERIODIC = """[scene]\nname = "box"\n[simulation]\ndt = 0.005\nsteps = 120\nintegrator = "verlet"\nrecord_every = 8
+gravity = [0.0, 0.0, 0.0]\ndrag = 0.5\n[lattice]\nkind = "sc"\ncells = [3, 3, 3]\ndensity = 0.2\ntemperature = 100.0
+"""
+
+
+@pytest.mark.parametrize("precision", ["float64", "float32"])
+def test_resume_of_a_periodic_run_restores_its_image_counts_bit_for_bit(tmp_path, capsys, precision):
+    scene = tmp_path / "box.toml"
+    scene.write_text(PERIODIC)
+    one, two = tmp_path / "one", tmp_path / "two"
+    common = [str(scene), "--no-preview", "--quiet", "--precision", precision]
+    assert main(["run", "--out", str(one), *common]) == 0
+    assert main(["run", "--out", str(two), "--pause-at", "61", *common]) == 0
+    with TrajectoryFile(two / "box.h5") as f:
+        assert f.steps[-1] == 56 and f.images(-1).any()  # resume has image counts to restore
+    assert main(["resume", str(two / "box.h5"), "--quiet", "--no-preview"]) == 0
+    with TrajectoryFile(one / "box.h5") as a, TrajectoryFile(two / "box.h5") as b:
+        assert a.steps.tolist() == b.steps.tolist() == [*range(0, 120, 8), 120]
+        for i in range(a.n_frames):
+            for x, y in zip(a.frame(i), b.frame(i), strict=True):
+                assert np.array_equal(x, y), i
+            assert np.array_equal(a.images(i), b.images(i)), i
+        assert np.abs(a.images(-1)).max() >= 2  # particles went round, after the pause too
+        box = " × ".join(f"{e:.6g}" for e in a.box)
+        assert np.array_equal(a.kinetic_energy, b.kinetic_energy)
+        assert np.array_equal(a.potential_energy, b.potential_energy)
+    capsys.readouterr()
+    assert main(["info", str(two / "box.h5")]) == 0
+    assert f"  box         a periodic box of {box}, image counts kept per frame\n" in capsys.readouterr().out
+
+
+def test_resume_refuses_a_file_whose_box_the_scene_no_longer_builds(tmp_path, capsys):
+    import h5py
+
+    scene = tmp_path / "box.toml"
+    scene.write_text(PERIODIC)
+    assert main(["run", str(scene), "--out", str(tmp_path), "--no-preview", "--quiet", "--pause-at", "20"]) == 0
+    with h5py.File(tmp_path / "box.h5", "a") as h:
+        h["particles/all/box/edges"][0] = 6.0
+    capsys.readouterr()
+    assert main(["resume", str(tmp_path / "box.h5"), "--quiet", "--no-preview"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "the scene now builds a periodic box of 5.12993 × 5.12993 × 5.12993, the " \
+        "file holds a periodic box of 6 × 5.12993 × 5.12993" in err  # fmt: skip
+
+
 def test_run_says_its_wall_time_and_speed(tmp_path, capsys):
     assert main(["run", "rope", "--steps", "8", "--out", str(tmp_path), "--no-preview", "--quiet"]) == 0
     line = next(line for line in capsys.readouterr().out.splitlines() if "steps of" in line)

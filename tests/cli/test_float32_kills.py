@@ -9,20 +9,16 @@ bit for bit, as one uninterrupted float32 run.
 
 from __future__ import annotations
 
-import inspect
 import signal
 import subprocess
 import sys
-import tempfile
-from collections import Counter
-from pathlib import Path
 
 import numpy as np
 import pytest
-from kill_campaign import FIELDS, LINE_KILL_DRIVER, function_lines
+from kill_campaign import FIELDS, LINE_KILL_DRIVER, append_line_runs, function_lines
 
 from potentia.cli import main
-from potentia.io import TrajectoryFile, TrajectoryWriter, load
+from potentia.io import TrajectoryFile, load
 
 APPEND = "potentia.io.h5md:TrajectoryWriter.append"
 ARGS = ["run", "rope", "--steps", "24", "--record-every", "4", "--precision", "float32", "--out", "out", "--quiet",
@@ -32,25 +28,8 @@ ARGS = ["run", "rope", "--steps", "24", "--record-every", "4", "--precision", "f
 def _kill_points() -> list[tuple[int, int]]:
     """(line, hit) for each line of append from the checkpoint's writes to the flush, and 0 (its return):
     the hit is the line's first run in the third frame (a loop's lines run more than once per frame)."""
-    source, first = inspect.getsourcelines(TrajectoryWriter.append)
-    start = first + next(i for i, s in enumerate(source) if "self._checkpoint is not None" in s)
-    end = first + next(i for i, s in enumerate(source) if "f.flush()" in s)
-    runs: Counter = Counter()
-    code = TrajectoryWriter.append.__code__
-
-    def local(frame, event, arg):
-        runs[frame.f_lineno if event == "line" else 0 if event == "return" else None] += 1
-        return local
-
-    with tempfile.TemporaryDirectory() as tmp:  # count the runs of each line in one frame
-        w = TrajectoryWriter(Path(tmp) / "t.h5", np.ones(2), np.zeros(2, bool), {}, precision="float32")
-        sys.settrace(lambda frame, event, arg: local if frame.f_code is code else None)
-        try:
-            w.append(0, 0.0, np.zeros((2, 3)), np.zeros((2, 3)), 0.0, 0.0)
-        finally:
-            sys.settrace(None)
-            w.close()
-    return [(line, 2 * runs[line] + 1) for line in function_lines(APPEND) if start <= line <= end or line == 0]
+    runs, lines = append_line_runs(precision="float32")
+    return [(line, 2 * runs[line] + 1) for line in function_lines(APPEND) if line in lines or line == 0]
 
 
 @pytest.fixture(scope="module")

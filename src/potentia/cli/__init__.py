@@ -38,6 +38,11 @@ class Failure(RuntimeError):
 
 #: Exit codes, as the README documents them.
 EXIT_DONE, EXIT_FAILED, EXIT_BAD_INPUT, EXIT_BUG, EXIT_INTERRUPTED = 0, 1, 2, 70, 130
+#: The units the summaries print, by the scene's ``[simulation] units``: energy, time and mass.
+UNIT_LABELS = {
+    "SI": {"energy": "J", "time": "s", "mass": "kg"},
+    "reduced": {"energy": "ε", "time": "τ", "mass": "(reduced)"},
+}
 
 
 class _Parser(argparse.ArgumentParser):
@@ -217,7 +222,8 @@ def cmd_run(args) -> int:
 
 def _append(writer: TrajectoryWriter, sim: Simulator) -> None:
     s = sim.system
-    writer.append(sim.step_count, sim.time, s.x, s.v, s.kinetic_energy(), s.potential_energy())
+    writer.append(sim.step_count, sim.time, s.x, s.v, s.kinetic_energy(), s.potential_energy(),
+                  images=s.images if s.box is not None else None)  # fmt: skip
 
 
 def _write_failed(writer: TrajectoryWriter, exc: OSError) -> Failure:
@@ -253,7 +259,9 @@ def _resume(args, lock) -> int:
         if missing or not f.scene:
             raise TrajectoryFileError(f"{args.file}: has no run settings to resume from (missing {missing or 'scene'})")
         step, x, v = f.last_state()  # exact, also in a float32 file (its float64 checkpoint)
-        n = f.n_particles
+        n, box = f.n_particles, f.box
+        # the image counts of that frame; a periodic file written before potentia kept them has none to restore
+        images = f.images(-1) if f.has_images else None
         if not (np.isfinite(x).all() and np.isfinite(v).all()):
             raise TrajectoryFileError(f"{args.file}: its last frame (step {step}) holds non-finite positions or "
                                       "velocities, so the run cannot continue from it")  # fmt: skip
@@ -262,10 +270,16 @@ def _resume(args, lock) -> int:
                             overrides=overrides)  # fmt: skip
     if scene.system.n != n:
         raise TrajectoryFileError(f"{args.file}: the scene now builds {scene.system.n} particles, the file holds {n}")
+    built = scene.system.box
+    if (built is None) != (box is None) or (box is not None and not np.array_equal(built, box)):
+        raise TrajectoryFileError(f"{args.file}: the scene now builds {_box_text(built)}, the file holds "
+                                  f"{_box_text(box)}")  # fmt: skip
     if step >= scene.steps:
         print(f"{args.file}: already complete ({step} of {scene.steps} steps); nothing to resume")
         return 0
-    scene.system.set_state(x, v)
+    scene.system.set_state(x, v)  # the frame's positions are in the box already
+    if images is not None:
+        scene.system.images[...] = images
     sim = Simulator(scene.system, scene.dt, scene.integrator)
     sim.step_count, sim.time = step, step * scene.dt
     try:
@@ -274,9 +288,13 @@ def _resume(args, lock) -> int:
         raise Failure(str(exc)) from None
     except OSError as exc:
         raise UsageError(f"{args.file}: cannot be opened for writing ({exc.strerror or exc})") from None
-    print(f"resuming {args.file} at step {step} of {scene.steps} (t = {sim.time:.6g} s)")
+    print(f"resuming {args.file} at step {step} of {scene.steps} (t = {sim.time:.6g} {_unit(scene.units, 'time')})")
     args.out = args.file.parent
     return _record(scene, sim, writer, args)
+
+
+def _box_text(box) -> str:
+    return "open space" if box is None else f"a periodic box of {' × '.join(f'{e:.6g}' for e in box)}"
 
 
 def _record(scene: Scene, sim: Simulator, writer: TrajectoryWriter, args) -> int:
@@ -291,7 +309,8 @@ def _record(scene: Scene, sim: Simulator, writer: TrajectoryWriter, args) -> int
         stop["signal"] = signum
 
     handlers = {sig: signal.signal(sig, request_stop) for sig in (signal.SIGINT, signal.SIGTERM)}
-    progress = Progress(total, sim.step_count, scene.dt, enabled=not args.quiet and sys.stderr.isatty())
+    progress = Progress(total, sim.step_count, scene.dt, enabled=not args.quiet and sys.stderr.isatty(),
+                        time_unit=_unit(scene.units, "time"))  # fmt: skip
     start_step, t0 = sim.step_count, time.perf_counter()
     try:
         while sim.step_count < total and stop["signal"] is None:
@@ -319,11 +338,12 @@ def _record(scene: Scene, sim: Simulator, writer: TrajectoryWriter, args) -> int
     writer.close()
     wall = time.perf_counter() - t0
     steps = sim.step_count - start_step
+    energy, seconds = _unit(scene.units, "energy"), _unit(scene.units, "time")
     speed = f"{steps} steps in {wall:.2f} s wall time ({steps / max(wall, 1e-9):,.0f} steps/s)"
     if stop["signal"] is not None:
         paused = stop["signal"] == "pause"
         name = "paused" if paused else signal.Signals(stop["signal"]).name
-        print(f"{name}: stopped at step {sim.step_count} of {total} (t = {sim.time:.6g} s) after {speed}; "
+        print(f"{name}: stopped at step {sim.step_count} of {total} (t = {sim.time:.6g} {seconds}) after {speed}; "
               f"{writer.path} holds {frames} frames, the last at step {writer.last_step}. Continue with: "
               f"potentia resume {writer.path}", file=sys.stderr)  # fmt: skip
         return 0 if paused else 128 + stop["signal"]
@@ -347,11 +367,16 @@ def _record(scene: Scene, sim: Simulator, writer: TrajectoryWriter, args) -> int
     drift = (E[-1] - E0) / abs(E0) if E0 != 0 else float("nan")
     print(f"{scene.name}: {s.n} particles ({int(s.fixed.sum())} fixed), {len(s.terms)} terms: "
           + ", ".join(t.label for t in s.terms))  # fmt: skip
-    print(f"  {steps} steps of {scene.dt:.4g} s with {scene.integrator} in {wall:.2f} s wall time "
-          f"({steps / max(wall, 1e-9):,.0f} steps/s), t = {sim.time:.6g} s")  # fmt: skip
-    print(f"  energy {E0:.6g} J -> {E[-1]:.6g} J (relative drift {drift:+.3g})")
+    print(f"  {steps} steps of {scene.dt:.4g} {seconds} with {scene.integrator} in {wall:.2f} s wall time "
+          f"({steps / max(wall, 1e-9):,.0f} steps/s), t = {sim.time:.6g} {seconds}")  # fmt: skip
+    print(f"  energy {E0:.6g} {energy} -> {E[-1]:.6g} {energy} (relative drift {drift:+.3g})")
     print("  wrote " + ", ".join(str(p) for p in written) + f" ({frames} frames)")
     return 0
+
+
+def _unit(units: str, quantity: str) -> str:
+    """How the summaries write the unit of ``quantity`` ("energy", "time", "mass") in the scene's ``units``."""
+    return UNIT_LABELS[units][quantity]
 
 
 def cmd_render(args) -> int:
@@ -431,20 +456,24 @@ def _is_loopback(host: str) -> bool:
 def cmd_info(args) -> int:
     with TrajectoryFile(args.file) as f:
         p = f.parameters
+        energy, seconds, mass = (_unit(f.units, q) for q in ("energy", "time", "mass"))
         total = p.get("steps")
         last = int(f.steps[-1]) if f.n_frames else 0
         print(f"{args.file}: potentia trajectory (H5MD), written by potentia {p.get('potentia_version', '?')}")
         print(f"  scene       {p.get('scene_name', '?')} ({p.get('scene_label', '?')})")
-        print(f"  particles   {f.n_particles} ({int(f.fixed.sum())} fixed), total mass {f.masses.sum():.6g} kg")
-        print(f"  integrator  {p.get('integrator', '?')}, dt = {p.get('dt', float('nan')):.6g} s, "
+        print(f"  particles   {f.n_particles} ({int(f.fixed.sum())} fixed), total mass {f.masses.sum():.6g} {mass}")
+        print(f"  integrator  {p.get('integrator', '?')}, dt = {p.get('dt', float('nan')):.6g} {seconds}, "
               f"a frame every {p.get('record_every', '?')} steps")  # fmt: skip
         exact = ", the last frame also in float64 (resume stays exact)" if f.precision != "float64" else ""
         print(f"  precision   positions and velocities stored as {f.precision}{exact}")
         if f.n_frames:
             E = f.kinetic_energy + f.potential_energy
-            span = f"steps {int(f.steps[0])}..{last}, t = {f.times[0]:.6g}..{f.times[-1]:.6g} s"
+            span = f"steps {int(f.steps[0])}..{last}, t = {f.times[0]:.6g}..{f.times[-1]:.6g} {seconds}"
             print(f"  frames      {f.n_frames}: {span}")
-            print(f"  energy      {E[0]:.6g} J -> {E[-1]:.6g} J")
+            print(f"  energy      {E[0]:.6g} {energy} -> {E[-1]:.6g} {energy}")
+        if f.box is not None:
+            kept = "image counts kept per frame" if f.has_images else "no image counts (cannot be unwrapped)"
+            print(f"  box         {_box_text(f.box)}, {kept}")
         print(f"  connectivity {', '.join(f'{k} {v.shape}' for k, v in f.connectivity.items()) or 'none'}")
         if total is not None and last < total:
             print(f"  incomplete: {last} of {total} steps; continue with: potentia resume {args.file}")

@@ -22,12 +22,18 @@ class Progress:
         The step count at the end of the run.
     start : int
         The step count now (non-zero when resuming).
+    dt : float
+        The time step, in ``time_unit``.
     enabled : bool
         Draw at all (the caller passes False for ``--quiet`` or a non-terminal).
+    stream : file, optional
+        Where to draw (default: standard error).
+    time_unit : str, default "s"
+        How simulated time is labelled ("τ" for a scene in reduced units).
     """
 
-    def __init__(self, total: int, start: int, dt: float, enabled: bool, stream=None) -> None:
-        self.total, self.start, self.dt = total, start, dt
+    def __init__(self, total: int, start: int, dt: float, enabled: bool, stream=None, time_unit: str = "s") -> None:
+        self.total, self.start, self.dt, self.time_unit = total, start, dt, time_unit
         self.stream = stream or sys.stderr
         self.enabled = enabled
         self._t0 = time.perf_counter()
@@ -49,7 +55,8 @@ class Progress:
         bar = "#" * int(24 * frac)
         eta_s = _clock(eta) if eta != float("inf") else "?"
         self.stream.write(
-            f"\r[{bar:<24}] {step}/{self.total} steps  t = {step * self.dt:.4g} s  {rate:,.0f} steps/s  ETA {eta_s}  "
+            f"\r[{bar:<24}] {step}/{self.total} steps  t = {step * self.dt:.4g} {self.time_unit}  {rate:,.0f} steps/s  "
+            f"ETA {eta_s}  "
         )
         self.stream.flush()
 

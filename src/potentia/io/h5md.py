@@ -6,6 +6,9 @@ Layout (H5MD 1.1, de Buyl et al., Comput. Phys. Commun. 185 (2014) 1546)::
     /particles/all/box               dimension 3; boundary "none", or "periodic" with edges (3,) [m]
     /particles/all/position/         step (F,), time (F,), value (F, n, 3)   [m]
     /particles/all/velocity/         step, time, value (F, n, 3)            [m/s]
+    /particles/all/image/            periodic box only: step, time, value (F, n, 3) int64, the box
+                                     lengths each particle was wrapped by (position + image · edges
+                                     is the unwrapped position)
     /particles/all/mass              (n,) [kg]
     /particles/all/fixed             (n,) 1 for fixed particles (potentia's own)
     /observables/kinetic_energy/     step, time, value (F,)                 [J]
@@ -16,6 +19,13 @@ Layout (H5MD 1.1, de Buyl et al., Comput. Phys. Commun. 185 (2014) 1546)::
                                      geometry/ (collider shapes, for drawing)
     /parameters/potentia/checkpoint/ float32 files only: position, velocity (2, n, 3)
                                      float64 and step (2,): the last frames' exact state
+
+Every time-dependent element shares position's ``step`` and ``time`` (hard links;
+H5MD requires them for ``image``). The units in brackets are those of a scene in
+SI units, and positions, velocities and energies carry theirs as ``unit``
+attributes; a scene in reduced units (``[simulation] units = "reduced"``,
+:func:`scene_units`) has its numbers in units of its own, and its file stores
+no ``unit`` attribute.
 
 **Precision.** Positions and velocities are stored as float64, or as float32
 (``precision="float32"``: half the size). Readers return float64 either way. A
@@ -29,7 +39,9 @@ last counted frame is never being overwritten (:meth:`TrajectoryFile.last_state`
 SWMR orders metadata writes so that the file on disk is consistent at every
 moment. A run killed with SIGKILL leaves a file that opens (read in SWMR
 mode, which :class:`TrajectoryFile` falls back to) with every flushed frame.
-Frames are counted by the ``step`` datasets, which are extended last.
+Frames are counted by the ``step`` datasets, which are extended last; a frame's
+image counts are written with its positions, before its step, so that every
+counted frame has its images.
 """
 
 from __future__ import annotations
@@ -39,6 +51,7 @@ import errno
 import os
 import resource
 import stat
+import tomllib
 from collections.abc import Callable, Iterator
 from pathlib import Path
 
@@ -60,6 +73,10 @@ _TIMED = {
     "kinetic_energy": ("observables/kinetic_energy", 1),
     "potential_energy": ("observables/potential_energy", 1),
 }
+#: H5MD's ``image`` element: the box lengths each particle has been wrapped by, per frame (periodic files only).
+IMAGE = "particles/all/image"
+#: The units a scene's numbers may be in (``[simulation] units``): SI, or reduced units of the scene's own.
+UNIT_SYSTEMS = ("SI", "reduced")
 
 
 class TrajectoryFileError(ValueError):
@@ -113,12 +130,12 @@ def require_room(path: Path, nbytes: int, size: int, purpose: str) -> None:
         )
 
 
-def _frame_bytes(n: int, precision: str = "float64") -> int:
-    """Bytes of one frame of n particles: positions and velocities, step, time and two energies.
+def _frame_bytes(n: int, precision: str = "float64", images: bool = False) -> int:
+    """Bytes of one frame of n particles: positions and velocities, step, time, two energies (and image counts).
 
     The float64 checkpoint of a float32 file is allocated with the file and so adds nothing per frame.
     """
-    return 2 * n * 3 * np.dtype(precision).itemsize + 4 * 8
+    return 2 * n * 3 * np.dtype(precision).itemsize + 4 * 8 + (n * 3 * 8 if images else 0)
 
 
 def _checkpoint_bytes(n: int) -> int:
@@ -130,6 +147,20 @@ def _precision(value) -> str:
     if value not in PRECISIONS:
         raise ValueError(f"precision must be one of {', '.join(PRECISIONS)}, got {value!r}")
     return value
+
+
+def scene_units(text: str) -> str:
+    """The units a scene's TOML text states (``[simulation] units``): one of :data:`UNIT_SYSTEMS`.
+
+    "SI" when the text states none, or is not a scene at all (the scene loader
+    refuses an invalid value before any file is written).
+    """
+    try:
+        simulation = tomllib.loads(text).get("simulation")
+    except tomllib.TOMLDecodeError:
+        return UNIT_SYSTEMS[0]
+    units = simulation.get("units") if isinstance(simulation, dict) else None
+    return units if units in UNIT_SYSTEMS else UNIT_SYSTEMS[0]
 
 
 class TrajectoryWriter:
@@ -153,12 +184,16 @@ class TrajectoryWriter:
     connectivity : dict of name -> (m, k) int array
     geometry : dict of name -> float array, e.g. ``spheres`` (k, 4): centre and radius
     precision : {"float64", "float32"}, default "float64"
-        How positions and velocities are stored. float32 halves the file; the
+        How positions and velocities are stored. float32 halves their size; the
         last frame's exact float64 state is kept beside it (``CHECKPOINT``), so a
         run continued from the file (``resume``) is the same as one uninterrupted run.
     lock : WriterLock, optional
         The file's lock, if the caller took it already (:func:`acquire_lock`);
         the writer releases it on closing.
+    box : None or (3,) array of float
+        The edges of a periodic box (:class:`~potentia.ParticleSystem`'s ``box``):
+        stored as ``/particles/all/box/edges``, and every frame then also stores
+        the particles' image counts (``/particles/all/image``). None: open space.
 
     Raises
     ------
@@ -176,7 +211,7 @@ class TrajectoryWriter:
         self.path = Path(path)
         precision = _precision(precision)
         n = len(masses)
-        self._frame_bytes = _frame_bytes(n, precision)
+        self._frame_bytes = _frame_bytes(n, precision, images=box is not None)
         self._lock = lock if lock is not None else acquire_lock(self.path)
         self._tmp: Path | None = None
         self._abandoned = False
@@ -211,8 +246,15 @@ class TrajectoryWriter:
         self._step = f["particles/all/position/step"]
         self._time = f["particles/all/position/time"]
         self._values = [f[f"{group}/value"] for group, _ in _TIMED.values()]
+        self._images = f[f"{IMAGE}/value"] if IMAGE in f else None
+        self._keeps_images = self._images is not None
         self._checkpoint = _checkpoint(f, f["particles/all/mass"].shape[0], self.path)
         self._precision = str(self._values[0].dtype)
+
+    @property
+    def keeps_images(self) -> bool:
+        """Whether the file stores image counts with every frame (a periodic box)."""
+        return self._keeps_images
 
     @property
     def precision(self) -> str:
@@ -248,13 +290,14 @@ class TrajectoryWriter:
                 f = _open_swmr_writer(self.path)
             try:
                 _check_layout(f, self.path)
-                fixed_size = [name for name in _EXTENDED if f[name].chunks is None or f[name].maxshape[0] is not None]
+                fixed_size = [name for name in _extended(f)
+                              if f[name].chunks is None or f[name].maxshape[0] is not None]  # fmt: skip
                 if fixed_size:
                     raise TrajectoryFileError(f"{self.path}: inconsistent file: {fixed_size[0]} cannot grow, so no "
                                               "frame can be appended (it is not as potentia writes it)")  # fmt: skip
                 self._attach(f)
                 frames = _frame_count(f)
-                for ds in [*self._values, self._step, self._time]:
+                for ds in [*self._values, *([self._images] if self._keeps_images else []), self._step, self._time]:
                     if ds.shape[0] > frames:  # a frame half-written when the writer died
                         ds.resize(frames, axis=0)
             except BaseException:
@@ -263,7 +306,7 @@ class TrajectoryWriter:
         except BaseException:
             self._lock.release()
             raise
-        self._frame_bytes = _frame_bytes(f["particles/all/mass"].shape[0], self._precision)
+        self._frame_bytes = _frame_bytes(f["particles/all/mass"].shape[0], self._precision, self._keeps_images)
         self._frames = frames
         self._last_step = int(self._step[frames - 1]) if frames else None
         return self
@@ -285,7 +328,7 @@ class TrajectoryWriter:
         """The file's size: HDF5's end of file, or the bytes on disk if more."""
         return max(self._f.id.get_filesize(), os.fstat(self._f.id.get_vfd_handle()).st_size)
 
-    def append(self, step: int, time: float, x, v, kinetic: float, potential: float) -> None:
+    def append(self, step: int, time: float, x, v, kinetic: float, potential: float, images=None) -> None:
         """Append one frame and flush it to disk.
 
         In a float32 file, ``x`` and ``v`` are first written whole, in float64,
@@ -293,8 +336,22 @@ class TrajectoryWriter:
         as the frame (HDF5 rounds them as it writes); the step, extended last,
         makes the frame count.
 
+        Parameters
+        ----------
+        step : int
+        time : float
+        x, v : (n, 3) arrays
+            Positions (wrapped into a periodic box) and velocities.
+        kinetic, potential : float
+        images : (n, 3) int array, optional
+            The image counts of a periodic box (:attr:`~potentia.ParticleSystem.images`),
+            written with the frame when the file keeps them (:attr:`keeps_images`),
+            ignored otherwise. Default: zeros (``x`` is unwrapped already).
+
         Raises
         ------
+        ValueError
+            When ``images`` is not an (n, 3) integer array; nothing was written.
         DiskFullError
             When there is no room for the frame; nothing of it was written.
         WriteFailedError
@@ -303,6 +360,9 @@ class TrajectoryWriter:
             as the failed write left it, and may not open.
         """
         f = self._f
+        writes = list(zip(self._values, (x, v, kinetic, potential), strict=True))
+        if self._images is not None:  # with the positions, before the step: a counted frame has its images
+            writes.append((self._images, _image_counts(images, self._images.shape[1])))
         self._require(self._frame_bytes, self._size(), f"for frame {self._frames} (step {step})")
         i = self._frames
         try:
@@ -311,7 +371,7 @@ class TrajectoryWriter:
                 position[i % 2] = x
                 velocity[i % 2] = v
                 steps[i % 2] = step
-            for ds, value in zip(self._values, (x, v, kinetic, potential), strict=True):
+            for ds, value in writes:
                 ds.resize(i + 1, axis=0)
                 ds[i] = value
             self._time.resize(i + 1, axis=0)
@@ -378,7 +438,7 @@ class TrajectoryWriter:
         self._abandoned = True
 
         def release():
-            self._values, self._step, self._time, self._checkpoint = [], None, None, None
+            self._values, self._step, self._time, self._checkpoint, self._images = [], None, None, None, None
 
         _abandon(self._f, release)
 
@@ -403,6 +463,7 @@ def _write_layout(f: h5py.File, masses, fixed, parameters: dict, connectivity: d
     from .. import __version__
 
     n = len(masses)
+    si = scene_units(str(parameters.get("scene", ""))) == "SI"
     h5 = f.create_group("h5md")
     h5.attrs["version"] = np.array(H5MD_VERSION, dtype=np.int32)
     h5.create_group("creator").attrs.update({"name": "potentia", "version": __version__})
@@ -427,10 +488,12 @@ def _write_layout(f: h5py.File, masses, fixed, parameters: dict, connectivity: d
             time = g.create_dataset("time", shape=(0,), maxshape=(None,), dtype=np.float64, chunks=(1024,))
         else:  # H5MD: elements sampled together share their step and time (hard links)
             g["step"], g["time"] = step, time
-        if name in ("position", "velocity"):
-            g["value"].attrs["unit"] = "m" if name == "position" else "m s-1"
-        else:
-            g["value"].attrs["unit"] = "J"
+        if si:
+            g["value"].attrs["unit"] = {"position": "m", "velocity": "m s-1"}.get(name, "J")
+    if box is not None:  # H5MD's image element, sampled with position: its step and time are position's
+        g = f.create_group(IMAGE)
+        g.create_dataset("value", shape=(0, n, 3), maxshape=(None, n, 3), dtype=np.int64, chunks=(1, n, 3))
+        g["step"], g["time"] = step, time
     conn = f.create_group("connectivity")
     for cname, idx in (connectivity or {}).items():
         ds = conn.create_dataset(cname, data=np.asarray(idx, dtype=np.int64))
@@ -452,6 +515,17 @@ def _write_layout(f: h5py.File, masses, fixed, parameters: dict, connectivity: d
             checkpoint.create_dataset(name, shape=(2, n, 3), dtype=np.float64, dcpl=dcpl, fill_time="alloc")
         checkpoint.create_dataset("step", data=np.full(2, -1, dtype=np.int64))  # -1: no frame yet
         checkpoint.attrs["about"] = "the float64 state of frame i in slot i % 2, for an exact resume"
+
+
+def _image_counts(images, n: int) -> np.ndarray:
+    """``images`` as the (n, 3) int64 image counts of a frame (None: zeros); ValueError if it is not one."""
+    if images is None:
+        return np.zeros((n, 3), dtype=np.int64)
+    arr = np.asarray(images)
+    if arr.shape != (n, 3) or arr.dtype.kind not in "iu":
+        raise ValueError(f"images must be an ({n}, 3) integer array (the image counts of a periodic box), "
+                         f"got {arr.dtype} {arr.shape}")  # fmt: skip
+    return arr.astype(np.int64, copy=False)
 
 
 def _checkpoint(f: h5py.File, n: int, path: Path) -> tuple[h5py.Dataset, ...] | None:
@@ -547,6 +621,11 @@ class TrajectoryFile:
                 raise TrajectoryFileError(f"{self.path}: inconsistent file: /particles/all/box/edges is not three "
                                           "positive edge lengths")  # fmt: skip
             self.box = self.box.astype(np.float64)
+        #: Whether the file stores each frame's image counts (/particles/all/image): a periodic box.
+        self.has_images = IMAGE in f
+        if self.has_images and self.box is None:
+            raise TrajectoryFileError(f"{self.path}: inconsistent file: it has /{IMAGE} but no periodic box "
+                                      "(/particles/all/box/edges) for the image counts to count")  # fmt: skip
         self.n_particles = len(self.masses)
         #: How the file stores positions and velocities: "float64" or "float32" (read as float64 either way).
         self.precision = str(f["particles/all/position/value"].dtype)
@@ -564,6 +643,14 @@ class TrajectoryFile:
         spheres = self.geometry.get("spheres")
         if spheres is not None and (spheres.ndim != 2 or spheres.shape[1] != 4):
             raise TrajectoryFileError(f"{self.path}: inconsistent file: geometry/spheres is not (k, 4)")
+        self._units: str | None = None
+
+    @property
+    def units(self) -> str:
+        """The units of the file's numbers, as its scene states them: "SI", or "reduced" (see :func:`scene_units`)."""
+        if self._units is None:
+            self._units = scene_units(self.scene)
+        return self._units
 
     def _read_counts(self) -> None:
         f = self._f
@@ -584,22 +671,62 @@ class TrajectoryFile:
         f = self._f
         with _damage(self.path):
             if f.swmr_mode:
-                for name in _EXTENDED:
+                for name in _extended(f):
                     f[name].refresh()
             if _frame_count(f) != self.n_frames:
                 self._read_counts()
         return self.n_frames
 
-    def frame(self, i: int) -> tuple[np.ndarray, np.ndarray]:
-        """(positions, velocities) of frame ``i``, each (n, 3); negative i counts from the end."""
+    def _index(self, i: int) -> int:
         if not -self.n_frames <= i < self.n_frames:
             raise IndexError(f"frame {i} out of range: {self.path} holds {self.n_frames} frames")
-        i %= self.n_frames
+        return i % self.n_frames
+
+    def frame(self, i: int) -> tuple[np.ndarray, np.ndarray]:
+        """(positions, velocities) of frame ``i``, each (n, 3); negative i counts from the end.
+
+        In a periodic box the positions are wrapped into it; :meth:`unwrapped` gives them unwrapped.
+        """
+        i = self._index(i)
         with _damage(self.path, f"frame {i}"):
             return (  # float64 whatever the file stores (another writer may use float32)
                 self._f["particles/all/position/value"][i].astype(np.float64, copy=False),
                 self._f["particles/all/velocity/value"][i].astype(np.float64, copy=False),
             )
+
+    def images(self, i: int) -> np.ndarray:
+        """The image counts of frame ``i``, (n, 3) int64: the box lengths each particle has been wrapped by.
+
+        As :attr:`~potentia.ParticleSystem.images` was when the frame was recorded;
+        zeros for a file in open space (no periodic box). Negative i counts from the end.
+
+        Raises
+        ------
+        TrajectoryFileError
+            When the file has a periodic box but no image counts (written before
+            potentia kept them), or they cannot be read.
+        """
+        i = self._index(i)
+        if self.box is None:
+            return np.zeros((self.n_particles, 3), dtype=np.int64)
+        if not self.has_images:
+            raise TrajectoryFileError(f"{self.path}: holds no image counts (/{IMAGE}; it was written before potentia "
+                                      "kept them), so its unwrapped positions cannot be rebuilt")  # fmt: skip
+        with _damage(self.path, f"the image counts of frame {i}"):
+            return self._f[f"{IMAGE}/value"][i].astype(np.int64, copy=False)
+
+    def unwrapped(self, i: int) -> np.ndarray:
+        """The positions of frame ``i`` as if never wrapped into the box, (n, 3): positions + images · edges.
+
+        The positions themselves (:meth:`frame`) for a file in open space.
+
+        Raises
+        ------
+        TrajectoryFileError
+            As :meth:`images` does.
+        """
+        x, _ = self.frame(i)
+        return x if self.box is None else x + self.images(i) * self.box
 
     def last_state(self) -> tuple[int, np.ndarray, np.ndarray]:
         """The step, positions and velocities of the last frame, exactly as the simulation had them.
@@ -725,9 +852,15 @@ _SHAPES = {
 }
 #: The datasets that every frame extends (step and time are shared by the groups, as hard links).
 _EXTENDED = tuple(f"{group}/{part}" for group, _ in _TIMED.values() for part in ("step", "time", "value"))
+
 #: The run settings that ``info`` and ``resume`` read, and their types.
 _PARAMETERS = {"dt": float, "steps": int, "record_every": int, "seed": int, "integrator": str, "scene_dir": str,
                "scene_name": str, "scene_label": str, "potentia_version": str, "precision": str}  # fmt: skip
+
+
+def _extended(f: h5py.File) -> tuple[str, ...]:
+    """The datasets that every frame of ``f`` extends: :data:`_EXTENDED`, and the image counts if it has them."""
+    return (*_EXTENDED, *(f"{IMAGE}/{part}" for part in ("step", "time", "value"))) if IMAGE in f else _EXTENDED
 
 
 def _check_layout(f: h5py.File, path: Path) -> None:
@@ -753,12 +886,29 @@ def _check_layout(f: h5py.File, path: Path) -> None:
                                       "both as float32")  # fmt: skip
         if f["particles/all/fixed"].shape != (n,):
             raise TrajectoryFileError(f"{path}: inconsistent file: particles/all/fixed does not match {n} particles")
+        if IMAGE in f:
+            _check_images(f, n, path)
         for name in ("connectivity", "parameters/potentia"):
             if not isinstance(f[name], h5py.Group):
                 raise TrajectoryFileError(f"{path}: inconsistent file: {name} is not a group")
         for name, ds in f["connectivity"].items():
             if not isinstance(ds, h5py.Dataset) or ds.dtype.kind not in "iu":
                 raise TrajectoryFileError(f"{path}: inconsistent file: /connectivity/{name} is not an index array")
+
+
+def _check_images(f: h5py.File, n: int, path: Path) -> None:
+    """The image element: an (F, n, 3) integer value, with position's step and time (hard links, as H5MD requires)."""
+    g = f[IMAGE]
+    value = g.get("value") if isinstance(g, h5py.Group) else None
+    if not (isinstance(value, h5py.Dataset) and value.dtype.kind in "iu" and value.ndim == 3
+            and value.shape[1:] == (n, 3)):  # fmt: skip
+        what = f"{value.dtype} {value.shape}" if isinstance(value, h5py.Dataset) else "missing"
+        raise TrajectoryFileError(f"{path}: inconsistent file: /{IMAGE}/value is {what}, not the (frames, {n}, 3) "
+                                  f"integer image counts potentia writes for {n} particles")  # fmt: skip
+    for part in ("step", "time"):
+        if not (isinstance(g.get(part), h5py.Dataset) and g[part] == f[f"particles/all/position/{part}"]):
+            raise TrajectoryFileError(f"{path}: inconsistent file: /{IMAGE}/{part} is not position's {part} "
+                                      "(H5MD links them: a frame's image counts go with its positions)")  # fmt: skip
 
 
 def _check_parameters(parameters: dict, path: Path) -> None:
@@ -788,7 +938,7 @@ def _text(value, path: Path) -> str:
 
 def _frame_count(f: h5py.File) -> int:
     """Frames that every timed dataset holds (a writer extends them one after the other)."""
-    return min(f[name].shape[0] for name in _EXTENDED)
+    return min(f[name].shape[0] for name in _extended(f))
 
 
 def _plain(value):
@@ -820,12 +970,12 @@ def _rewrite_cleanly(path: Path) -> None:
         for name in src:
             src.copy(src[name], dst, name=name)
         first = _TIMED["position"][0]
-        for group, _ in _TIMED.values():
+        for group in [group for group, _ in _TIMED.values()] + ([IMAGE] if IMAGE in dst else []):
             if group != first:  # copying broke the shared step and time: link them again
                 for part in ("step", "time"):
                     del dst[f"{group}/{part}"]
                     dst[f"{group}/{part}"] = dst[f"{first}/{part}"]
-        for name in _EXTENDED:
+        for name in _extended(dst):
             if dst[name].shape[0] > frames:
                 dst[name].resize(frames, axis=0)
         dst.close()

@@ -26,7 +26,7 @@ import numpy as np
 from .. import _validate as check
 from .. import terms as term_classes
 from ..integrators import INTEGRATORS
-from ..io.h5md import PRECISIONS
+from ..io.h5md import PRECISIONS, UNIT_SYSTEMS
 from ..io.hair import HairFileError, read_hair
 from ..motion import RigidMotion
 from ..system import ParticleSystem
@@ -138,6 +138,14 @@ SCHEMA: dict[str, dict[str, Field]] = {
             "file (float32: half the size; the last frame is also kept in float64, so resume "
             "stays exact)",
             choices=PRECISIONS,
+        ),
+        "units": Field(
+            "choice",
+            UNIT_SYSTEMS[0],
+            "",
+            "the units of the scene's numbers: SI (the units listed here), or reduced (units of the scene's own, "
+            "e.g. Lennard-Jones σ, m, ε and τ; summaries then print energies in ε and times in τ, not J and s)",
+            choices=UNIT_SYSTEMS,
         ),
         "gravity": Field("vec3", (0.0, 0.0, -9.81), "m/s²", "uniform gravitational acceleration ([0, 0, 0]: none)"),
         "drag": _f(0.0, "kg/s", "linear air drag on every particle", minimum=0.0),
@@ -274,6 +282,7 @@ class Scene:
     record_every: int
     seed: int
     precision: str = "float64"  # how the trajectory stores positions and velocities: float64 or float32
+    units: str = "SI"  # the units of the scene's numbers: "SI", or "reduced" (its own)
     drawing: dict[str, np.ndarray] = field(default_factory=dict)
     text: str = ""  # the TOML source
     base_dir: Path = field(default_factory=Path.cwd)  # where relative array files are found
@@ -410,6 +419,7 @@ def scene_from_text(text: str, label: str, base_dir: Path, overrides: dict | Non
         record_every=record_interval(dt) if record_every is None else record_every,
         seed=seed,
         precision=ctx.value(sim, "simulation", "precision"),
+        units=ctx.value(sim, "simulation", "units"),
         drawing=structure.drawing,
         text=text,
         base_dir=base_dir,
@@ -419,7 +429,8 @@ def scene_from_text(text: str, label: str, base_dir: Path, overrides: dict | Non
 
 def reference() -> str:
     """Every table and key of the scene format, with default and unit."""
-    lines = []
+    lines = ["Units are SI, as listed, unless [simulation] units = \"reduced\": then the numbers are in units of the "
+             "scene's own.", ""]  # fmt: skip
     tables = [(f"[{name}]", fields) for name, fields in SCHEMA.items()]
     tables += [("[hair] with file = '...': a .hair model instead of generated strands", HAIR_FILE),
                ("[[orbit.bodies]]", BODY),
