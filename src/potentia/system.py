@@ -140,6 +140,16 @@ class ParticleSystem:
         """x + images · L, (n, 3): the positions as if never wrapped (a copy of x without a box)."""
         return self._x + self.images * self.box if self.box is not None else self._x.copy()
 
+    def restart(self) -> None:
+        """Make every term forget what earlier evaluations left (:meth:`Term.restart`): neighbour lists, caches.
+
+        The state (x, v, time, images) is untouched. Call it where a run may later be
+        resumed from (the CLI does at every frame it records): from there, the run and a
+        run resumed from that state compute the same bits.
+        """
+        for term in self.terms:
+            term.restart()
+
     # -- driven particles ---------------------------------------------------------------
     def drive(self, indices, motion) -> None:
         """Make the particles ``indices`` follow a prescribed motion exactly, under every integrator.

@@ -88,8 +88,7 @@ def test_resume_of_a_float32_file_is_bit_identical_to_one_float32_run(tmp_path, 
     assert "stored as float32, the last frame also in float64" in capsys.readouterr().out
 
 
-#: 27 atoms in a periodic box under drag, hot enough to cross it twice within the run. (No pair term: a
-#: cutoff pair term's forces round differently after a resume, whose neighbour list is built afresh.)
+#: 27 atoms in a periodic box under drag, hot enough to cross it twice within the run.
 PERIODIC = """[scene]\nname = "box"\n[simulation]\ndt = 0.005\nsteps = 120\nintegrator = "verlet"\nrecord_every = 8
 gravity = [0.0, 0.0, 0.0]\ndrag = 0.5\n[lattice]\nkind = "sc"\ncells = [3, 3, 3]\ndensity = 0.2\ntemperature = 100.0
 """
@@ -119,6 +118,31 @@ def test_resume_of_a_periodic_run_restores_its_image_counts_bit_for_bit(tmp_path
     capsys.readouterr()
     assert main(["info", str(two / "box.h5")]) == 0
     assert f"  box         a periodic box of {box}, image counts kept per frame\n" in capsys.readouterr().out
+
+
+#: 256 Lennard-Jones atoms melting in their box: neighbour lists rebuilt, forces reused across wraps.
+LIQUID = """[scene]\nname = "liquid"\n[simulation]\nunits = "reduced"\ndt = 0.005\nsteps = 160\nintegrator = "verlet"
+record_every = 16\ngravity = [0.0, 0.0, 0.0]\n[lattice]\ncells = [4, 4, 4]\ntemperature = 1.44\n[[terms]]
+type = "LennardJones"\n"""
+
+
+def test_resume_of_a_lennard_jones_liquid_is_bit_identical(tmp_path):
+    """The run restarts its terms at every frame, so the resumed run's fresh neighbour list is the run's own."""
+    scene = tmp_path / "liquid.toml"
+    scene.write_text(LIQUID)
+    one, two = tmp_path / "one", tmp_path / "two"
+    common = [str(scene), "--no-preview", "--quiet"]
+    assert main(["run", "--out", str(one), *common]) == 0
+    assert main(["run", "--out", str(two), "--pause-at", "90", *common]) == 0
+    assert main(["resume", str(two / "liquid.h5"), "--quiet", "--no-preview"]) == 0
+    with TrajectoryFile(one / "liquid.h5") as a, TrajectoryFile(two / "liquid.h5") as b:
+        assert a.steps.tolist() == b.steps.tolist() == list(range(0, 161, 16))
+        assert np.abs(a.images(-1)).sum() > 0  # atoms crossed the faces
+        for i in range(a.n_frames):
+            for x, y in zip(a.frame(i), b.frame(i), strict=True):
+                assert np.array_equal(x, y), i
+            assert np.array_equal(a.images(i), b.images(i)), i
+        assert np.array_equal(a.potential_energy, b.potential_energy)
 
 
 def test_resume_refuses_a_file_whose_box_the_scene_no_longer_builds(tmp_path, capsys):

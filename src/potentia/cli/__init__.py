@@ -221,9 +221,11 @@ def cmd_run(args) -> int:
 
 
 def _append(writer: TrajectoryWriter, sim: Simulator) -> None:
+    """Write the current state as a frame; the run then goes on as one resumed from that frame would."""
     s = sim.system
     writer.append(sim.step_count, sim.time, s.x, s.v, s.kinetic_energy(), s.potential_energy(),
                   images=s.images if s.box is not None else None)  # fmt: skip
+    s.restart()  # a resume builds its neighbour lists at this state: so do we
 
 
 def _write_failed(writer: TrajectoryWriter, exc: OSError) -> Failure:

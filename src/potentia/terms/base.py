@@ -41,6 +41,13 @@ class Term:
     ``bind(system) -> None`` (optional)
         Called by ``ParticleSystem.add``: validate indices against the system
         and keep what the term needs of it (masses, say). Call ``super().bind``.
+    ``restart() -> None`` (optional, for a term that carries state between evaluations)
+        Forget what earlier evaluations left (a neighbour list, cached forces),
+        so that the next evaluation is the one a new term bound to the same
+        system would make. Runs call it at each frame they record
+        (:meth:`ParticleSystem.restart`), which is what makes a run resumed from
+        that frame continue bit for bit. A term whose forces depend on the state
+        alone needs none.
 
     Pass the same index arrays to ``jac`` on every call: the sparsity pattern
     is cached by their identity. Implicit Euler's strand solver
@@ -92,6 +99,9 @@ class Term:
 
     def bind(self, system: ParticleSystem) -> None:
         """Validate the term against ``system``; called by ``ParticleSystem.add``."""
+
+    def restart(self) -> None:
+        """Forget the state carried from earlier evaluations (none here); see the class docstring."""
 
     def energy(self, x: np.ndarray, v: np.ndarray) -> float:
         """Potential energy of the term at state (x, v)."""

@@ -211,6 +211,20 @@ class CutoffPair(Term):
         self._fs = np.empty((n, 3))
         self._slab_energy = np.empty(0)
 
+    def restart(self) -> None:
+        """Drop the neighbour list and the cached forces: the next evaluation builds afresh.
+
+        Between builds a list's separations carry the positions of its build through
+        wraps round the box, and the forces at a state are reused for the same state
+        wrapped: both round differently from a list built at that state. A run that
+        restarts its terms at each frame it records continues from the frame exactly
+        as a run resumed from it, whose new term builds there (the build counters go on).
+        """
+        if self._list is not None:
+            self._list.order = None
+            self._forces_current = False
+            self._energy = None
+
     def _ready(self) -> nb.VerletList:
         if self._list is None:
             raise ValueError(f"{self.label} is not part of a system: add it with ParticleSystem.add first")
