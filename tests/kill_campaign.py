@@ -698,6 +698,7 @@ def _hdf5_status(path: Path) -> str:
 #: (case, function, hits): kill each executable line of function at its hit-th execution, in that case.
 SWEEP = [
     ("run-hair", "potentia.cli:cmd_run", 1),
+    ("run-hair", "potentia.runs:start", 1),
     ("run-hair", "potentia.io.h5md:TrajectoryWriter.__init__", 1),
     ("run-hair", "potentia.io.h5md:TrajectoryWriter.append", 2),
     ("run-hair", "potentia.cli:_record", 1),

@@ -13,9 +13,10 @@ import pytest
 from kill_campaign import LINE_KILL_DRIVER, append_line_runs, function_lines
 
 import potentia as pt
-from potentia.cli import _append, main
+from potentia.cli import main
 from potentia.io import TrajectoryFile, TrajectoryFileError, TrajectoryWriter
 from potentia.io.h5md import IMAGE
+from potentia.runs import append
 
 BOX = np.array([1.0, 2.0, 0.5])
 N = 12
@@ -36,11 +37,11 @@ def periodic_run(path, precision="float64"):
     sim = pt.Simulator(s, DT, "verlet")
     images = []
     with TrajectoryWriter(path, s.masses, s.fixed, {"scene": "box"}, precision=precision, box=s.box) as w:
-        _append(w, sim)
+        append(w, sim)
         images.append(s.images.copy())
         while sim.step_count < STEPS:
             sim.step(EVERY)
-            _append(w, sim)
+            append(w, sim)
             images.append(s.images.copy())
     return np.array(images)
 

@@ -21,6 +21,22 @@ def member_run(out, vary, steps=120, stop_file=None, seeds=1, index=0):
     return MemberRun(member, str(out), BASE.label, str(BASE.base_dir), {"steps": steps}, False, stop_file)
 
 
+def stop_after(monkeypatch, stop, frames: int) -> None:
+    """The sweep's stop file appears once ``frames`` frames are on disk, and the member looks for it before every
+    frame (a watcher thread polling the file raced a member that finished first on a loaded machine)."""
+    from potentia.sweep import run as member_module
+
+    append = member_module.append
+
+    def append_then_stop(writer, sim):
+        append(writer, sim)
+        if writer.frames >= frames:
+            stop.touch()
+
+    monkeypatch.setattr(member_module, "append", append_then_stop)
+    monkeypatch.setattr(member_module, "STOP_POLL", 0.0)
+
+
 def same(a, b):
     return all(np.array_equal(getattr(a, f), getattr(b, f)) for f in FIELDS)
 
@@ -60,24 +76,12 @@ def test_the_stretch_column_is_the_largest_spring_stretch_of_every_frame(tmp_pat
 
 
 def test_an_interrupted_member_resumes_bit_identically(tmp_path, monkeypatch):
-    from potentia.sweep import run as member_module
-
     whole = member_run(tmp_path / "one", {"rope.stiffness": [800.0]}, steps=600)
     assert run_member(whole)["status"] == "done"
     stop = tmp_path / "stop"
     halves = member_run(tmp_path / "two", {"rope.stiffness": [800.0]}, steps=600, stop_file=str(stop))
     path = halves.folder / "rope.h5"
-    # the sweep's stop file appears once 20 frames are on disk, and the member looks for it before every frame
-    # (a watcher thread polling the file raced a member that finished first on a loaded machine)
-    append = member_module._append
-
-    def append_then_stop(writer, sim):
-        append(writer, sim)
-        if writer.frames >= 20:
-            stop.touch()
-
-    monkeypatch.setattr(member_module, "_append", append_then_stop)
-    monkeypatch.setattr(member_module, "STOP_POLL", 0.0)
+    stop_after(monkeypatch, stop, 20)
     first = run_member(halves)
     monkeypatch.undo()
     assert first["status"] == "stopped" and 0 < first["steps"] < 600, first
@@ -136,3 +140,31 @@ def test_previews_are_drawn_as_potentia_run_draws_them(tmp_path):
     run = MemberRun(member, str(tmp_path), "built-in scene oscillator", str(BASE.base_dir), {"steps": 20}, True)
     assert run_member(run)["status"] == "done"
     assert (run.folder / "oscillator.gif").is_file() and (run.folder / "oscillator_energy.png").is_file()
+
+
+#: 256 Lennard-Jones atoms in their periodic box: atoms wrap, and neighbour lists are rebuilt.
+LIQUID = """[scene]\nname = "liquid"\n[simulation]\nunits = "reduced"\ndt = 0.005\nintegrator = "verlet"
+record_every = 10\ngravity = [0.0, 0.0, 0.0]\n[lattice]\ncells = [4, 4, 4]\ntemperature = 1.44\n[[terms]]
+type = "LennardJones"\n"""
+
+
+def test_an_interrupted_periodic_member_resumes_with_its_image_counts(tmp_path, monkeypatch):
+    def liquid(out, stop_file=None):
+        member = expand(LIQUID, "liquid.toml", {"terms.0.epsilon": [1.0]})[0]
+        return MemberRun(member, str(out), "liquid.toml", str(tmp_path), {"steps": 200}, False, stop_file)
+
+    whole = liquid(tmp_path / "one")
+    assert run_member(whole)["status"] == "done"
+    stop = tmp_path / "stop"
+    halves = liquid(tmp_path / "two", str(stop))
+    stop_after(monkeypatch, stop, 9)
+    assert run_member(halves)["status"] == "stopped"
+    monkeypatch.undo()
+    stop.unlink()
+    assert run_member(halves)["resumed_from"] == 80
+    with TrajectoryFile(whole.folder / "liquid.h5") as a, TrajectoryFile(halves.folder / "liquid.h5") as b:
+        assert a.n_frames == b.n_frames == 21 and np.abs(a.images(-1)).sum() > 0
+        for i in range(a.n_frames):
+            assert np.array_equal(a.images(i), b.images(i)), i
+            assert np.array_equal(a.unwrapped(i), b.unwrapped(i)), i
+    assert same(pt.load(halves.folder / "liquid.h5"), pt.load(whole.folder / "liquid.h5"))

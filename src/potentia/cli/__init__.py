@@ -15,13 +15,15 @@ from pathlib import Path
 
 import numpy as np
 
-from .. import __version__
+from .. import __version__, runs
+from .._text import one_line
 from ..diagnostics import check_derivatives
 from ..errors import SimulationError
 from ..integrators import INTEGRATORS
 from ..io import TrajectoryFile, TrajectoryFileError, TrajectoryWriter
 from ..io.exports import FORMATS, ExportError, export
-from ..io.h5md import PRECISIONS, DiskFullError, acquire_lock
+from ..io.h5md import PRECISIONS, acquire_lock
+from ..runs import Failure, box_text
 from ..scenes import Scene, SceneError, builtin_names, builtin_text, load_scene, reference, scene_from_text
 from ..simulator import Simulator
 from ..viz.viewer import LOOPBACK, MAX_SEGMENTS
@@ -30,10 +32,6 @@ from .progress import Progress
 
 class UsageError(ValueError):
     """A mistake on the command line (reported in one line, exit code 2)."""
-
-
-class Failure(RuntimeError):
-    """The simulation, a check or writing the results failed (reported in one line, exit code 1)."""
 
 
 #: Exit codes, as the README documents them.
@@ -190,13 +188,6 @@ def cmd_run(args) -> int:
         args.out.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
         raise UsageError(f"--out {args.out}: cannot create the folder ({exc.strerror or exc})") from None
-    s = scene.system
-    parameters = {
-        "scene": scene.text, "scene_name": scene.name, "scene_label": scene.label,
-        "scene_dir": str(scene.base_dir), "dt": scene.dt, "steps": scene.steps,
-        "integrator": scene.integrator, "record_every": scene.record_every, "seed": scene.seed,
-        "precision": scene.precision, "potentia_version": __version__,
-    }  # fmt: skip
     try:
         lock = acquire_lock(path)  # before looking at the file: another run may be about to create it
     except OSError as exc:
@@ -205,40 +196,10 @@ def cmd_run(args) -> int:
         lock.release()
         raise UsageError(f"{path} exists; pass --force to overwrite it, or choose another --out")
     try:
-        writer = TrajectoryWriter(path, s.masses, s.fixed, parameters, scene.connectivity(), scene.geometry(),
-                                  precision=scene.precision, lock=lock, box=s.box)  # fmt: skip
-    except DiskFullError as exc:
-        raise Failure(f"{exc}; nothing was written") from None
+        sim, writer = runs.start(scene, path, runs.run_parameters(scene), lock)
     except OSError as exc:
         raise UsageError(f"cannot write {path}: {exc.strerror or exc}") from None
-    sim = Simulator(s, scene.dt, scene.integrator)
-    try:
-        _append(writer, sim)
-    except OSError as exc:  # DiskFullError included
-        writer.discard()
-        raise Failure(f"{exc}; nothing was written") from None
     return _record(scene, sim, writer, args)
-
-
-def _append(writer: TrajectoryWriter, sim: Simulator) -> None:
-    """Write the current state as a frame; the run then goes on as one resumed from that frame would."""
-    s = sim.system
-    writer.append(sim.step_count, sim.time, s.x, s.v, s.kinetic_energy(), s.potential_energy(),
-                  images=s.images if s.box is not None else None)  # fmt: skip
-    s.restart()  # a resume builds its neighbour lists at this state: so do we
-
-
-def _write_failed(writer: TrajectoryWriter, exc: OSError) -> Failure:
-    """The one-line report of a frame that could not be written; closes the writer."""
-    try:
-        writer.close()
-    except (OSError, RuntimeError):
-        pass
-    kept = f"{writer.path} holds the frames recorded before ({writer.frames})"
-    if isinstance(exc, DiskFullError):
-        return Failure(f"{exc}. {kept}; make room, then continue with: potentia resume {writer.path}")
-    return Failure(f"{exc}. {kept} (the file was left as a killed run leaves it); make room, then continue "
-                   f"with: potentia resume {writer.path}")  # fmt: skip
 
 
 def cmd_resume(args) -> int:
@@ -260,43 +221,22 @@ def _resume(args, lock) -> int:
         missing = [k for k in ("dt", "steps", "integrator", "record_every", "seed", "scene_dir") if k not in p]
         if missing or not f.scene:
             raise TrajectoryFileError(f"{args.file}: has no run settings to resume from (missing {missing or 'scene'})")
-        step, x, v = f.last_state()  # exact, also in a float32 file (its float64 checkpoint)
-        n, box = f.n_particles, f.box
-        # the image counts of that frame; a periodic file written before potentia kept them has none to restore
-        images = f.images(-1) if f.has_images else None
-        if not (np.isfinite(x).all() and np.isfinite(v).all()):
-            raise TrajectoryFileError(f"{args.file}: its last frame (step {step}) holds non-finite positions or "
-                                      "velocities, so the run cannot continue from it")  # fmt: skip
+        checkpoint = runs.Checkpoint.read(f)  # exact, also in a float32 file (its float64 checkpoint)
     overrides = {k: p[k] for k in ("dt", "steps", "integrator", "record_every", "seed")}
     scene = scene_from_text(f.scene, label=p.get("scene_label", str(args.file)), base_dir=Path(p["scene_dir"]),
                             overrides=overrides)  # fmt: skip
-    if scene.system.n != n:
-        raise TrajectoryFileError(f"{args.file}: the scene now builds {scene.system.n} particles, the file holds {n}")
-    built = scene.system.box
-    if (built is None) != (box is None) or (box is not None and not np.array_equal(built, box)):
-        raise TrajectoryFileError(f"{args.file}: the scene now builds {_box_text(built)}, the file holds "
-                                  f"{_box_text(box)}")  # fmt: skip
+    step = checkpoint.step
     if step >= scene.steps:
         print(f"{args.file}: already complete ({step} of {scene.steps} steps); nothing to resume")
         return 0
-    scene.system.set_state(x, v)  # the frame's positions are in the box already
-    if images is not None:
-        scene.system.images[...] = images
-    sim = Simulator(scene.system, scene.dt, scene.integrator)
-    sim.step_count, sim.time = step, step * scene.dt
+    sim = checkpoint.simulator(scene)
     try:
-        writer = TrajectoryWriter.reopen(args.file, lock=lock)
-    except DiskFullError as exc:
-        raise Failure(str(exc)) from None
+        writer = runs.reopen(args.file, lock)
     except OSError as exc:
         raise UsageError(f"{args.file}: cannot be opened for writing ({exc.strerror or exc})") from None
     print(f"resuming {args.file} at step {step} of {scene.steps} (t = {sim.time:.6g} {_unit(scene.units, 'time')})")
     args.out = args.file.parent
     return _record(scene, sim, writer, args)
-
-
-def _box_text(box) -> str:
-    return "open space" if box is None else f"a periodic box of {' × '.join(f'{e:.6g}' for e in box)}"
 
 
 def _record(scene: Scene, sim: Simulator, writer: TrajectoryWriter, args) -> int:
@@ -324,10 +264,10 @@ def _record(scene: Scene, sim: Simulator, writer: TrajectoryWriter, args) -> int
                     stop["signal"] = "pause"
             if sim.step_count == target:
                 try:
-                    _append(writer, sim)
+                    runs.append(writer, sim)
                 except OSError as exc:  # DiskFullError included
                     progress.close()
-                    raise _write_failed(writer, exc) from None
+                    raise runs.write_failed(writer, exc) from None
     except SimulationError as exc:
         progress.close()
         writer.close()
@@ -475,7 +415,7 @@ def cmd_info(args) -> int:
             print(f"  energy      {E[0]:.6g} {energy} -> {E[-1]:.6g} {energy}")
         if f.box is not None:
             kept = "image counts kept per frame" if f.has_images else "no image counts (cannot be unwrapped)"
-            print(f"  box         {_box_text(f.box)}, {kept}")
+            print(f"  box         {box_text(f.box)}, {kept}")
         print(f"  connectivity {', '.join(f'{k} {v.shape}' for k, v in f.connectivity.items()) or 'none'}")
         if total is not None and last < total:
             print(f"  incomplete: {last} of {total} steps; continue with: potentia resume {args.file}")
@@ -552,10 +492,10 @@ def main(argv: list[str] | None = None) -> int:
             warnings.simplefilter("ignore", RuntimeWarning)
             return COMMANDS[args.command](args)
     except (UsageError, SceneError, TrajectoryFileError) as exc:
-        print(f"potentia: error: {_one_line(exc)}", file=sys.stderr)
+        print(f"potentia: error: {one_line(exc)}", file=sys.stderr)
         return EXIT_BAD_INPUT
     except Failure as exc:
-        print(f"potentia: error: {_one_line(exc)}", file=sys.stderr)
+        print(f"potentia: error: {one_line(exc)}", file=sys.stderr)
         return EXIT_FAILED
     except MemoryError:
         print("potentia: error: out of memory: the scene or file needs more memory than this machine has",
@@ -575,11 +515,6 @@ def main(argv: list[str] | None = None) -> int:
             file=sys.stderr,
         )
         return EXIT_BUG
-
-
-def _one_line(exc: BaseException) -> str:
-    """An error's message on one line (HDF5's and NumPy's messages can hold line breaks)."""
-    return " ".join(str(exc).split())
 
 
 if __name__ == "__main__":

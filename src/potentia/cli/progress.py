@@ -5,12 +5,7 @@ from __future__ import annotations
 import sys
 import time
 
-
-def _clock(seconds: float) -> str:
-    seconds = max(0, int(round(seconds)))
-    h, rest = divmod(seconds, 3600)
-    m, s = divmod(rest, 60)
-    return f"{h}:{m:02d}:{s:02d}" if h else f"{m}:{s:02d}"
+from .._text import clock
 
 
 class Progress:
@@ -53,7 +48,7 @@ class Progress:
         eta = (self.total - step) / rate if rate > 0 else float("inf")
         frac = step / self.total if self.total else 1.0
         bar = "#" * int(24 * frac)
-        eta_s = _clock(eta) if eta != float("inf") else "?"
+        eta_s = clock(eta) if eta != float("inf") else "?"
         self.stream.write(
             f"\r[{bar:<24}] {step}/{self.total} steps  t = {step * self.dt:.4g} {self.time_unit}  {rate:,.0f} steps/s  "
             f"ETA {eta_s}  "

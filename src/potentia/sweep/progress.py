@@ -5,7 +5,7 @@ from __future__ import annotations
 import sys
 import time
 
-from ..cli.progress import _clock
+from .._text import clock
 
 
 class MemberProgress:
@@ -46,7 +46,7 @@ class MemberProgress:
         eta = left * (now - self._t0) / finished if finished > 0 else float("inf")
         frac = (done + failed) / self.total if self.total else 1.0
         bar = "#" * int(24 * frac)
-        eta_s = _clock(eta) if eta != float("inf") else "?"
+        eta_s = clock(eta) if eta != float("inf") else "?"
         self.stream.write(f"\r[{bar:<24}] {done + failed}/{self.total} members: {done} done, {failed} failed, "
                           f"{running} running  ETA {eta_s}  ")  # fmt: skip
         self.stream.flush()

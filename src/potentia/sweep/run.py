@@ -19,12 +19,12 @@ from pathlib import Path
 import numba
 import numpy as np
 
-from .. import __version__
-from ..cli import Failure, _append, _one_line, _write_failed
+from .._text import one_line
 from ..errors import SimulationError
 from ..io import TrajectoryFile, TrajectoryFileError, TrajectoryWriter
 from ..io.atomic import replacing
-from ..io.h5md import DiskFullError, acquire_lock
+from ..io.h5md import acquire_lock
+from ..runs import Checkpoint, Failure, append, reopen, run_parameters, start, write_failed
 from ..scenes import Scene, SceneError, scene_from_text
 from ..simulator import Simulator
 from .members import Member
@@ -139,10 +139,10 @@ def run_member(run: MemberRun) -> dict:
         with np.errstate(all="ignore"):
             row.update(_run(run, row))
     except (Failure, SceneError, TrajectoryFileError, SimulationError) as exc:
-        row["reason"] = _one_line(exc)
+        row["reason"] = one_line(exc)
         _reached(run, row)
     except OSError as exc:
-        row["reason"] = _one_line(f"{exc.filename or run.folder}: {exc.strerror or exc}")
+        row["reason"] = one_line(f"{exc.filename or run.folder}: {exc.strerror or exc}")
         _reached(run, row)
     except MemoryError:
         row["reason"] = "out of memory: the member needs more memory than its worker has"
@@ -175,13 +175,7 @@ def _scene(run: MemberRun) -> Scene:
 
 def _parameters(scene: Scene, run: MemberRun) -> dict:
     """``potentia run``'s run settings, and the member's name and overrides."""
-    return {
-        "scene": scene.text, "scene_name": scene.name, "scene_label": scene.label,
-        "scene_dir": str(scene.base_dir), "dt": scene.dt, "steps": scene.steps,
-        "integrator": scene.integrator, "record_every": scene.record_every, "seed": scene.seed,
-        "precision": scene.precision, "potentia_version": __version__,
-        "sweep_member": run.member.name, "sweep_overrides": run.member.description,
-    }  # fmt: skip
+    return run_parameters(scene, sweep_member=run.member.name, sweep_overrides=run.member.description)
 
 
 def _run(run: MemberRun, row: dict) -> dict:
@@ -217,20 +211,9 @@ def _start(scene: Scene, path: Path, run: MemberRun, lock) -> tuple[Simulator, T
 
     With them, the step it starts from and the largest spring stretch of the frames written so far.
     """
-    s = scene.system
     if not path.exists():
-        try:
-            writer = TrajectoryWriter(path, s.masses, s.fixed, _parameters(scene, run), scene.connectivity(),
-                                      scene.geometry(), precision=scene.precision, lock=lock, box=s.box)  # fmt: skip
-        except DiskFullError as exc:
-            raise Failure(f"{exc}; nothing was written") from None
-        sim = Simulator(s, scene.dt, scene.integrator)
-        try:
-            _append(writer, sim)
-        except OSError as exc:
-            writer.discard()
-            raise Failure(f"{exc}; nothing was written") from None
-        return sim, writer, 0, max_stretch(scene, s.x)
+        sim, writer = start(scene, path, _parameters(scene, run), lock)
+        return sim, writer, 0, max_stretch(scene, scene.system.x)
     with TrajectoryFile(path) as f:  # as `potentia resume` reads it
         p = f.parameters
         differs = [k for k in _SETTINGS if p.get(k) != getattr(scene, k)]
@@ -240,21 +223,10 @@ def _start(scene: Scene, path: Path, run: MemberRun, lock) -> tuple[Simulator, T
                                       "or choose another --out")  # fmt: skip
         if f.n_frames and int(f.steps[-1]) >= scene.steps:
             return None
-        step, x, v = f.last_state()
-        if f.n_particles != s.n:
-            raise TrajectoryFileError(f"{path}: the scene now builds {s.n} particles, the file holds {f.n_particles}")
-        if not (np.isfinite(x).all() and np.isfinite(v).all()):
-            raise TrajectoryFileError(f"{path}: its last frame (step {step}) holds non-finite positions or "
-                                      "velocities, so the run cannot continue from it")  # fmt: skip
+        checkpoint = Checkpoint.read(f)
         stretch = file_stretch(scene, f)
-    s.set_state(x, v)
-    sim = Simulator(s, scene.dt, scene.integrator)
-    sim.step_count, sim.time = step, step * scene.dt
-    try:
-        writer = TrajectoryWriter.reopen(path, lock=lock)
-    except DiskFullError as exc:
-        raise Failure(str(exc)) from None
-    return sim, writer, step, stretch
+    sim = checkpoint.simulator(scene)
+    return sim, reopen(path, lock), checkpoint.step, stretch
 
 
 def _record(scene: Scene, sim: Simulator, writer: TrajectoryWriter, stop_file: str | None,
@@ -279,9 +251,9 @@ def _record(scene: Scene, sim: Simulator, writer: TrajectoryWriter, stop_file: s
             target = min((sim.step_count // every + 1) * every, total)
             sim.step(target - sim.step_count)
             try:
-                _append(writer, sim)
+                append(writer, sim)
             except OSError as exc:  # DiskFullError included
-                raise _write_failed(writer, exc) from None
+                raise write_failed(writer, exc) from None
             stretch = float(np.fmax(stretch, max_stretch(scene, sim.system.x)))
     except SimulationError as exc:
         writer.close()
