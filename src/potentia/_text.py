@@ -1,4 +1,4 @@
-"""How messages and progress lines write things: one-line errors, H:MM:SS clocks."""
+"""How messages, progress lines and plots write things: one-line errors, H:MM:SS clocks, units."""
 
 from __future__ import annotations
 
@@ -18,3 +18,19 @@ def clock(seconds: float) -> str:
     h, rest = divmod(seconds, 3600)
     m, s = divmod(rest, 60)
     return f"{h}:{m:02d}:{s:02d}" if h else f"{m}:{s:02d}"
+
+
+#: How summaries and plots write the units of a scene's ``[simulation] units``: energy, time and mass.
+UNIT_LABELS = {
+    "SI": {"energy": "J", "time": "s", "mass": "kg"},
+    "reduced": {"energy": "ε", "time": "τ", "mass": "(reduced)"},
+}
+
+
+def unit(units: str, quantity: str) -> str:
+    """The unit of ``quantity`` ("energy", "time", "mass") in the unit system ``units`` ("SI" or "reduced").
+
+    >>> unit("SI", "energy"), unit("reduced", "time")
+    ('J', 'τ')
+    """
+    return UNIT_LABELS[units][quantity]

@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from .. import __version__, runs
-from .._text import one_line
+from .._text import one_line, unit
 from ..diagnostics import check_derivatives
 from ..errors import SimulationError
 from ..integrators import INTEGRATORS
@@ -36,11 +36,6 @@ class UsageError(ValueError):
 
 #: Exit codes, as the README documents them.
 EXIT_DONE, EXIT_FAILED, EXIT_BAD_INPUT, EXIT_BUG, EXIT_INTERRUPTED = 0, 1, 2, 70, 130
-#: The units the summaries print, by the scene's ``[simulation] units``: energy, time and mass.
-UNIT_LABELS = {
-    "SI": {"energy": "J", "time": "s", "mass": "kg"},
-    "reduced": {"energy": "ε", "time": "τ", "mass": "(reduced)"},
-}
 
 
 class _Parser(argparse.ArgumentParser):
@@ -234,7 +229,7 @@ def _resume(args, lock) -> int:
         writer = runs.reopen(args.file, lock)
     except OSError as exc:
         raise UsageError(f"{args.file}: cannot be opened for writing ({exc.strerror or exc})") from None
-    print(f"resuming {args.file} at step {step} of {scene.steps} (t = {sim.time:.6g} {_unit(scene.units, 'time')})")
+    print(f"resuming {args.file} at step {step} of {scene.steps} (t = {sim.time:.6g} {unit(scene.units, 'time')})")
     args.out = args.file.parent
     return _record(scene, sim, writer, args)
 
@@ -252,7 +247,7 @@ def _record(scene: Scene, sim: Simulator, writer: TrajectoryWriter, args) -> int
 
     handlers = {sig: signal.signal(sig, request_stop) for sig in (signal.SIGINT, signal.SIGTERM)}
     progress = Progress(total, sim.step_count, scene.dt, enabled=not args.quiet and sys.stderr.isatty(),
-                        time_unit=_unit(scene.units, "time"))  # fmt: skip
+                        time_unit=unit(scene.units, "time"))  # fmt: skip
     start_step, t0 = sim.step_count, time.perf_counter()
     try:
         while sim.step_count < total and stop["signal"] is None:
@@ -280,7 +275,7 @@ def _record(scene: Scene, sim: Simulator, writer: TrajectoryWriter, args) -> int
     writer.close()
     wall = time.perf_counter() - t0
     steps = sim.step_count - start_step
-    energy, seconds = _unit(scene.units, "energy"), _unit(scene.units, "time")
+    energy, seconds = unit(scene.units, "energy"), unit(scene.units, "time")
     speed = f"{steps} steps in {wall:.2f} s wall time ({steps / max(wall, 1e-9):,.0f} steps/s)"
     if stop["signal"] is not None:
         paused = stop["signal"] == "pause"
@@ -314,11 +309,6 @@ def _record(scene: Scene, sim: Simulator, writer: TrajectoryWriter, args) -> int
     print(f"  energy {E0:.6g} {energy} -> {E[-1]:.6g} {energy} (relative drift {drift:+.3g})")
     print("  wrote " + ", ".join(str(p) for p in written) + f" ({frames} frames)")
     return 0
-
-
-def _unit(units: str, quantity: str) -> str:
-    """How the summaries write the unit of ``quantity`` ("energy", "time", "mass") in the scene's ``units``."""
-    return UNIT_LABELS[units][quantity]
 
 
 def cmd_render(args) -> int:
@@ -398,7 +388,7 @@ def _is_loopback(host: str) -> bool:
 def cmd_info(args) -> int:
     with TrajectoryFile(args.file) as f:
         p = f.parameters
-        energy, seconds, mass = (_unit(f.units, q) for q in ("energy", "time", "mass"))
+        energy, seconds, mass = (unit(f.units, q) for q in ("energy", "time", "mass"))
         total = p.get("steps")
         last = int(f.steps[-1]) if f.n_frames else 0
         print(f"{args.file}: potentia trajectory (H5MD), written by potentia {p.get('potentia_version', '?')}")

@@ -21,6 +21,7 @@ import numpy as np  # noqa: E402
 from matplotlib import animation  # noqa: E402
 from mpl_toolkits.mplot3d.art3d import Line3DCollection  # noqa: E402
 
+from .._text import unit  # noqa: E402
 from ..io import TrajectoryFile  # noqa: E402
 from ..io.atomic import replacing  # noqa: E402
 from ..io.topology import polylines, subsample  # noqa: E402
@@ -158,7 +159,7 @@ def render_animation(path, out, *, max_frames: int = MAX_FRAMES, fps: int | None
                         trail.set_data_3d(h[:, k, 0], h[:, k, 1], h[:, k, 2])
                 fx = x[fixed]
                 pinned.set_data_3d(fx[:, 0], fx[:, 1], fx[:, 2])
-                clock.set_text(f"t = {f.times[i]:.4g} s")
+                clock.set_text(f"t = {f.times[i]:.4g} {unit(f.units, 'time')}")
                 writer.grab_frame()
         plt.close(fig)
     return out
@@ -170,12 +171,13 @@ def plot_energy(path, out) -> Path:
     with TrajectoryFile(path) as f:
         t, T, U = f.times, f.kinetic_energy, f.potential_energy
         name = f.parameters.get("scene_name", Path(path).stem)
+        units = f.units
     fig, ax = plt.subplots(figsize=(7, 4), dpi=100)
     ax.plot(t, T, label="kinetic")
     ax.plot(t, U, label="potential")
     ax.plot(t, T + U, label="total", color="black", lw=1.5)
-    ax.set_xlabel("time [s]")
-    ax.set_ylabel("energy [J]")
+    ax.set_xlabel(f"time [{unit(units, 'time')}]")
+    ax.set_ylabel(f"energy [{unit(units, 'energy')}]")
     ax.set_title(f"{name}: energy")
     ax.grid(alpha=0.3)
     ax.legend()

@@ -25,6 +25,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .._text import unit
 from ..io import TrajectoryFile
 from ..io.topology import grid_triangles, layout, subsample
 
@@ -168,10 +169,10 @@ class TrajectoryViewer:
         self._plot = gui.add_uplot(
             data=(*self._energies, self._marker(0)),
             series=(
-                uplot.Series(label="t (s)"),
-                uplot.Series(label="kinetic (J)", stroke="#d62728", width=1.5),
-                uplot.Series(label="potential (J)", stroke="#1f77b4", width=1.5),
-                uplot.Series(label="total (J)", stroke="#222222", width=2),
+                uplot.Series(label=f"t ({unit(f.units, 'time')})"),
+                uplot.Series(label=f"kinetic ({unit(f.units, 'energy')})", stroke="#d62728", width=1.5),
+                uplot.Series(label=f"potential ({unit(f.units, 'energy')})", stroke="#1f77b4", width=1.5),
+                uplot.Series(label=f"total ({unit(f.units, 'energy')})", stroke="#222222", width=2),
                 uplot.Series(
                     label="shown", stroke="#ff7f0e", width=0, auto=False, points=uplot.Series_Points(show=True, size=9)
                 ),
