@@ -36,7 +36,8 @@ class ParticleSystem:
         box lengths each has been moved by, so that x + images·L is the
         unwrapped position. Every pair and triple term measures its
         separations by minimum image (``terms._kernels.separation``);
-        colliders, fields and hair interaction are in open space.
+        colliders and fields are in open space, and HairInteraction
+        refuses a box.
 
     Attributes
     ----------

@@ -120,6 +120,14 @@ def test_a_grid_too_large_for_the_box_is_refused_naming_cell_size():
     assert "\n" not in str(err.value)
 
 
+def test_a_periodic_box_is_refused_since_the_grid_has_no_images():
+    s = pt.ParticleSystem([[0.1, 0.1, 0.1], [0.9, 0.9, 0.9]], box=(1.0, 1.0, 2.0))
+    with pytest.raises(ValueError, match=r"HairInteraction: its grid does not wrap round a periodic box \(box = "
+                       r"1 × 1 × 2\); use it in open space") as err:  # fmt: skip
+        s.add(HairInteraction(0.1, 1.0, 1.0))
+    assert "\n" not in str(err.value)
+
+
 # -- the model, against NumPy ----------------------------------------------------------------
 
 

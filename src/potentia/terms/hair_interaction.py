@@ -221,6 +221,9 @@ class HairInteraction(Term):
 
     def bind(self, system: ParticleSystem) -> None:
         super().bind(system)
+        if system.box is not None:  # strands across a face would not meet: the grid has no images
+            raise ValueError(f"{self.label}: its grid does not wrap round a periodic box (box = "
+                             f"{' × '.join(f'{e:g}' for e in system.box)}); use it in open space")  # fmt: skip
         self._masses = system.masses
         # (n, 1): one single-particle element per particle, passed to add_blocks as the same array on every call.
         # The strand solver keys its layout of a term's blocks by the identity of the elements jac.parts() returns,
