@@ -10,7 +10,8 @@ import pytest
 from trajectories import trajectory
 
 import potentia as pt
-from potentia.io import TrajectoryFile, read_hair
+from potentia.cli import main
+from potentia.io import TrajectoryFile, TrajectoryWriter, read_hair
 from potentia.io.exports import ExportError, parse_frames
 from potentia.io.topology import grid_quads, strands
 
@@ -212,3 +213,47 @@ def test_usd_at_another_frame_rate_interpolates_between_recorded_frames(files, t
     np.testing.assert_allclose(np.array(curves.GetPointsAttr().Get(1.0)), expected, rtol=1e-6, atol=1e-7)
     with pytest.raises(ExportError, match="fps applies to the USD export only"):
         pt.export(files["hair"], "vtk", tmp_path / "h.pvd", fps=24)
+
+
+def _periodic_strands(path):
+    """Two springy strands drifting through the faces of a periodic box, written with their image counts."""
+    from potentia.io.h5md import acquire_lock
+    from potentia.runs import append
+
+    t = np.linspace(0.0, 1.0, 8)[:, None]
+    curves = [np.hstack([0.9 + 0.3 * t, 0.5 + 0.0 * t, 0.1 + 0.1 * t]), np.hstack([0.2 + 0.0 * t, 0.95 + 0.2 * t,
+                                                                                 0.5 + 0.1 * t])]  # fmt: skip
+    structure = pt.strands(curves, pt.StrandMaterial(), fixed_root_points=0)
+    structure.box = np.array([1.0, 1.0, 1.0])
+    s = structure.system()
+    s.v = np.tile([0.7, -0.4, 0.2], (s.n, 1))
+    sim = pt.Simulator(s, 1e-3, "implicit_euler")
+    conn = {"strands": np.array([np.arange(8), np.arange(8, 16)])}
+    with TrajectoryWriter(path, s.masses, s.fixed, {"scene": "x"}, conn, box=s.box, lock=acquire_lock(path)) as w:
+        for _ in range(4):
+            append(w, sim)
+            sim.step(100)
+    return path
+
+
+def test_a_periodic_trajectory_exports_its_strands_whole_when_unwrapped(tmp_path):
+    path = _periodic_strands(tmp_path / "box.h5")
+    wrapped = pt.export(path, "hair", tmp_path / "wrapped")
+    whole = pt.export(path, "hair", tmp_path / "whole", unwrap=True)
+    with TrajectoryFile(path) as f:
+        assert (f.images(0) != 0).any() and (f.images(-1) != f.images(0)).any()  # cut at the start, moving on
+        idx = strands(f.connectivity)
+        for i, (a, b) in enumerate(zip(sorted(wrapped.iterdir()), sorted(whole.iterdir()), strict=True)):
+            x, u = f.frame(i)[0], f.unwrapped(i)
+            jumps = []
+            for got, k in zip(read_hair(a).strands(), idx, strict=True):
+                np.testing.assert_array_equal(got, x[k].astype(np.float32))  # as stored: in the box
+                jumps.append(np.linalg.norm(np.diff(got, axis=0), axis=1).max())
+            assert max(jumps) > 0.5  # a strand cut by a face
+            for got, k in zip(read_hair(b).strands(), idx, strict=True):
+                np.testing.assert_array_equal(got, u[k].astype(np.float32))
+                segment = np.linalg.norm(np.diff(got, axis=0), axis=1)
+                assert segment.max() < 0.1  # whole: no segment jumps across the box
+    with pytest.raises(ExportError, match=r"unwrap applies to a periodic box, and the trajectory is in open space"):
+        pt.export(trajectory(tmp_path, "springs"), "vtk", tmp_path / "s.pvd", unwrap=True)
+    assert main(["export", str(path), "--format", "vtk", "--unwrap", "-o", str(tmp_path / "box.pvd")]) == 0

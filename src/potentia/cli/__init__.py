@@ -126,6 +126,8 @@ def build_parser() -> argparse.ArgumentParser:
                    "(default: 0.2%% of the scene's extent)")  # fmt: skip
     p.add_argument("--fps", type=float, help="USD: time codes per second (default: the trajectory's frame rate; "
                    "24 for Blender at its default frame rate)")  # fmt: skip
+    p.add_argument("--unwrap", action="store_true", help="a periodic box's positions as never wrapped into it, so "
+                   "that strands across its faces are drawn whole (default: as stored, in the box)")  # fmt: skip
     p.add_argument("--force", action="store_true", help="replace an existing export")
 
     p = command(
@@ -333,7 +335,7 @@ def cmd_render(args) -> int:
 def cmd_export(args) -> int:
     try:
         written = export(args.file, args.format, args.output, frames=args.frames, width=args.width, fps=args.fps,
-                         force=args.force)  # fmt: skip
+                         force=args.force, unwrap=args.unwrap)  # fmt: skip
     except ExportError as exc:
         raise UsageError(str(exc)) from None
     except OSError as exc:

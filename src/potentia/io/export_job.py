@@ -26,6 +26,7 @@ class ExportJob:
     out: Path
     width: float  # m, the drawn width of strands and points
     fps: float | None = None  # USD: time codes per second (default: the trajectory's frame rate)
+    unwrap: bool = False  # a periodic file's positions as never wrapped (TrajectoryFile.unwrapped)
 
     @property
     def name(self) -> str:
@@ -37,7 +38,12 @@ class ExportJob:
         return layout(self.file.connectivity, self.file.n_particles)
 
     def frames_read(self) -> Iterator[tuple[int, float, np.ndarray, np.ndarray]]:
-        """(frame index, time in s, x (n, 3), v (n, 3)) of each chosen frame, read one at a time."""
+        """(frame index, time in s, x (n, 3), v (n, 3)) of each chosen frame, read one at a time.
+
+        With ``unwrap``, x is the unwrapped position x + images · L of a periodic file.
+        """
         for i in self.frames:
             x, v = self.file.frame(int(i))
+            if self.unwrap:
+                x = self.file.unwrapped(int(i))
             yield int(i), float(self.file.times[i]), x, v

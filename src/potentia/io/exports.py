@@ -84,6 +84,7 @@ def export(
     width: float | None = None,
     fps: float | None = None,
     force: bool = False,
+    unwrap: bool = False,
 ) -> Path:
     """Export the trajectory file ``path`` to ``format`` ("usd", "vtk" or "hair").
 
@@ -102,6 +103,8 @@ def export(
         frame rate is this; ``fps=24`` suits such an application at its default rate, the points
         between two recorded frames then interpolated linearly by USD.
     force : replace an existing output
+    unwrap : a periodic file's positions as if never wrapped into the box (x + images · L), so that a
+        strand across a face of the box is drawn whole; default the positions as stored, in the box
 
     Returns
     -------
@@ -120,6 +123,11 @@ def export(
             raise ExportError(f"fps = {fps} must be a positive number of frames per second")
         if fps is not None and format != "usd":
             raise ExportError(f"fps applies to the USD export only, not to {format}")
+        if unwrap and f.box is None:
+            raise ExportError(f"{path}: unwrap applies to a periodic box, and the trajectory is in open space")
+        if unwrap and not f.has_images:
+            raise ExportError(f"{path}: the trajectory keeps no image counts (written before potentia kept "
+                              "them), so it cannot be unwrapped")  # fmt: skip
         default = (
             path.with_name(path.stem + SUFFIX[format]) if format != "hair" else path.with_name(f"{path.stem}_hair")
         )
@@ -134,7 +142,7 @@ def export(
             raise ExportError(f"{existing[0]} exists; pass --force (force=True) to replace it")
         if not target.parent.is_dir():
             raise ExportError(f"{target.parent}: no such folder for the output")
-        job = ExportJob(f, chosen, target, width if width is not None else _default_width(f), fps)
+        job = ExportJob(f, chosen, target, width if width is not None else _default_width(f), fps, unwrap)
         writer = _writer(format)
         writer(job)
     return target
