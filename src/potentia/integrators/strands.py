@@ -449,15 +449,17 @@ def _parts_signature(parts) -> tuple:
     return tuple((id(t), key, id(e), e.shape, pair) for t, key, e, _, pair in parts)
 
 
-@njit(cache=True)
+@njit(cache=True, parallel=True)
 def _gather_elements(blocks, slots, out):
     """out[slots[e, a, b]] = blocks[e, a, b] where the slot is >= 0; the largest relative asymmetry.
 
-    The asymmetry of an element is max |B_ab − B_baᵀ| over max |B|.
+    The asymmetry of an element is max |B_ab − B_baᵀ| over max |B|. Elements in parallel: each
+    writes its own slots, and the largest of the per-element asymmetries is the same on any thread count.
     """
-    worst = 0.0
-    for e in range(blocks.shape[0]):
-        q = blocks.shape[1]
+    m = blocks.shape[0]
+    q = blocks.shape[1]
+    asym = np.zeros(m)
+    for e in prange(m):
         big = 0.0
         diff = 0.0
         for a in range(q):
@@ -470,15 +472,19 @@ def _gather_elements(blocks, slots, out):
                 if k >= 0:
                     out[k] = blocks[e, a, b]
         if big > 0.0:
-            worst = max(worst, diff / big)
-    return worst
+            asym[e] = diff / big
+    return asym.max() if m > 0 else 0.0
 
 
-@njit(cache=True)
+@njit(cache=True, parallel=True)
 def _gather_pair(B, slots, out):
-    """The four blocks ±B[e] (PAIR_SIGNS) of each pair into out[slots[e, a, b]]; the largest asymmetry of B."""
-    worst = 0.0
-    for e in range(B.shape[0]):
+    """The four blocks ±B[e] (PAIR_SIGNS) of each pair into out[slots[e, a, b]]; the largest asymmetry of B.
+
+    Pairs in parallel, as in :func:`_gather_elements`.
+    """
+    m = B.shape[0]
+    asym = np.zeros(m)
+    for e in prange(m):
         big = 0.0
         diff = 0.0
         for r in range(3):
@@ -494,8 +500,8 @@ def _gather_pair(B, slots, out):
                         for t in range(3):
                             out[k, r, t] = sign * B[e, r, t]
         if big > 0.0:
-            worst = max(worst, diff / big)
-    return worst
+            asym[e] = diff / big
+    return asym.max() if m > 0 else 0.0
 
 
 @njit(cache=True, parallel=True)
