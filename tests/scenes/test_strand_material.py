@@ -223,3 +223,23 @@ def test_hair_is_human_hair_by_default_and_per_element_when_asked():
     damped = scene("[hair]\nstrands = 3\npoints = 6\nmaterial = { bend_damping = 0.01 }\n").system
     (damper,) = [t for t in damped.terms if isinstance(t, pt.BendDamper)]
     assert np.all(damper.damping > 0)
+
+
+@pytest.mark.parametrize("fixed", ["both", "start", "end", "none"])
+def test_a_material_ropes_end_segments_are_damped_against_their_fixed_ends(fixed):
+    """ζ 2√(k μ) with μ the segment's reduced mass, a fixed end counting as infinitely heavy."""
+    from potentia.scenes import generators
+
+    m = pt.StrandMaterial(damping_ratio=0.3)
+    rope = generators.rope(points=12, fixed=fixed, material=m)
+    spring = rope.terms[0]
+    mass, k = rope.masses, spring.stiffness
+    pinned = {"both": [0, 11], "start": [0], "end": [11], "none": []}[fixed]
+    assert np.flatnonzero(rope.fixed).tolist() == pinned
+    for e, (i, j) in enumerate(spring.pairs):
+        mu = mass[j] if rope.fixed[i] else mass[i] if rope.fixed[j] else mass[i] * mass[j] / (mass[i] + mass[j])
+        assert spring.damping[e] == pytest.approx(0.3 * 2 * np.sqrt(k[e] * mu), rel=1e-12)
+    with pytest.raises(
+        ValueError, match=r"strands: fixed must be a boolean mask of the 12 particles, got int64 \(2,\)"
+    ):
+        pt.strands([rope.positions], m, fixed=np.array([0, 11]))

@@ -224,8 +224,8 @@ def rope(
     if material is not None:
         if length is not None:
             raise ValueError("a rope of a material is at rest as built: give no length")
-        st = material_strands([x], material, fixed_root_points=0)
-        return Structure(st.positions, st.velocities, st.masses, mask, st.terms, {"strands": idx})
+        st = material_strands([x], material, fixed_root_points=0, fixed=mask)
+        return Structure(st.positions, st.velocities, st.masses, st.fixed, st.terms, {"strands": idx})
     terms = _chain_terms([points], stiffness, damping, bend_stiffness, rest_length=rest)
     return Structure(x, np.zeros_like(x), np.full(points, float(mass)), mask, terms, {"strands": idx})
 

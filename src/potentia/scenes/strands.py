@@ -121,7 +121,7 @@ def _curves(curves) -> list[np.ndarray]:
     return out
 
 
-def strands(curves, material: StrandMaterial | None = None, fixed_root_points: int = 2) -> Structure:
+def strands(curves, material: StrandMaterial | None = None, fixed_root_points: int = 2, fixed=None) -> Structure:
     """Strands whose rest shape is ``curves``, with the elements' parameters from their material.
 
     Parameters
@@ -133,6 +133,9 @@ def strands(curves, material: StrandMaterial | None = None, fixed_root_points: i
     fixed_root_points : int
         Points fixed at the root of each strand (default 2, which clamps the
         root's direction too).
+    fixed : None or (n,) bool array, optional
+        Further particles to fix, in the numbering of the result (a rope's far
+        end, say). The segments' damping counts every fixed end as infinitely heavy.
 
     Returns
     -------
@@ -147,7 +150,7 @@ def strands(curves, material: StrandMaterial | None = None, fixed_root_points: i
     ------
     ValueError
         For a curve with fewer than 3 points, a zero-length segment, or a
-        non-finite point (naming the curve and point), or a bad ``fixed_root_points``.
+        non-finite point (naming the curve and point), or a bad ``fixed_root_points`` or ``fixed``.
     """
     material = StrandMaterial() if material is None else material
     if not isinstance(material, StrandMaterial):
@@ -169,7 +172,14 @@ def strands(curves, material: StrandMaterial | None = None, fixed_root_points: i
     masses = np.zeros(len(x))
     np.add.at(masses, pairs[:, 0], 0.5 * rho_A * ell)
     np.add.at(masses, pairs[:, 1], 0.5 * rho_A * ell)
+    extra = fixed
     fixed = np.zeros(len(x), dtype=bool)
+    if extra is not None:
+        extra = np.asarray(extra)
+        if extra.shape != fixed.shape or extra.dtype != bool:
+            raise ValueError(f"strands: fixed must be a boolean mask of the {len(x)} particles, got {extra.dtype} "
+                             f"{extra.shape}")  # fmt: skip
+        fixed |= extra
     for a in starts:
         fixed[a : a + fixed_root_points] = True
     k = material.young_modulus * material.area / ell  # E A / ℓ
