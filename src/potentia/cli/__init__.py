@@ -222,11 +222,11 @@ def _resume(args, lock) -> int:
     overrides = {k: p[k] for k in ("dt", "steps", "integrator", "record_every", "seed")}
     scene = scene_from_text(f.scene, label=p.get("scene_label", str(args.file)), base_dir=Path(p["scene_dir"]),
                             overrides=overrides)  # fmt: skip
+    sim = checkpoint.simulator(scene)  # first: a scene that no longer builds the file's particles is refused
     step = checkpoint.step
     if step >= scene.steps:
         print(f"{args.file}: already complete ({step} of {scene.steps} steps); nothing to resume")
         return 0
-    sim = checkpoint.simulator(scene)
     try:
         writer = runs.reopen(args.file, lock)
     except OSError as exc:

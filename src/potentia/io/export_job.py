@@ -43,7 +43,5 @@ class ExportJob:
         With ``unwrap``, x is the unwrapped position x + images · L of a periodic file.
         """
         for i in self.frames:
-            x, v = self.file.frame(int(i))
-            if self.unwrap:
-                x = self.file.unwrapped(int(i))
+            x, v = self.file.frame(int(i), unwrapped=self.unwrap)
             yield int(i), float(self.file.times[i]), x, v

@@ -682,17 +682,20 @@ class TrajectoryFile:
             raise IndexError(f"frame {i} out of range: {self.path} holds {self.n_frames} frames")
         return i % self.n_frames
 
-    def frame(self, i: int) -> tuple[np.ndarray, np.ndarray]:
+    def frame(self, i: int, unwrapped: bool = False) -> tuple[np.ndarray, np.ndarray]:
         """(positions, velocities) of frame ``i``, each (n, 3); negative i counts from the end.
 
-        In a periodic box the positions are wrapped into it; :meth:`unwrapped` gives them unwrapped.
+        In a periodic box the positions are wrapped into it; with ``unwrapped`` they are
+        positions + images · edges instead, as if never wrapped (raises as :meth:`images` does).
         """
         i = self._index(i)
         with _damage(self.path, f"frame {i}"):
-            return (  # float64 whatever the file stores (another writer may use float32)
-                self._f["particles/all/position/value"][i].astype(np.float64, copy=False),
-                self._f["particles/all/velocity/value"][i].astype(np.float64, copy=False),
-            )
+            # float64 whatever the file stores (another writer may use float32)
+            x = self._f["particles/all/position/value"][i].astype(np.float64, copy=False)
+            v = self._f["particles/all/velocity/value"][i].astype(np.float64, copy=False)
+        if unwrapped and self.box is not None:
+            x = x + self.images(i) * self.box
+        return x, v
 
     def images(self, i: int) -> np.ndarray:
         """The image counts of frame ``i``, (n, 3) int64: the box lengths each particle has been wrapped by.
@@ -725,8 +728,7 @@ class TrajectoryFile:
         TrajectoryFileError
             As :meth:`images` does.
         """
-        x, _ = self.frame(i)
-        return x if self.box is None else x + self.images(i) * self.box
+        return self.frame(i, unwrapped=True)[0]
 
     def last_state(self) -> tuple[int, np.ndarray, np.ndarray]:
         """The step, positions and velocities of the last frame, exactly as the simulation had them.

@@ -299,8 +299,8 @@ def orbit(bodies: list[dict], G: float = 6.674e-11) -> Structure:
 
 #: Basis of each lattice's cubic unit cell, in units of the cell edge a.
 LATTICE_BASES = {
-    "sc": np.zeros((1, 3)),
     "fcc": np.array([[0.0, 0.0, 0.0], [0.5, 0.5, 0.0], [0.5, 0.0, 0.5], [0.0, 0.5, 0.5]]),
+    "sc": np.zeros((1, 3)),
 }
 
 

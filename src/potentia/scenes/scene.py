@@ -31,7 +31,7 @@ from ..io.hair import HairFileError, read_hair
 from ..motion import RigidMotion
 from ..system import ParticleSystem
 from ..terms import Sphere, Spring, ZeroLengthSpring
-from .generators import CLOTH_FIXED, GENERATORS, HAIR_UP, Structure, hair_from_model
+from .generators import CLOTH_FIXED, GENERATORS, HAIR_UP, LATTICE_BASES, Structure, hair_from_model
 from .strands import MAX_DAMPING_RATIO, StrandMaterial
 
 
@@ -206,7 +206,7 @@ SCHEMA: dict[str, dict[str, Field]] = {
         "fixed": Field("choice", "top-corners", "", "which particles are fixed", choices=CLOTH_FIXED),
     },
     "lattice": {
-        "kind": Field("choice", "fcc", "", "lattice of the cubic unit cell", choices=("fcc", "sc")),
+        "kind": Field("choice", "fcc", "", "lattice of the cubic unit cell", choices=tuple(LATTICE_BASES)),
         "cells": Field("array", (10, 10, 10), "", "unit cells along x, y, z (the box is cells × a)"),
         "density": _f(
             0.8442, "atoms per volume", "number density (a = (atoms per cell / density)^(1/3))", positive=True
@@ -263,8 +263,6 @@ MAX_PARTICLES = 10**9
 BYTES_PER_PARTICLE = 1024
 #: The keys whose product is a generator's particle count.
 COUNTS = {"rope": ("points",), "cloth": ("nx", "ny"), "hair": ("strands", "points")}
-#: Atoms per cubic unit cell of each lattice, for the size check.
-LATTICE_ATOMS = {"sc": 1, "fcc": 4}
 #: More steps than this are refused (duration / dt that large is a typo, and overflows step counts).
 MAX_STEPS = 2**53
 
@@ -726,7 +724,7 @@ def _generate(ctx: _Context, data: dict, name: str, seed: int) -> Structure:
         if cells.shape != (3,) or np.any(cells < 1) or np.any(cells != np.round(cells)) or np.any(cells > 2**40):
             raise ctx.error("[lattice] cells", f"must be three integers >= 1, got {cells.tolist()}")
         kwargs["cells"] = cells.astype(np.int64)
-        atoms = LATTICE_ATOMS[kwargs.get("kind", "fcc")]
+        atoms = len(LATTICE_BASES[kwargs.get("kind", SCHEMA["lattice"]["kind"].default)])
         n = int(np.prod(kwargs["cells"])) * atoms
         given = f"cells {' × '.join(str(c) for c in kwargs['cells'])} × {atoms} atoms"
     if n is not None:  # refuse absurd sizes before anything is allocated

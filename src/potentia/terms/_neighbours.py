@@ -135,6 +135,15 @@ def lj_profile(l, eps4, sigma2, shift):
     return phi, dphi, d2phi
 
 
+@njit(cache=True)
+def lj_profiles(l, eps4, sigma2):
+    """(φ, φ′, φ″) of :func:`lj_profile`, unshifted, at every length of the (m,) array l: three (m,) arrays."""
+    out = np.empty((3, l.shape[0]))
+    for e in range(l.shape[0]):
+        out[0, e], out[1, e], out[2, e] = lj_profile(l[e], eps4, sigma2, 0.0)
+    return out
+
+
 # -- building -----------------------------------------------------------------------------
 @njit(cache=True, parallel=True)
 def cell_of(x, lo, inv_h, nc, axes, box, inv_box, periodic, cells):

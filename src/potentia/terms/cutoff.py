@@ -372,22 +372,22 @@ class LennardJones(CutoffPair):
         self._eps4 = 4.0 * self.epsilon
         self._sigma2 = self.sigma**2
 
+    def _profiles(self, l: np.ndarray, k: int) -> np.ndarray:
+        """Row k of (φ, φ′, φ″) at the lengths l, from the compiled profile the kernels use (``nb.lj_profile``)."""
+        l = np.asarray(l, dtype=np.float64)
+        return nb.lj_profiles(np.ascontiguousarray(l.reshape(-1)), self._eps4, self._sigma2)[k].reshape(l.shape)
+
     def phi(self, l: np.ndarray) -> np.ndarray:
         """φ(l) = 4ε[(σ/l)¹² − (σ/l)⁶], shape (m,)."""
-        s6 = (self.sigma / np.asarray(l, dtype=np.float64)) ** 6
-        return 4.0 * self.epsilon * (s6 * s6 - s6)
+        return self._profiles(l, 0)
 
     def dphi(self, l: np.ndarray) -> np.ndarray:
         """φ′(l) = −(24ε/l)[2(σ/l)¹² − (σ/l)⁶], shape (m,)."""
-        l = np.asarray(l, dtype=np.float64)
-        s6 = (self.sigma / l) ** 6
-        return -24.0 * self.epsilon * (2.0 * s6 * s6 - s6) / l
+        return self._profiles(l, 1)
 
     def d2phi(self, l: np.ndarray) -> np.ndarray:
         """φ″(l) = (24ε/l²)[26(σ/l)¹² − 7(σ/l)⁶], shape (m,)."""
-        l = np.asarray(l, dtype=np.float64)
-        s6 = (self.sigma / l) ** 6
-        return 24.0 * self.epsilon * (26.0 * s6 * s6 - 7.0 * s6) / (l * l)
+        return self._profiles(l, 2)
 
     def __repr__(self) -> str:
         return (f"LennardJones(epsilon={self.epsilon:g}, sigma={self.sigma:g}, cutoff={self.cutoff:g}, "
