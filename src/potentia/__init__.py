@@ -6,6 +6,7 @@ implements.
 """
 
 from .assembly import JacobianAccumulator
+from .conformance import TermReport, check_term
 from .diagnostics import DerivativeReport, check_derivatives
 from .errors import SimulationError
 from .integrators import INTEGRATORS, Integrator
@@ -43,6 +44,7 @@ from .terms import (
 __version__ = "0.1.0"
 
 __all__ = [
+    "TermReport",
     "INTEGRATORS",
     "AllPairsPowerLaw",
     "BendDamper",
@@ -76,6 +78,7 @@ __all__ = [
     "ZeroLengthSpring",
     "__version__",
     "check_derivatives",
+    "check_term",
     "export",
     "load",
     "strands",

@@ -62,6 +62,7 @@ def check_derivatives(
     step: float | None = None,
     velocity_step: float | None = None,
     seed: int = 0,
+    terms=None,
 ) -> DerivativeReport:
     """Compare each term's forces and Jacobians with central differences.
 
@@ -92,6 +93,15 @@ def check_derivatives(
         Velocity step; default 1e-4 times max(1, the largest speed component).
         Forces are usually linear in v, where a larger step loses nothing to
         truncation and much less to rounding.
+    seed : int
+        Seed of the random directions (above ``FULL_CHECK_LIMIT`` degrees of freedom).
+    terms : list of Term, optional
+        The terms to check (default: every term of the system).
+
+    Returns
+    -------
+    DerivativeReport
+        One row per term; ``ok`` when every comparison is within ``tolerance``.
     """
     x0, v0 = system._state(x, v)
     x0, v0 = x0.copy(), v0.copy()
@@ -108,7 +118,8 @@ def check_derivatives(
     rng = np.random.default_rng(seed)
     directions = None if N <= FULL_CHECK_LIMIT else rng.standard_normal((4, N))
     report = DerivativeReport(tolerance=tolerance)
-    report.rows = [_check_term(system, t, x0, v0, scales, directions, tolerance) for t in system.terms]
+    chosen = system.terms if terms is None else terms
+    report.rows = [_check_term(system, t, x0, v0, scales, directions, tolerance) for t in chosen]
     return report
 
 

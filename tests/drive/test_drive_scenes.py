@@ -105,5 +105,7 @@ def test_the_strand_solver_takes_a_moving_head_natively_and_agrees_with_the_gene
         out[solver] = scene.system.x.copy()
         if solver == "strands":
             plan = sim.integrator._plan
-            assert len(plan.spheres[0]) == 1 and not any(isinstance(t, pt.Sphere) for t in plan.others)
+            assert any(isinstance(t, pt.Sphere) for t in plan.native) and not any(
+                isinstance(t, pt.Sphere) for t in plan.others
+            )
     assert np.abs(out["strands"] - out["general"]).max() <= 1e-9

@@ -78,15 +78,22 @@ def test_bit_identical_across_runs_and_thread_counts():
         assert np.array_equal(a[0], b[0]) and np.array_equal(a[1], b[1])
 
 
-def test_a_step_allocates_nothing_proportional_to_the_scene():
-    s = mixed_hair(strands=1000, points=16)
+def _step_peak(strands: int) -> tuple[int, int]:
+    """(peak bytes traced over 10 steps after a warm-up, bytes of the state x) of a mixed hair of ``strands``."""
+    s = mixed_hair(strands=strands, points=16)
     sim = run(s, 3, solver="strands")  # warm-up: compilation and the plan's buffers
     tracemalloc.start()
     sim.step(10)
     _, peak = tracemalloc.get_traced_memory()
     tracemalloc.stop()
-    # 384 kB of state: one (n, 3) temporary would exceed the bound, a few Python objects per step do not
-    assert peak < 0.05 * s.x.nbytes, f"{peak} bytes allocated during 10 steps (state: {s.x.nbytes} bytes)"
+    return peak, s.x.nbytes
+
+
+def test_a_step_allocates_nothing_proportional_to_the_scene():
+    """The Python objects a step makes (records, views) do not grow with the scene: 4x the strands, the same peak."""
+    small, large = _step_peak(500), _step_peak(2000)
+    # 288 kB more state: one (n, 3) temporary, or one (m,) array per step, would exceed the bound
+    assert large[0] - small[0] < 0.05 * (large[1] - small[1]), f"{small[0]} -> {large[0]} bytes over 10 steps"
 
 
 def test_a_spring_between_strands_is_refused_by_name():

@@ -11,7 +11,7 @@ import scipy.sparse.linalg as spla
 
 from ..errors import SolverError
 from .base import Integrator
-from .strands import NotStrandShaped, StrandPlan, plan_signature
+from .strands import NotStrandShaped, PlanKey, StrandPlan
 
 SOLVERS = ("auto", "strands", "general", "banded", "direct", "cg")
 
@@ -101,7 +101,7 @@ class ImplicitEuler(Integrator):
         self.last_iterations: int = 0
         self._guess: np.ndarray | None = None
         self._plan: StrandPlan | None = None  # the strand solver's plan for the last system
-        self._declined: tuple | None = None  # the system for which it does not apply
+        self._declined: PlanKey | None = None  # the system for which it does not apply
         self._warned = False
         # (indptr and fixed mask it belongs to, diagonal positions, entries in fixed rows or
         # columns, diagonal positions of fixed unknowns, half-bandwidth)
@@ -162,10 +162,9 @@ class ImplicitEuler(Integrator):
 
     def _strand_step(self, system, dt, dvp=None):
         """(x1, v1) by the strand solver, or None where the general path is to take this step."""
-        signature = plan_signature(system, self.definite)
         try:
-            if self._plan is None or self._plan.signature != signature:
-                if self._declined == signature:
+            if self._plan is None or not self._plan.key.matches(system, self.definite):
+                if self._declined is not None and self._declined.matches(system, self.definite):
                     return None
                 self._plan = StrandPlan(system, self.definite)
             out = self._plan.step(system, dt, dvp)
@@ -173,7 +172,7 @@ class ImplicitEuler(Integrator):
             self._plan = None
             if self.solver == "strands":
                 raise ValueError(f"ImplicitEuler(solver='strands'): the system is not strand-shaped: {exc}") from None
-            self._declined = signature
+            self._declined = PlanKey(system, self.definite)
             if exc.user_term and not self._warned:
                 self._warned = True
                 warnings.warn(

@@ -9,29 +9,36 @@ is then block diagonal, one block per strand, and each block is a band of
 particles (q = 2 with bend triples; ``_band.py``). This module solves it
 strand by strand:
 
-* one compiled pass per strand evaluates the built-in terms' forces and
-  Jacobian blocks with the element kernels the general path uses
-  (``terms/_kernels.py``: ``axial_frame``, ``axial_force_at``,
+* one compiled pass per strand evaluates the terms' elements, as each term
+  describes them through :meth:`~potentia.Term.elements` (the records of
+  :mod:`potentia.terms.elements`: radial pairs, bend triples, sphere and plane
+  contacts, drag, constant forces), with the element kernels the general path
+  uses (``terms/_kernels.py``: ``axial_frame``, ``axial_force_at``,
   ``axial_blocks_at``, ``bend_frame``, ``bend_forces_at``, ``bend_blocks*_at``,
-  ``plane_penalty``, ``plane_element_blocks``), each element's geometry
-  computed once for its forces and its blocks, and adds them straight into the strand's band
-  (``_band.add_block``), with the right-hand side;
+  ``plane_penalty``, ``plane_element_blocks``, ``drag_at``), each element's
+  geometry computed once for its forces and its blocks, and adds them straight
+  into the strand's band (``_band.add_block``), with the right-hand side;
 * it factors the band (``_band.cholesky``) and solves it, still in cache;
 * strands are cut into one block per thread, with no element shared between
   blocks, so the threads never write the same particle, and each strand is
   computed serially: the same bits on every run and on any number of threads.
 
 No sparse matrix is formed, and a step allocates nothing proportional to the
-scene: the band of one strand per thread is kept between steps. The terms'
-arrays are read on every step where one term holds a family's elements in
-strand order (every generator); several terms of a family, or elements out of
-strand order, are gathered into copies in strand order on every step.
+scene: the band of one strand per thread is kept between steps. The plan asks
+every term for its elements on every step, so a parameter changed between
+steps (a plane's stiffness) is seen at once, as on the general path; the
+arrays are the terms' own where one term holds a family's elements in strand
+order (every generator), and copies gathered in strand order otherwise. Index
+arrays that change make the plan lay the strands out afresh.
 
-A term that is not one of the built-in families (a :class:`~potentia.Term`
-of the user's own, say) keeps working: its forces are added by its own
-``add_forces`` before the pass, and its Jacobian blocks, from its
-``add_jacobians``, are sorted by strand once per pattern and added into the
-band in the pass.
+A term without elements (``elements()`` returns None, as for a
+:class:`~potentia.Term` of the user's own that does not describe itself) keeps
+working: its forces are added by its own ``add_forces`` before the pass, and
+its Jacobian blocks, from its ``add_jacobians``, are sorted by strand once per
+pattern and added into the band in the pass. The kernel's arguments are the
+records :class:`StrandState`, :class:`PairArgs`, :class:`BendArgs`,
+:class:`ColliderArgs`, :class:`FieldArgs`, :class:`BlockArgs`, :class:`Work`
+and :class:`Output`.
 
 **When it applies.** Strands are found from the elements: two neighbouring
 particles i and i + 1 belong to one strand when an element that spans at most
@@ -43,17 +50,17 @@ within one strand. The matrix must also be symmetric: with
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import numba
 import numpy as np
 from numba import njit, prange
 
 from ..assembly import JacobianAccumulator
+from ..terms import SHIPPED_TERMS
 from ..terms import _kernels as kern
 from ..terms.base import Term
-from ..terms.bend import BendSpring
-from ..terms.colliders import Plane, Sphere
-from ..terms.fields import Drag, Gravity
-from ..terms.pair import RadialPair
+from ..terms.elements import BendTriples, ParticleDrag, ParticleForces, PlaneContact, RadialPairs, SphereContact
 from ._band import add_block, cholesky, cholesky_solve, symv
 
 #: An element joining particles at most this many places apart along the
@@ -75,23 +82,21 @@ class NotStrandShaped(ValueError):
         self.user_term = user_term
 
 
-def _overrides(term: Term, cls: type, *methods: str) -> bool:
-    """Whether ``term`` replaces any of ``methods`` of the built-in class ``cls``."""
-    return any(getattr(type(term), m) is not getattr(cls, m) for m in methods)
+def described(term: Term, x: np.ndarray) -> tuple | None:
+    """The term's element records (:meth:`Term.elements`), when they describe all of its forces and blocks.
 
-
-def _native(term: Term, cls: type) -> bool:
-    """Whether the pass evaluates ``term`` itself: a built-in class, not overridden, and not a moving plane.
-
-    A moving sphere is the static one about its moving centre (``Sphere.anchor``), so the pass takes it too.
+    The class that defines ``elements`` vouches for its own ``add_forces`` and ``add_jacobians``; a subclass that
+    overrides either of them below it is evaluated through its own methods (None).
     """
-    if getattr(term, "motion", None) is not None and cls is not Sphere:  # a moving plane: its own methods
-        return False
-    return isinstance(term, cls) and not _overrides(term, cls, "add_forces", "add_jacobians")
-
-
-def _is_builtin(term: Term) -> bool:
-    return type(term).__module__.startswith("potentia.")
+    mro = type(term).__mro__
+    owner = next(c for c in mro if "elements" in c.__dict__)
+    if owner is Term:
+        return None
+    for method in ("add_forces", "add_jacobians"):
+        definer = next(c for c in mro if method in c.__dict__)
+        if definer is not owner and issubclass(definer, owner):
+            return None
+    return term.elements(x)
 
 
 def _bounds(elements: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -166,18 +171,145 @@ def _sorted_by_strand(offsets: np.ndarray, lo: np.ndarray) -> tuple[np.ndarray |
     return order, starts
 
 
-class _Family:
-    """Elements of several terms of one kind, concatenated in strand order.
+_EMPTY_I = np.zeros(0, dtype=np.int64)
+_EMPTY_F = np.zeros(0)
+_EMPTY_V = np.zeros((0, 3))
 
-    With one term whose elements are already in strand order (every generator),
+#: The element records the pass evaluates itself (:mod:`potentia.terms.elements`).
+NATIVE = (RadialPairs, BendTriples, SphereContact, PlaneContact, ParticleDrag, ParticleForces)
+
+
+# -- the kernel's arguments, grouped: a record per concern (NamedTuples of arrays reach Numba as typed tuples) --
+class StrandState(NamedTuple):
+    """The state and the layout: x, v (n, 3), v flat (3n,), masses (n,), fixed (n,), driven Δv (n, 3) or (0, 3),
+    the kernels' box (2, 3), strand offsets (S + 1,) and the strands of each thread block (B + 1,)."""
+
+    x: np.ndarray
+    v: np.ndarray
+    vflat: np.ndarray
+    masses: np.ndarray
+    fixed: np.ndarray
+    dvp: np.ndarray
+    box: np.ndarray
+    offsets: np.ndarray
+    blocks: np.ndarray
+
+
+class PairArgs(NamedTuple):
+    """:class:`RadialPairs` of every term in strand order, and each strand's first pair (S + 1,)."""
+
+    k: np.ndarray
+    l: np.ndarray
+    profile: np.ndarray
+    p0: np.ndarray
+    p1: np.ndarray
+    damping: np.ndarray
+    start: np.ndarray
+
+
+class BendArgs(NamedTuple):
+    """:class:`BendTriples` of every term in strand order, and each strand's first triple (S + 1,)."""
+
+    i0: np.ndarray
+    i1: np.ndarray
+    i2: np.ndarray
+    stiffness: np.ndarray
+    cos0: np.ndarray
+    sin0: np.ndarray
+    start: np.ndarray
+
+
+class ColliderArgs(NamedTuple):
+    """Spheres (centres, velocities (c, 3), radius, ks, kd (c,)) and planes (points, normals (p, 3), ks, kd (p,))."""
+
+    centers: np.ndarray
+    velocities: np.ndarray
+    radii: np.ndarray
+    sphere_ks: np.ndarray
+    sphere_kd: np.ndarray
+    points: np.ndarray
+    normals: np.ndarray
+    plane_ks: np.ndarray
+    plane_kd: np.ndarray
+
+
+class FieldArgs(NamedTuple):
+    """Per-particle forces: drag coefficients (n,) or (0,), constant forces (n, 3) or (0, 3), the other terms'
+    forces (n, 3) or (0, 3)."""
+
+    drag: np.ndarray
+    force: np.ndarray
+    other: np.ndarray
+
+
+class BlockArgs(NamedTuple):
+    """The other terms' blocks by strand: rows, columns, kind (0: ∂f/∂x, 1: ∂f/∂v), blocks (b, 3, 3), starts."""
+
+    rows: np.ndarray
+    cols: np.ndarray
+    kind: np.ndarray
+    blocks: np.ndarray
+    start: np.ndarray
+
+
+class Work(NamedTuple):
+    """Per-thread-block work arrays: the bands of K and D, right-hand side and pivots, element blocks."""
+
+    K: np.ndarray
+    D: np.ndarray
+    rhs: np.ndarray
+    tK: np.ndarray
+    tD: np.ndarray
+    t9: np.ndarray
+
+
+class Output(NamedTuple):
+    """What the pass writes: forces f, x1, v1 (n, 3), and each thread block's first failed strand (B,)."""
+
+    f: np.ndarray
+    x1: np.ndarray
+    v1: np.ndarray
+    failed: np.ndarray
+
+
+def _frozen(record):
+    """The record with read-only views of its arrays: one compiled kernel for any mix of the inputs' flags."""
+    fields = []
+    for a in record:
+        a = np.ascontiguousarray(a)
+        if a.flags.writeable:
+            a = a.view()
+            a.flags.writeable = False
+        fields.append(a)
+    return type(record)(*fields)
+
+
+class _Family:
+    """The records of one kind, of several terms, concatenated in strand order.
+
+    With one record whose elements are already in strand order (every generator),
     the arrays are the term's own (no copy); otherwise they are gathered in
     strand order on every step. Either way they are read afresh each step.
     """
 
-    def __init__(self, offsets, lows: list[np.ndarray]) -> None:
-        """``lows``: each term's elements' lowest particles."""
+    def __init__(self, offsets, records: list, lows: list[np.ndarray]) -> None:
+        """``lows``: each record's elements' lowest particles."""
         self.order, self.starts = _sorted_by_strand(offsets, np.concatenate(lows) if len(lows) > 1 else lows[0])
         self.copied = len(lows) > 1 or self.order is not None
+        self.indices = [_indices(r) for r in records]  # what the layout was made for
+        self.profiles = [getattr(r, "profile", None) for r in records]
+        #: each pair's profile, in strand order (pairs only), laid out once
+        self.kinds = self.arrays([(np.full(len(i[0]), p if p is not None else -1, dtype=np.int64),)
+                                  for i, p in zip(self.indices, self.profiles, strict=True)])[0]  # fmt: skip
+
+    def same_layout(self, records: list) -> bool:
+        """Whether ``records`` hold the elements the family was laid out for (the same or equal index arrays)."""
+        if [getattr(r, "profile", None) for r in records] != self.profiles:
+            return False
+        return len(records) == len(self.indices) and all(
+            len(a) == len(b) and all(i is j or np.array_equal(i, j) for i, j in zip(a, b, strict=True))
+            for a, b in zip((_indices(r) for r in records), self.indices, strict=True)
+        )
 
     def arrays(self, per_term: list[tuple[np.ndarray, ...]]) -> tuple[np.ndarray, ...]:
         if not self.copied:
@@ -189,19 +321,43 @@ class _Family:
         return tuple(out)
 
 
-_EMPTY_I = np.zeros(0, dtype=np.int64)
-_EMPTY_F = np.zeros(0)
-_EMPTY_V = np.zeros((0, 3))
+def _indices(record) -> tuple[np.ndarray, ...]:
+    return (record.k, record.l) if isinstance(record, RadialPairs) else (record.i0, record.i1, record.i2)
+
+
+class PlanKey:
+    """What a plan depends on: the system and its terms (by identity), its particle count, and ``definite``.
+
+    It holds them, so an identity is never that of a new object at a freed address.
+    """
+
+    def __init__(self, system, definite: bool) -> None:
+        self.system, self.n, self.terms, self.definite = system, system.n, tuple(system.terms), bool(definite)
+
+    def matches(self, system, definite: bool) -> bool:
+        return (
+            system is self.system
+            and system.n == self.n
+            and bool(definite) == self.definite
+            and len(system.terms) == len(self.terms)
+            and all(a is b for a, b in zip(system.terms, self.terms, strict=True))
+        )
 
 
 class StrandPlan:
     """How one system's implicit step is solved strand by strand; built once, reused every step.
+
+    It sees the terms only through :meth:`Term.elements` (:func:`described`): records it knows
+    (:data:`NATIVE`) are evaluated in its pass, every other term through ``add_forces`` and
+    ``add_jacobians``.
 
     Parameters
     ----------
     system : ParticleSystem
     definite : bool
         The ``definite`` of the integrator (negative semi-definite Jacobians).
+    terms : list of Term, optional
+        The terms to solve with (default: all the system's); :func:`potentia.check_term` plans for one.
 
     Raises
     ------
@@ -209,45 +365,51 @@ class StrandPlan:
         If an element couples two strands, or the matrix would not be symmetric.
     """
 
-    def __init__(self, system, definite: bool) -> None:
-        self.signature = plan_signature(system, definite)
+    def __init__(self, system, definite: bool, terms=None) -> None:
+        self.key = PlanKey(system, definite)
         self.definite = bool(definite)
-        n = system.n
-        pairs, bends, spheres, planes, drags, gravities, others = [], [], [], [], [], [], []
-        for t in system.terms:
-            if _native(t, RadialPair):
-                pairs.append(t)
-            elif _native(t, BendSpring):
-                bends.append(t)
-            elif _native(t, Sphere):
-                spheres.append(t)
-            elif _native(t, Plane):
-                planes.append(t)
-            elif _native(t, Drag):
-                drags.append(t)
-            elif _native(t, Gravity) and not gravities:  # a second field is one of the others
-                gravities.append(t)
+        x = system.x
+        self.native, self.others = [], []  # terms evaluated in the pass; terms evaluated by their methods
+        for t in system.terms if terms is None else terms:
+            records = described(t, x)
+            if records is not None and all(isinstance(r, NATIVE) for r in records):
+                self.native.append(t)
             else:
-                others.append(t)
+                self.others.append(t)
+        self.with_jacobians = [t for t in self.others if type(t).add_jacobians is not Term.add_jacobians]
+        self._layout(system, self._records(x))
+
+    def _records(self, x) -> dict[type, list[tuple[Term, object]]]:
+        """The native terms' records at x, by kind, in the order of the system's terms."""
+        out: dict[type, list] = {kind: [] for kind in NATIVE}
+        for t in self.native:
+            records = t.elements(x)
+            if records is None or not all(isinstance(r, NATIVE) for r in records):
+                raise NotStrandShaped(f"{t.label}'s elements changed kind since the plan was made")
+            for r in records:
+                out[type(r)].append((t, r))
+        return out
+
+    def _layout(self, system, records) -> None:
+        """Strands, families and work arrays for the records and the other terms' blocks."""
+        n, definite = system.n, self.definite
+        pairs, bends = records[RadialPairs], records[BendTriples]
         if not definite:
-            for t in pairs + spheres:
-                if np.any(t.damping):
-                    raise NotStrandShaped(
-                        f"{t.label} has damping, whose exact Jacobian (definite=False) is not symmetric; the strand "
-                        "solver needs a symmetric matrix: use definite=True"
-                    )
-        self.pairs, self.bends, self.others = pairs, bends, others
-        self.with_jacobians = [t for t in others if type(t).add_jacobians is not Term.add_jacobians]
-        # the user's terms' blocks, evaluated once here to learn their elements
+            damped = [t for t, r in pairs if np.any(r.damping)] + [t for t, r in records[SphereContact] if r.damping]
+            if damped:
+                raise NotStrandShaped(
+                    f"{damped[0].label} has damping, whose exact Jacobian (definite=False) is not symmetric; the "
+                    "strand solver needs a symmetric matrix: use definite=True"
+                )
+        # the other terms' blocks, evaluated once here to learn their elements
         extra = _user_parts(self.with_jacobians, system.x, system.v, definite)
-        labelled = [(t, t.pairs) for t in pairs] + [(t, t.triples) for t in bends]
-        labelled += [(t, e) for t, _, e, _, _ in extra]
+        labelled = [(t, r.particles()) for t, r in pairs + bends] + [(t, e) for t, _, e, _, _ in extra]
         bounds = [_bounds(e) for _, e in labelled]
         self.offsets = find_strands(n, bounds)
         for (t, e), b in zip(labelled, bounds, strict=True):
             problem = _first_crossing(t.label, e, b, self.offsets)
             if problem:
-                raise NotStrandShaped(problem, user_term=not _is_builtin(t))
+                raise NotStrandShaped(problem, user_term=type(t) not in SHIPPED_TERMS)
         self.q = max([1] + [int((hi - lo).max(initial=0)) for lo, hi in bounds])  # half-bandwidth in particles
         if self.q > MAX_BANDWIDTH:  # a liquid or a sheet numbered as one "strand": not a band worth solving
             widest = max(range(len(bounds)), key=lambda k: int((bounds[k][1] - bounds[k][0]).max(initial=0)))
@@ -256,37 +418,13 @@ class StrandPlan:
         S = len(self.offsets) - 1
         # families, in strand order (the pairs' bounds come first in ``bounds``, then the bends')
         lows = [lo for lo, _ in bounds]
-        self._pairs = _Family(self.offsets, lows[: len(pairs)]) if pairs else None
-        self._bends = _Family(self.offsets, lows[len(pairs) : len(pairs) + len(bends)]) if bends else None
         self._no_elements = np.zeros(S + 1, dtype=np.int64)  # the starts of an absent family
-        self._pair_kinds = None
-        if self._pairs is not None:
-            kinds = [np.full(t.size, t.kind, dtype=np.int64) for t in pairs]
-            self._pair_kinds = self._pairs.arrays([(k,) for k in kinds])[0]
-        self.spheres = (
-            np.array([t.center for t in spheres]).reshape(-1, 3),
-            np.array([t.radius for t in spheres], dtype=float),
-            np.array([t.stiffness for t in spheres], dtype=float),
-            np.array([t.damping for t in spheres], dtype=float),
-            np.zeros((len(spheres), 3)),
-        )
-        self._moving_spheres = [(k, t) for k, t in enumerate(spheres) if t.motion is not None]
-        self.planes = (
-            np.array([t.point for t in planes]).reshape(-1, 3),
-            np.array([t.normal for t in planes]).reshape(-1, 3),
-            np.array([t.stiffness for t in planes], dtype=float),
-            np.array([t.damping for t in planes], dtype=float),
-        )
-        if len(drags) == 1:
-            self.drag = drags[0].coefficient
-        elif drags:
-            self.drag = np.sum([t.coefficient for t in drags], axis=0)
-        else:
-            self.drag = _EMPTY_F
-        self.gravity = gravities[0] if gravities else None
-        # the user's blocks, by strand
-        self._extra_signature = None
-        self._extra = (_EMPTY_I, _EMPTY_I, _EMPTY_I, np.zeros((0, 3, 3)), self._no_elements)
+        self._pairs = _Family(self.offsets, [r for _, r in pairs], lows[: len(pairs)]) if pairs else None
+        self._bends = _Family(self.offsets, [r for _, r in bends], lows[len(pairs) : len(pairs) + len(bends)]) \
+            if bends else None  # fmt: skip
+        # the other terms' blocks, by strand
+        self._extra_parts = None
+        self._extra = BlockArgs(_EMPTY_I, _EMPTY_I, _EMPTY_I, np.zeros((0, 3, 3)), self._no_elements)
         if extra:
             self._layout_extra(extra)
         # blocks of strands per thread, balanced by particle count
@@ -295,18 +433,17 @@ class StrandPlan:
         self.blocks = np.unique(np.concatenate([[0], cut, [S]])).astype(np.int64)
         B = len(self.blocks) - 1
         P = int(np.diff(self.offsets).max())
-        self._band = np.zeros((2, B, P, self.q + 1, 3, 3))
-        self._rhs = np.zeros((B, 2, 3 * P))  # the right-hand side, and the factor's reciprocal pivots
-        self._t3 = np.zeros((2, B, 3, 3))
-        self._t9 = np.zeros((B, 3, 3, 3, 3))
-        self._failed = np.full(B, -1, dtype=np.int64)
-        self.f = np.zeros((n, 3))
-        self._views: dict[int, tuple[np.ndarray, np.ndarray]] = {}
-        self._vflat: np.ndarray | None = None
-        self.fext = np.zeros((n, 3)) if others else _EMPTY_V
-        self.x1 = np.zeros((n, 3))
-        self.v1 = np.zeros((n, 3))
+        band = np.zeros((2, B, P, self.q + 1, 3, 3))
+        t3 = np.zeros((2, B, 3, 3))
+        self._work = Work(band[0], band[1], np.zeros((B, 2, 3 * P)), t3[0], t3[1], np.zeros((B, 3, 3, 3, 3)))
+        self._out = Output(np.zeros((n, 3)), np.zeros((n, 3)), np.zeros((n, 3)), np.full(B, -1, dtype=np.int64))
+        self.fext = np.zeros((n, 3)) if self.others else _EMPTY_V
         self._box = kern.image_box(system.box)
+
+    @property
+    def f(self) -> np.ndarray:
+        """(n, 3) the forces of the last step's pass, at its start state (every term's)."""
+        return self._out.f
 
     @property
     def strands(self) -> int:
@@ -316,10 +453,10 @@ class StrandPlan:
     def strand_name(self, s: int) -> str:
         return _describe(self.offsets, s)
 
-    # -- the user's blocks ------------------------------------------------------------
+    # -- the other terms' blocks ------------------------------------------------------
     def _layout_extra(self, parts) -> None:
-        """Sort the entries of the user's blocks by strand: where each block of each element goes."""
-        self._extra_signature = _parts_signature(parts)
+        """Sort the entries of the other terms' blocks by strand: where each block of each element goes."""
+        self._extra_parts = [(t, key, e, pair) for t, key, e, _, pair in parts]  # what the layout was made for
         rows, cols, kinds = [], [], []
         for _, key, e, _, _ in parts:
             q = e.shape[1]
@@ -339,21 +476,29 @@ class StrandPlan:
         self._extra_slots = [slot[a:b].reshape(e.shape[0], e.shape[1], e.shape[1])
                              for a, b, (_, _, e, _, _) in zip(sizes[:-1], sizes[1:], parts, strict=True)]  # fmt: skip
         starts = np.searchsorted(strand[order], np.arange(self.strands + 1), side="left").astype(np.int64)
-        self._extra = (rows[order], cols[order], kinds[order], np.zeros((len(order), 3, 3)), starts)
+        self._extra = BlockArgs(rows[order], cols[order], kinds[order], np.zeros((len(order), 3, 3)), starts)
+
+    def _same_parts(self, parts) -> bool:
+        """Whether ``parts`` are the blocks the layout was made for: the same terms, keys and elements."""
+        kept = self._extra_parts
+        return len(parts) == len(kept) and all(
+            t is t0 and key == k0 and pair == p0 and e.shape == e0.shape and (e is e0 or np.array_equal(e, e0))
+            for (t, key, e, _, pair), (t0, k0, e0, p0) in zip(parts, kept, strict=True)
+        )
 
     def _gather_extra(self, x, v) -> None:
-        """The user's blocks at (x, v) into their places, checked for symmetry and strand locality."""
+        """The other terms' blocks at (x, v) into their places, checked for symmetry and strand locality."""
         parts = _user_parts(self.with_jacobians, x, v, self.definite)
-        if _parts_signature(parts) != self._extra_signature:
+        if not self._same_parts(parts):
             for t, _, e, _, _ in parts:
                 lo, hi = _bounds(e)
                 problem = _first_crossing(t.label, e, (lo, hi), self.offsets)
                 if problem:
-                    raise NotStrandShaped(problem, user_term=not _is_builtin(t))
+                    raise NotStrandShaped(problem, user_term=type(t) not in SHIPPED_TERMS)
                 if int((hi - lo).max(initial=0)) > self.q:
                     raise NotStrandShaped(f"{t.label}'s elements now span more particles than when the plan was made")
             self._layout_extra(parts)
-        out = self._extra[3]
+        out = self._extra.blocks
         for (t, _, e, blocks, pair), slots in zip(parts, self._extra_slots, strict=True):
             blocks = np.ascontiguousarray(blocks, dtype=np.float64)
             if pair:
@@ -364,24 +509,45 @@ class StrandPlan:
                 raise NotStrandShaped(
                     f"the Jacobian blocks of {t.label} are not symmetric (relative asymmetry {asym:.1e}); the "
                     "strand solver needs a symmetric matrix",
-                    user_term=not _is_builtin(t),
+                    user_term=type(t) not in SHIPPED_TERMS,
                 )
 
-    def _read_only(self, a: np.ndarray) -> np.ndarray:
-        """A read-only view of an input array, kept while the array is: one compiled kernel for any mix of flags."""
-        if not a.flags.writeable:
-            return a
-        kept = self._views.get(id(a))
-        if kept is not None and kept[0] is a:
-            return kept[1]
-        view = a.view()
-        view.flags.writeable = False
-        if len(self._views) > 256:  # arrays made afresh each step (a NumPy radial profile) are not kept long
-            self._views.clear()
-        self._views[id(a)] = (a, view)
-        return view
-
     # -- the step ----------------------------------------------------------------------
+    def _arguments(self, system, records) -> tuple[PairArgs, BendArgs, ColliderArgs, FieldArgs]:
+        """The native records of this step as the kernel's records (families gathered in strand order)."""
+        pairs, bends = records[RadialPairs], records[BendTriples]
+        if not (_fits(self._pairs, pairs) and _fits(self._bends, bends)):
+            self._layout(system, records)  # the terms' elements changed: lay the strands out afresh
+        if self._pairs is not None:
+            k, l, p0, p1, kd = self._pairs.arrays([(r.k, r.l, r.p0, r.p1, r.damping) for _, r in pairs])
+            P = PairArgs(k, l, self._pairs.kinds, p0, p1, kd, self._pairs.starts)
+        else:
+            P = PairArgs(_EMPTY_I, _EMPTY_I, _EMPTY_I, _EMPTY_F, _EMPTY_F, _EMPTY_F, self._no_elements)
+        if self._bends is not None:
+            per_term = [(r.i0, r.i1, r.i2, r.stiffness, r.cos0, r.sin0) for _, r in bends]
+            Bd = BendArgs(*self._bends.arrays(per_term), self._bends.starts)
+        else:
+            Bd = BendArgs(_EMPTY_I, _EMPTY_I, _EMPTY_I, _EMPTY_F, _EMPTY_F, _EMPTY_F, self._no_elements)
+        spheres = [r for _, r in records[SphereContact]]
+        planes = [r for _, r in records[PlaneContact]]
+        C = ColliderArgs(
+            np.array([r.center for r in spheres], dtype=float).reshape(-1, 3),
+            np.array([r.velocity for r in spheres], dtype=float).reshape(-1, 3),
+            np.array([r.radius for r in spheres], dtype=float),
+            np.array([r.stiffness for r in spheres], dtype=float),
+            np.array([r.damping for r in spheres], dtype=float),
+            np.array([r.point for r in planes], dtype=float).reshape(-1, 3),
+            np.array([r.normal for r in planes], dtype=float).reshape(-1, 3),
+            np.array([r.stiffness for r in planes], dtype=float),
+            np.array([r.damping for r in planes], dtype=float),
+        )
+        F = FieldArgs(
+            _summed([r.coefficient for _, r in records[ParticleDrag]], _EMPTY_F),
+            _summed([r.force for _, r in records[ParticleForces]], _EMPTY_V),
+            self.fext,
+        )
+        return P, Bd, C, F
+
     def step(self, system, h: float, dvp: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray] | int:
         """(x1, v1) of one linearised backward Euler step, or the first strand whose matrix is not definite.
 
@@ -389,50 +555,35 @@ class StrandPlan:
         The arrays are the plan's buffers, overwritten by the next step.
         """
         x, v = system.x, system.v
-        for k, sphere in self._moving_spheres:  # centre and centre velocity at the system's time
-            self.spheres[0][k], self.spheres[4][k] = sphere.anchor()
+        P, Bd, C, F = self._arguments(system, self._records(x))
         if self.others:
             self.fext.fill(0.0)
             for t in self.others:
                 t.add_forces(x, v, self.fext)
             if self.with_jacobians:
                 self._gather_extra(x, v)
-        if self._pairs is not None:
-            per_term = [(t._k, t._l, *t._profile(x), t.damping) for t in self.pairs]
-            pk, pl, p0, p1, kd = self._pairs.arrays(per_term)
-            kinds, pstart = self._pair_kinds, self._pairs.starts
-        else:
-            pk = pl = kinds = _EMPTY_I
-            p0 = p1 = kd = _EMPTY_F
-            pstart = self._no_elements
-        if self._bends is not None:
-            b = self._bends.arrays([(*t._i, t.stiffness, t._cos0, t._sin0) for t in self.bends])
-            bstart = self._bends.starts
-        else:
-            b = (_EMPTY_I, _EMPTY_I, _EMPTY_I, _EMPTY_F, _EMPTY_F, _EMPTY_F)
-            bstart = self._no_elements
-        weights = _EMPTY_V if self.gravity is None else self.gravity._weights
-        if self._vflat is None or self._vflat.base is not v:
-            self._vflat = v.reshape(-1)  # a view of the same buffer, made once
-        inputs = (x, v, self._vflat, system.masses, system.fixed, _EMPTY_V if dvp is None else dvp, self._box,
-                  self.offsets,
-                  self.blocks,
-                  pk, pl, kinds, p0, p1, kd, pstart, *b, bstart, *self.spheres, *self.planes, self.drag, weights,
-                  self.fext, *self._extra)  # fmt: skip
-        strand_step(
-            float(h), self.definite, self.q, *(self._read_only(a) for a in inputs),
-            self._band[0], self._band[1], self._rhs, self._t3[0], self._t3[1], self._t9,
-            self.f, self.x1, self.v1, self._failed,
-        )  # fmt: skip
-        failed = self._failed[self._failed >= 0]
+        state = StrandState(x, v, v.reshape(-1), system.masses, system.fixed, _EMPTY_V if dvp is None else dvp,
+                            self._box, self.offsets, self.blocks)  # fmt: skip
+        strand_step(float(h), self.definite, self.q, *(_frozen(r) for r in (state, P, Bd, C, F, self._extra)),
+                    self._work, self._out)  # fmt: skip
+        failed = self._out.failed[self._out.failed >= 0]
         if len(failed):
             return int(failed.min())
-        return self.x1, self.v1
+        return self._out.x1, self._out.v1
 
 
-def plan_signature(system, definite: bool) -> tuple:
-    """What a plan depends on: the system, its particle count and terms, and ``definite``."""
-    return (id(system), system.n, tuple(id(t) for t in system.terms), bool(definite))
+def _fits(family: _Family | None, records: list) -> bool:
+    """Whether a family (None: absent) was laid out for these (term, record) pairs."""
+    if family is None:
+        return not records
+    return family.same_layout([r for _, r in records])
+
+
+def _summed(arrays: list[np.ndarray], empty: np.ndarray) -> np.ndarray:
+    """The one array, the sum of several, or ``empty``."""
+    if not arrays:
+        return empty
+    return arrays[0] if len(arrays) == 1 else np.sum(arrays, axis=0)
 
 
 def _user_parts(terms, x, v, definite: bool) -> list[tuple]:
@@ -443,10 +594,6 @@ def _user_parts(terms, x, v, definite: bool) -> list[tuple]:
         t.add_jacobians(x, v, jac, definite)
         out += [(t, *part) for part in jac.parts()]
     return out
-
-
-def _parts_signature(parts) -> tuple:
-    return tuple((id(t), key, id(e), e.shape, pair) for t, key, e, _, pair in parts)
 
 
 @njit(cache=True, parallel=True)
@@ -505,17 +652,7 @@ def _gather_pair(B, slots, out):
 
 
 @njit(cache=True, parallel=True)
-def strand_step(
-    h, definite, q, x, v, vflat, m, fixed, dvp, box, offsets, blocks,
-    pk, pl, pkind, pp0, pp1, pkd, pstart,
-    bi0, bi1, bi2, bk, bcos0, bsin0, bstart,
-    centers, radii, sks, skd, vzero,
-    qpoints, qnormals, qks, qkd,
-    drag, weights, fext,
-    er, ec, ekind, eblocks, estart,
-    Kb, Db, rhs, tK, tD, t9,
-    f, x1, v1, failed,
-):  # fmt: skip
+def strand_step(h, definite, q, state, pairs, bends, colliders, fields, extra, work, out):
     """One linearised backward Euler step of every strand (see the module docstring).
 
     For strand s, particles a0 … a0 + P − 1 and N = 3P unknowns::
@@ -525,53 +662,40 @@ def strand_step(
         fixed and driven unknowns d: b −= A[:, d] Δv_d, then A_dd = I, b_d = Δv_d, A's row and column d cleared
         A Δv = b (band Cholesky),   v1 = v0 + Δv,   x1 = x0 + h v1
 
-    ``dvp`` (n, 3) holds the prescribed Δv of driven particles (zero for fixed
-    ones), or is empty (0, 3) when nothing is driven. ``box`` is the kernels' periodic box
+    The arguments are the records of this module (:class:`StrandState`, :class:`PairArgs`,
+    :class:`BendArgs`, :class:`ColliderArgs`, :class:`FieldArgs`, :class:`BlockArgs`, :class:`Work`,
+    :class:`Output`). ``state.dvp`` (n, 3) holds the prescribed Δv of driven particles (zero for fixed
+    ones), or is empty (0, 3) when nothing is driven. ``state.box`` is the kernels' periodic box
     (``_kernels.image_box``): pairs and bends measure minimum images in it.
 
-    ``failed[block]`` receives the first strand of the block whose A is not
+    ``out.failed[block]`` receives the first strand of the block whose A is not
     positive definite (its x1, v1 are then not written), or −1.
     """
-    nb = blocks.shape[0] - 1
-    # The compiled body is _strand's, so the parallel analysis sees a small loop. Its arguments are spelled out:
-    # passed as one tuple (``*args``) they cost more compilation (53 s against 45 s, measured), not less.
-    for blk in prange(nb):
+    blocks = state.blocks
+    failed = out.failed
+    # The compiled body is _strand's, so the parallel analysis sees a small loop.
+    for blk in prange(blocks.shape[0] - 1):
         failed[blk] = -1
         for s in range(blocks[blk], blocks[blk + 1]):
-            ok = _strand(
-                s, blk, h, definite, x, v, vflat, m, fixed, dvp, box, offsets, q,
-                pk, pl, pkind, pp0, pp1, pkd, pstart,
-                bi0, bi1, bi2, bk, bcos0, bsin0, bstart,
-                centers, radii, sks, skd, vzero,
-                qpoints, qnormals, qks, qkd,
-                drag, weights, fext,
-                er, ec, ekind, eblocks, estart,
-                Kb, Db, rhs, tK, tD, t9,
-                f, x1, v1,
-            )  # fmt: skip
+            ok = _strand(s, blk, h, definite, q, state, pairs, bends, colliders, fields, extra, work, out)
             if not ok and failed[blk] < 0:
                 failed[blk] = s
 
 
 @njit(cache=True, fastmath=kern.CONTRACT)
-def _strand(
-    s, blk, h, definite, x, v, vflat, m, fixed, dvp, box, offsets, q,
-    pk, pl, pkind, pp0, pp1, pkd, pstart,
-    bi0, bi1, bi2, bk, bcos0, bsin0, bstart,
-    centers, radii, sks, skd, vzero,
-    qpoints, qnormals, qks, qkd,
-    drag, weights, fext,
-    er, ec, ekind, eblocks, estart,
-    Kb, Db, rhs, tK, tD, t9,
-    f, x1, v1,
-):  # fmt: skip
+def _strand(s, blk, h, definite, q, state, pairs, bends, colliders, fields, extra, work, out):
     """Strand s, on the work arrays of thread block ``blk``: False if its matrix is not positive definite."""
-    K = Kb[blk]
-    D = Db[blk]
+    x, v, vflat, m, fixed, dvp, box, offsets = state.x, state.v, state.vflat, state.masses, state.fixed, state.dvp, \
+        state.box, state.offsets  # fmt: skip
+    f, x1, v1 = out.f, out.x1, out.v1
+    tK, tD, t9 = work.tK, work.tD, work.t9
+    drag, weights, fext = fields.drag, fields.force, fields.other
+    K = work.K[blk]
+    D = work.D[blk]
     Kf = K.reshape(K.size)  # the same, flat: block row p is Kf[p·9(q + 1) : (p + 1)·9(q + 1)]
     Df = D.reshape(D.size)
-    y = rhs[blk, 0]
-    inv = rhs[blk, 1]
+    y = work.rhs[blk, 0]
+    inv = work.rhs[blk, 1]
     a0 = offsets[s]
     P = offsets[s + 1] - a0
     size = 9 * (q + 1) * P
@@ -585,13 +709,16 @@ def _strand(
             fr = weights[i, r] if weights.shape[0] > 0 else 0.0
             if fext.shape[0] > 0:
                 fr += fext[i, r]
-            if drag.shape[0] > 0:
-                fr -= drag[i] * v[i, r]
-                D[li, q, r, r] -= drag[i]
             f[i, r] = fr
+        if drag.shape[0] > 0:
+            F = kern.drag_at(drag[i], v, i)
+            for r in range(3):
+                f[i, r] += F[r]
+                D[li, q, r, r] -= drag[i]
     # radial pairs: springs (note §5) and power laws (note §4)
-    for e in range(pstart[s], pstart[s + 1]):
-        i, j = pk[e], pl[e]
+    pkind, pp0, pp1, pkd = pairs.profile, pairs.p0, pairs.p1, pairs.damping
+    for e in range(pairs.start[s], pairs.start[s + 1]):
+        i, j = pairs.k[e], pairs.l[e]
         frame = kern.axial_frame(x, v, i, x, v, j, box)
         F0, F1, F2 = kern.axial_force_at(frame, pkind[e], pp0[e], pp1[e], pkd[e])
         f[i, 0] -= F0
@@ -608,7 +735,8 @@ def _strand(
             add_block(L, q, li, lj, B, -1.0)
             add_block(L, q, lj, li, B, -1.0)
     # bend triples (note §6)
-    for e in range(bstart[s], bstart[s + 1]):
+    bi0, bi1, bi2, bk, bcos0, bsin0 = bends.i0, bends.i1, bends.i2, bends.stiffness, bends.cos0, bends.sin0
+    for e in range(bends.start[s], bends.start[s + 1]):
         frame = kern.bend_frame(x, bi0[e], bi1[e], bi2[e], box)
         kern.bend_forces_at(frame, bi0[e], bi1[e], bi2[e], bk[e], bcos0[e], bsin0[e], f)
         if definite:
@@ -620,11 +748,13 @@ def _strand(
             for be in range(3):
                 add_block(K, q, tri[al], tri[be], t9[blk, al, be], 1.0)
     # sphere colliders: the CONTACT profile against the centre
+    centers, vc, radii, sks, skd = colliders.centers, colliders.velocities, colliders.radii, colliders.sphere_ks, \
+        colliders.sphere_kd  # fmt: skip
     for c in range(radii.shape[0]):
         for i in range(a0, a0 + P):
             if kern.contact_free(x, i, centers, c, radii[c]):
                 continue  # outside: no force and zero blocks (the CONTACT profile)
-            frame = kern.axial_frame(x, v, i, centers, vzero, c, kern.OPEN_SPACE)  # a collider: no images
+            frame = kern.axial_frame(x, v, i, centers, vc, c, kern.OPEN_SPACE)  # a collider: no images
             F0, F1, F2 = kern.axial_force_at(frame, kern.CONTACT, sks[c], radii[c], skd[c])
             f[i, 0] -= F0
             f[i, 1] -= F1
@@ -633,6 +763,7 @@ def _strand(
             add_block(K, q, i - a0, i - a0, tK[blk], 1.0)
             add_block(D, q, i - a0, i - a0, tD[blk], 1.0)
     # planes
+    qpoints, qnormals, qks, qkd = colliders.points, colliders.normals, colliders.plane_ks, colliders.plane_kd
     for c in range(qks.shape[0]):
         for i in range(a0, a0 + P):
             lam, _ = kern.plane_penalty(x, v, i, qpoints[c], qnormals[c], qks[c], qkd[c])
@@ -642,9 +773,9 @@ def _strand(
             add_block(K, q, i - a0, i - a0, tK[blk], 1.0)
             add_block(D, q, i - a0, i - a0, tD[blk], 1.0)
     # the user's blocks, sorted by strand
-    for e in range(estart[s], estart[s + 1]):
-        L = K if ekind[e] == 0 else D
-        add_block(L, q, er[e] - a0, ec[e] - a0, eblocks[e], 1.0)
+    for e in range(extra.start[s], extra.start[s + 1]):
+        L = K if extra.kind[e] == 0 else D
+        add_block(L, q, extra.rows[e] - a0, extra.cols[e] - a0, extra.blocks[e], 1.0)
     # b = h (f + h K v0), A = M − h D − h² K
     symv(K, q, P, vflat, 3 * a0, y)
     for k in range(size):

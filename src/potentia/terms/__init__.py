@@ -33,8 +33,16 @@ from .pair import AllPairsPowerLaw, Distance, DistanceSquared, PowerLaw, RadialP
 from .springs import Spring, ZeroLengthSpring
 from .wind import Gust, Wind
 
+#: The term classes potentia ships (exact classes, not subclasses): a solver that declines a system names a cause
+#: outside them in a warning, since a term of the user's own is where a fast path is lost by surprise.
+SHIPPED_TERMS = frozenset(
+    {AllPairsPowerLaw, BendDamper, BendSpring, Constraint, CutoffPair, Distance, DistanceSquared, Drag, Gravity, Gust,
+     HairInteraction, LennardJones, MeshCollider, Plane, PowerLaw, Sphere, Spring, Wind, ZeroLengthSpring}
+)  # fmt: skip
+
 __all__ = [
     "COINCIDENT",
+    "SHIPPED_TERMS",
     "AllPairsPowerLaw",
     "BendDamper",
     "BendSpring",

@@ -372,12 +372,23 @@ def bend_sine(ah, bh):
     return math.sqrt(c0 * c0 + c1 * c1 + c2 * c2)
 
 
+@njit(cache=True, inline="always")
+def bend_gradient(la, lb, c, ah, bh, r):
+    """Component r of g_a = ∂c/∂a = (b̂ − c â)/|a| and of g_b = ∂c/∂b = (â − c b̂)/|b|, c = â·b̂.
+
+    Note §4: ∂â/∂a = P_a/|a|. The one formula of the bend's gradients: :func:`bend_gradients`
+    gathers its components, and the force kernel uses them one at a time.
+    """
+    return (bh[r] - c * ah[r]) / la, (ah[r] - c * bh[r]) / lb
+
+
 @njit(cache=True, fastmath=CONTRACT)  # not inline="always": Numba's parfor analysis rejects inlined tuples
 def bend_gradients(la, lb, c, ah, bh):
-    """g_a = ∂c/∂a = (b̂ − c â)/|a| and g_b = ∂c/∂b = (â − c b̂)/|b| of c = â·b̂ (note §4: ∂â/∂a = P_a/|a|)."""
-    ga = ((bh[0] - c * ah[0]) / la, (bh[1] - c * ah[1]) / la, (bh[2] - c * ah[2]) / la)
-    gb = ((ah[0] - c * bh[0]) / lb, (ah[1] - c * bh[1]) / lb, (ah[2] - c * bh[2]) / lb)
-    return ga, gb
+    """(g_a, g_b) as 3-tuples: the components of :func:`bend_gradient`."""
+    a0, b0 = bend_gradient(la, lb, c, ah, bh, 0)
+    a1, b1 = bend_gradient(la, lb, c, ah, bh, 1)
+    a2, b2 = bend_gradient(la, lb, c, ah, bh, 2)
+    return (a0, a1, a2), (b0, b1, b2)
 
 
 #: ∂a/∂p_α and ∂b/∂p_α of a bend triple, a = p1 − p0, b = p2 − p1, as signs times I.
@@ -429,9 +440,10 @@ def bend_forces_at(frame, p, q, s, k, cos0, sin0, f):
         return
     sn = bend_sine(ah, bh) if sin0 != 0.0 else 0.0
     w1 = bend_weights(k, c, sn, cos0, sin0)[0]
-    for r in range(3):  # f0 = −w1 g_a, f2 = w1 g_b (bend_gradients, written out: the call costs 15 % here)
-        f0 = -w1 / la * (bh[r] - c * ah[r])
-        f2 = w1 / lb * (ah[r] - c * bh[r])
+    for r in range(3):  # f0 = −w1 g_a, f2 = w1 g_b, one component at a time (inlined)
+        ga, gb = bend_gradient(la, lb, c, ah, bh, r)
+        f0 = -w1 * ga
+        f2 = w1 * gb
         f[p, r] += f0
         f[s, r] += f2
         f[q, r] -= f0 + f2
@@ -719,6 +731,22 @@ def bend_damping_blocks(x, v, i0, i1, i2, box, kd, definite, K, D):
     for e in prange(i0.shape[0]):
         p, q, s = i0[e], i1[e], i2[e]
         bend_damping_blocks_at(bend_frame(x, p, q, s, box), v, p, q, s, kd[e], definite, K, D, e)
+
+
+@njit(cache=True, inline="always")
+def drag_at(c, v, i):
+    """f_i = −c v_i of linear drag on particle i, as three components (∂f_i/∂v_i = −c I)."""
+    return -c * v[i, 0], -c * v[i, 1], -c * v[i, 2]
+
+
+@njit(cache=True, parallel=True)
+def drag_forces(c, v, f):
+    """f_i += −c_i v_i for every particle (:func:`drag_at`)."""
+    for i in prange(f.shape[0]):
+        F0, F1, F2 = drag_at(c[i], v, i)
+        f[i, 0] += F0
+        f[i, 1] += F1
+        f[i, 2] += F2
 
 
 @njit(cache=True, parallel=True)

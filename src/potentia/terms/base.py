@@ -12,6 +12,7 @@ from . import _kernels as kern
 if TYPE_CHECKING:
     from ..assembly import JacobianAccumulator
     from ..system import ParticleSystem
+    from .elements import Elements
 
 
 class Term:
@@ -49,14 +50,29 @@ class Term:
         that frame continue bit for bit. A term whose forces depend on the state
         alone needs none.
 
+    ``elements(x) -> tuple[Elements, ...] | None`` (optional: the solvers' protocol)
+        Describe the term to solvers that evaluate elements in their own
+        compiled pass, as records of :mod:`potentia.terms.elements`
+        (:class:`~potentia.terms.elements.RadialPairs`,
+        :class:`~potentia.terms.elements.BendTriples`, colliders, fields),
+        holding the term's own arrays as live views. Solvers ask on every
+        step and use nothing else of the term: a term of your own that returns
+        a record takes the path a built-in one takes. The records' forces and
+        blocks must be those of ``add_forces`` and ``add_jacobians``; a
+        subclass that overrides either of those without overriding
+        ``elements`` is evaluated through its own methods. The default, None,
+        means "use my methods".
+
     Pass the same index arrays to ``jac`` on every call: the sparsity pattern
     is cached by their identity. Implicit Euler's strand solver
-    (:mod:`potentia.integrators.strands`) adds such a term's forces before its
-    pass and its blocks into each strand's band, when the blocks are symmetric
-    and every element lies within one strand; otherwise it warns once, naming
-    the term and element, and the general path solves the step. Check a new term with
-    :func:`potentia.check_derivatives`, which compares all three methods
-    against central differences.
+    (:mod:`potentia.integrators.strands`) adds the forces of a term without
+    elements before its pass and its blocks into each strand's band, when the
+    blocks are symmetric and every element lies within one strand; otherwise it
+    warns once, naming the term and element, and the general path solves the
+    step. Check a new term with :func:`potentia.check_term`, which compares its
+    derivatives against central differences, its definite blocks, its elements
+    and its step on every path (:func:`potentia.check_derivatives` checks a
+    whole system's derivatives).
 
     Examples
     --------
@@ -96,6 +112,10 @@ class Term:
     #: False for terms with forces that are not −∇U (drag, wind): the
     #: derivative check then skips the comparison of forces with −∇U.
     has_potential: bool = True
+    #: True for terms whose energy and forces depend only on the particles' relative positions and
+    #: velocities (pairs, bends): a rotation and a translation of the whole state leaves the energy as it
+    #: is and turns the forces with it. :func:`potentia.check_term` checks what a term declares.
+    rigid_invariant: bool = False
 
     def bind(self, system: ParticleSystem) -> None:
         """Validate the term against ``system``; called by ``ParticleSystem.add``."""
@@ -113,6 +133,24 @@ class Term:
 
     def add_jacobians(self, x: np.ndarray, v: np.ndarray, jac: JacobianAccumulator, definite: bool) -> None:
         """Add the term's blocks of ∂f/∂x and ∂f/∂v at (x, v) through ``jac``."""
+
+    def elements(self, x: np.ndarray) -> tuple[Elements, ...] | None:
+        """The term's elements for solvers with a compiled pass of their own, or None (use the methods).
+
+        Parameters
+        ----------
+        x : (n, 3) float64
+            Positions (m): a record whose parameters depend on the state (a NumPy
+            radial profile) is made for them.
+
+        Returns
+        -------
+        tuple of Elements, or None
+            Records of :mod:`potentia.terms.elements` describing every force and
+            block of the term, holding its arrays as live views; None (the default)
+            when the term is evaluated through ``add_forces`` and ``add_jacobians``.
+        """
+        return None
 
     @property
     def label(self) -> str:

@@ -7,6 +7,7 @@ import numpy as np
 from .. import _validate as check
 from . import _kernels as kern
 from .base import ElementPartition, Term
+from .elements import BendTriples
 
 
 class BendSpring(Term):
@@ -51,6 +52,8 @@ class BendSpring(Term):
     >>> float(bend.rest_angles[0].round(6)), float(abs(s.forces()).max()) < 1e-15
     (1.570796, True)
     """
+
+    rigid_invariant = True
 
     def __init__(self, triples, stiffness, rest_angles=0.0) -> None:
         self.triples = check.index_tuples(triples, "BendSpring: triples", 3)
@@ -107,6 +110,10 @@ class BendSpring(Term):
         blocks(x, *self._i, self._box, self.stiffness, self._cos0, self._sin0, K)
         jac.add_blocks(self.triples, dfdx=K)
 
+    def elements(self, x) -> tuple[BendTriples]:
+        """The triples as :class:`~potentia.terms.elements.BendTriples`."""
+        return (BendTriples(*self._i, self.stiffness, self._cos0, self._sin0),)
+
 
 class BendDamper(Term):
     """Viscous damping of the bend angle of triples: R = kd/2 θ̇², f = −∂R/∂v = −kd θ̇ ∇θ.
@@ -137,6 +144,7 @@ class BendDamper(Term):
     damping : float or (m,) array, kd >= 0 (N m s: J s per rad²)
     """
 
+    rigid_invariant = True
     has_potential = False
 
     def __init__(self, triples, damping) -> None:

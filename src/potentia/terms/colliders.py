@@ -23,6 +23,7 @@ from .. import _validate as check
 from ..motion import RigidMotion
 from . import _kernels as kern
 from .base import ElementPartition, Term
+from .elements import PlaneContact, SphereContact
 
 
 def _motion(value, owner: str) -> RigidMotion | None:
@@ -151,6 +152,16 @@ class Plane(_Collider):
                 K -= D @ _cross_matrix(omega)  # f(p, v − v_s(p)): ∂v_s/∂p = [ω]×
         jac.add_particle_blocks(self._all, dfdx=K, dfdv=D if self.damping else None)
 
+    def elements(self, x) -> tuple[PlaneContact] | None:
+        """A static plane as :class:`~potentia.terms.elements.PlaneContact`; None when it moves.
+
+        A moving plane's surface velocity varies over the plane (ω × r), which the record does not carry:
+        solvers then use its ``add_forces`` and ``add_jacobians``.
+        """
+        if self.motion is not None:
+            return None
+        return (PlaneContact(self.point, self.normal, float(self.stiffness), float(self.damping)),)
+
 
 class Sphere(_Collider):
     """Sphere collider keeping particles outside: C = |p − center| − radius.
@@ -246,3 +257,8 @@ class Sphere(_Collider):
         D = np.empty((len(x), 3, 3))
         kern.axial_blocks(*self._kernel_args(x, v), definite, K, D)
         jac.add_particle_blocks(self._all, dfdx=K, dfdv=D if self.damping else None)
+
+    def elements(self, x) -> tuple[SphereContact]:
+        """The sphere as :class:`~potentia.terms.elements.SphereContact`, about its centre at the system's time."""
+        c, vc = self.anchor()
+        return (SphereContact(c, vc, float(self.radius), float(self.stiffness), float(self.damping)),)

@@ -136,6 +136,8 @@ class CutoffPair(Term):
     True
     """
 
+    rigid_invariant = True
+
     #: Where the kernels take φ′, φ″ from (``_neighbours.PER_ENTRY``: the NumPy methods).
     kind: int = nb.PER_ENTRY
 

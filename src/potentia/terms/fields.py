@@ -7,6 +7,7 @@ import numpy as np
 from .. import _validate as check
 from . import _kernels as kern
 from .base import Term
+from .elements import ParticleDrag, ParticleForces
 
 
 class Gravity(Term):
@@ -30,6 +31,10 @@ class Gravity(Term):
     def add_forces(self, x, v, f) -> None:
         f += self._weights
 
+    def elements(self, x) -> tuple[ParticleForces]:
+        """The weights m_i g as :class:`~potentia.terms.elements.ParticleForces`."""
+        return (ParticleForces(self._weights),)
+
 
 class Drag(Term):
     """Linear drag f_i = −c_i v_i (dissipative: no potential).
@@ -51,13 +56,16 @@ class Drag(Term):
         self.coefficient = check.coefficient(self._value, "Drag: coefficient", system.n)
         self._all = np.arange(system.n)
         self._D = -self.coefficient[:, None, None] * np.eye(3)
-        self._minus_c = -self.coefficient
 
     def energy(self, x, v) -> float:
         return 0.0
 
     def add_forces(self, x, v, f) -> None:
-        kern.add_scaled_rows(f, self._minus_c, v)
+        kern.drag_forces(self.coefficient, v, f)
 
     def add_jacobians(self, x, v, jac, definite) -> None:
         jac.add_particle_blocks(self._all, dfdv=self._D)
+
+    def elements(self, x) -> tuple[ParticleDrag]:
+        """The coefficients c_i as :class:`~potentia.terms.elements.ParticleDrag`."""
+        return (ParticleDrag(self.coefficient),)

@@ -15,6 +15,7 @@ import numpy as np
 from .. import _validate as check
 from . import _kernels as kern
 from .base import ElementPartition, Term
+from .elements import RadialPairs
 
 
 class PairTerm(Term):
@@ -23,6 +24,8 @@ class PairTerm(Term):
     Each pair's separation d = p_k − p_l is the minimum image in a periodic box
     (``ParticleSystem(..., box=...)``; ``_kernels.separation``).
     """
+
+    rigid_invariant = True
 
     _box = kern.OPEN_SPACE
 
@@ -113,6 +116,11 @@ class RadialPair(PairTerm):
         D = np.empty((self.size, 3, 3))
         kern.axial_blocks(x, v, self._k, x, v, self._l, self._box, self.kind, p0, p1, self.damping, definite, K, D)
         jac.add_pair_blocks(self.pairs, dfdx=K, dfdv=D if self.damping.any() else None)
+
+    def elements(self, x) -> tuple[RadialPairs]:
+        """The pairs as :class:`~potentia.terms.elements.RadialPairs` (a NumPy profile: φ', φ'' at x)."""
+        p0, p1 = self._profile(x)
+        return (RadialPairs(self._k, self._l, self.kind, p0, p1, self.damping),)
 
 
 class PowerLaw(RadialPair):
@@ -240,6 +248,8 @@ class AllPairsPowerLaw(Term):
     k : float, the coefficient
     weights : None (ones) or (n,) array, w_i
     """
+
+    rigid_invariant = True
 
     def __init__(self, exponent: float, k: float = 1.0, weights=None) -> None:
         self.exponent = check.scalar(exponent, "AllPairsPowerLaw: exponent")
