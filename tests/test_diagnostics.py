@@ -73,3 +73,44 @@ def test_large_systems_are_checked_along_random_directions():
     s.add(WrongAnchor(1.0))
     report = pt.check_derivatives(s, x=x * 1.01)
     assert report.rows[0].ok and not report.rows[1].ok
+
+
+def test_a_contact_exactly_at_its_threshold_is_named_not_failed():
+    """Issue 20: a particle exactly on a plane sits on the penalty's kink; the differences straddle it."""
+    x = np.array([[0.0, 0.0, 0.0], [0.3, 0.1, 0.5], [0.2, -0.4, 0.9]])
+    s = pt.ParticleSystem(x)
+    s.add(pt.Plane([0.0, 0.0, 0.0], [0.0, 0.0, 1.0], 100.0))
+    report = pt.check_derivatives(s)
+    (row,) = report.rows
+    assert row.ok and np.isnan(row.dfdx) and "kink" in row.note and "note:" in str(report)
+    s.x = x + [0.0, 0.0, 1e-3]  # off the kink the comparison is made, and passes
+    (row,) = pt.check_derivatives(s).rows
+    assert row.ok and row.dfdx <= 1e-6 and not row.note
+
+
+def test_a_wrong_jacobian_at_a_smooth_state_still_fails_and_is_not_excused():
+    class Wrong(pt.Term):
+        def energy(self, x, v):
+            return 0.5 * float(np.sum(x**2))
+
+        def add_forces(self, x, v, f):
+            f -= x
+
+        def add_jacobians(self, x, v, jac, definite):
+            jac.add_particle_blocks(np.arange(len(x)), dfdx=np.repeat(-1.02 * np.eye(3)[None], len(x), 0))
+
+    s = pt.ParticleSystem(np.random.default_rng(1).normal(size=(4, 3)))
+    s.add(Wrong())
+    (row,) = pt.check_derivatives(s).rows
+    assert not row.ok and row.dfdx > 1e-3 and not row.note
+
+
+def test_a_perfect_lattice_whose_forces_vanish_by_symmetry_is_not_failed_for_rounding():
+    """Issue 20: on an fcc lattice every force is zero; −∇U by differences of the energy is rounding alone."""
+    from potentia.scenes import generators
+
+    lattice = generators.lattice("fcc", cells=(5, 5, 5), density=0.8442, temperature=1.0, seed=0)
+    s = pt.ParticleSystem(lattice.positions, box=lattice.box)
+    s.add(pt.LennardJones(1.0, 1.0, cutoff=2.5))
+    report = pt.check_derivatives(s)
+    assert report.ok, str(report)

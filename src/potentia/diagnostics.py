@@ -26,6 +26,8 @@ class DerivativeRow:
     dfdx: float  # ∂f/∂x vs differences of f in x
     dfdv: float  # ∂f/∂v vs differences of f in v
     ok: bool
+    #: Why a comparison could not be made at this state (its error is then NaN), or "".
+    note: str = ""
 
 
 @dataclass
@@ -50,6 +52,8 @@ class DerivativeReport:
         for r in self.rows:
             status = "ok" if r.ok else "FAIL"
             lines.append(f"{r.term:<{width}}  {fmt(r.force)}   {fmt(r.dfdx)}  {fmt(r.dfdv)}  {status}")
+            if r.note:
+                lines.append(f"{'':<{width}}  note: {r.note}")
         return "\n".join(lines)
 
 
@@ -144,47 +148,71 @@ def _check_term(system, term, x0, v0, sc: _Scales, directions, tolerance) -> Der
 
     K, D = system.jacobians(x0, v0, terms=only)
     f_scale = np.abs(force(xf, vf)).max()
-    e_force = e_x = np.inf
+    best_force = best_x = (np.inf, 0.0)  # (error, spread of the one-sided differences) at the best step
     f_at_rest = force(xf, np.zeros_like(vf))
     for h in sc.step / STEP_REFINEMENT ** np.arange(REFINEMENTS + 1):
         if term.has_potential:
-            grad = _differences(energy, xf, h, directions)
+            grad, spread = _differences(energy, xf, h, directions)
             floor = 1e-3 * np.abs(K.data).max(initial=0.0) * sc.length
-            e = _relative(-f_at_rest if directions is None else -(directions @ f_at_rest), grad, floor)
-            e_force = min(e_force, e)
-        fd_x = _differences(lambda y: force(y, vf), xf, h, directions)
-        e_x = min(e_x, _relative(_apply(K, directions), fd_x, 1e-3 * f_scale / sc.length))
-        if e_x <= tolerance and (not term.has_potential or e_force <= tolerance):
+            analytic = -f_at_rest if directions is None else -(directions @ f_at_rest)
+            best_force = min(best_force, _compared(analytic, grad, spread, floor))
+        fd_x, spread = _differences(lambda y: force(y, vf), xf, h, directions)
+        best_x = min(best_x, _compared(_apply(K, directions), fd_x, spread, 1e-3 * f_scale / sc.length))
+        if best_x[0] <= tolerance and (not term.has_potential or best_force[0] <= tolerance):
             break  # the first step suffices
-    if not term.has_potential:
-        e_force = np.nan
-    fd_v = _differences(lambda w: force(xf, w), vf, sc.velocity_step, directions)
-    e_v = _relative(_apply(D, directions), fd_v, 1e-3 * f_scale / sc.speed)
-    errors = [e for e in (e_force, e_x, e_v) if not np.isnan(e)]
-    return DerivativeRow(term.label, e_force, e_x, e_v, all(e <= tolerance for e in errors))
+    fd_v, spread = _differences(lambda w: force(xf, w), vf, sc.velocity_step, directions)
+    best_v = _compared(_apply(D, directions), fd_v, spread, 1e-3 * f_scale / sc.speed)
+    errors, notes = [], []
+    for name, (e, sp) in (("f vs −∇U", best_force), ("∂f/∂x", best_x), ("∂f/∂v", best_v)):
+        if name == "f vs −∇U" and not term.has_potential:
+            errors.append(np.nan)
+        elif e > tolerance and sp >= UNRELIABLE * e:
+            errors.append(np.nan)
+            notes.append(name)
+        else:
+            errors.append(e)
+    note = ""
+    if notes:
+        note = (f"{', '.join(notes)} not checked at this state: its forward and backward differences disagree as "
+                "much as they disagree with the derivative (a kink, such as a contact exactly at its threshold, "
+                "or rounding where the forces vanish by symmetry)")  # fmt: skip
+    ok = all(e <= tolerance for e in errors if not np.isnan(e))
+    return DerivativeRow(term.label, *errors, ok, note)
+
+
+#: A failed comparison whose forward and backward differences spread by at least this fraction of its error is
+#: not a wrong derivative but an unreliable difference: the function has a kink there, or rounding dominates.
+#: For a smooth function the spread is h f'' (1e-6 of the scale at the default step), far below any real error.
+UNRELIABLE = 0.5
+
+
+def _compared(analytic, numeric, spread, floor) -> tuple[float, float]:
+    """(relative error of analytic vs numeric, relative spread of the one-sided differences), on one scale."""
+    a, b = np.asarray(analytic, dtype=float), np.asarray(numeric, dtype=float)
+    scale = max(np.abs(a).max(initial=0.0), np.abs(b).max(initial=0.0), floor)
+    if not np.isfinite(scale):
+        return np.inf, 0.0
+    if scale == 0:
+        return 0.0, 0.0
+    return float(np.abs(a - b).max(initial=0.0) / scale), float(np.abs(spread).max(initial=0.0) / scale)
 
 
 def _differences(fn, y0, h, directions):
-    """Central differences of fn at y0: per coordinate (columns), or along ``directions``."""
-    if directions is None:
-        cols = []
-        for i in range(len(y0)):
-            y = y0.copy()
-            y[i] += h
-            plus = fn(y)
-            y[i] -= 2 * h
-            cols.append((np.asarray(plus) - np.asarray(fn(y))) / (2 * h))
-        return np.stack(cols, axis=-1)
-    return np.stack([(np.asarray(fn(y0 + h * w)) - np.asarray(fn(y0 - h * w))) / (2 * h) for w in directions])
+    """Central differences of fn at y0, per coordinate (columns) or along ``directions``, and their spread.
+
+    The spread is the forward minus the backward difference, (f(y + h) + f(y − h) − 2 f(y)) / h: h f'' where f
+    is smooth, the jump of f' where it has a kink, and twice the rounding of f / h where that dominates.
+    """
+    f0 = np.asarray(fn(y0))
+    central, spread = [], []
+    steps = (np.eye(len(y0)) if directions is None else directions) * h
+    for w in steps:
+        plus, minus = np.asarray(fn(y0 + w)), np.asarray(fn(y0 - w))
+        central.append((plus - minus) / (2 * h))
+        spread.append((plus + minus - 2 * f0) / h)
+    axis = -1 if directions is None else 0
+    return np.stack(central, axis=axis), np.stack(spread, axis=axis)
 
 
 def _apply(J, directions):
     return J.toarray() if directions is None else np.stack([J @ w for w in directions])
-
-
-def _relative(a, b, floor: float = 0.0) -> float:
-    a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
-    scale = max(np.abs(a).max(initial=0.0), np.abs(b).max(initial=0.0), floor)
-    if not np.isfinite(scale):
-        return np.inf
-    return float(np.abs(a - b).max(initial=0.0) / scale) if scale > 0 else 0.0
