@@ -214,7 +214,7 @@ class Campaign:
                 r = self._potentia([*args, "--pause-at", str(PAUSE_AT[scene])], cwd=folder)
                 assert r.returncode == 0, f"the paused run failed: {r.stderr}"
             elif kind == "killed":
-                r = self._line_kill(("potentia.io.h5md:TrajectoryWriter.append", 0, KILLED_AFTER_FRAMES), args,
+                r = self._line_kill(("potentia.io.h5md.writer:TrajectoryWriter.append", 0, KILLED_AFTER_FRAMES), args,
                                     cwd=folder)  # fmt: skip
                 assert r.returncode == -signal.SIGKILL, f"the run to kill was not killed: {r.stderr}"
             else:  # an uninterrupted `run`: also the timeline of the run-SCENE case
@@ -697,17 +697,20 @@ def _hdf5_status(path: Path) -> str:
 # -- deterministic kills at source lines -----------------------------------------------------------
 #: (case, function, hits): kill each executable line of function at its hit-th execution, in that case.
 SWEEP = [
-    ("run-hair", "potentia.cli:cmd_run", 1),
+    ("run-hair", "potentia.cli.run:cmd_run", 1),
+    ("run-hair", "potentia.runs:begin", 1),
     ("run-hair", "potentia.runs:start", 1),
-    ("run-hair", "potentia.io.h5md:TrajectoryWriter.__init__", 1),
-    ("run-hair", "potentia.io.h5md:TrajectoryWriter.append", 2),
-    ("run-hair", "potentia.cli:_record", 1),
+    ("run-hair", "potentia.io.h5md.writer:TrajectoryWriter.__init__", 1),
+    ("run-hair", "potentia.io.h5md.writer:TrajectoryWriter.append", 2),
+    ("run-hair", "potentia.cli.run:record", 1),
     ("run-hair-preview", "potentia.viz.preview:render_animation", 1),
     ("run-hair-preview", "potentia.viz.preview:plot_energy", 1),
-    ("resume-paused-hair", "potentia.cli:cmd_resume", 1),
-    ("resume-paused-hair", "potentia.io.h5md:TrajectoryWriter.reopen", 1),
-    ("resume-killed-hair", "potentia.io.h5md:TrajectoryWriter.reopen", 1),
-    ("resume-killed-hair", "potentia.io.h5md:_rewrite_cleanly", 1),
+    ("resume-paused-hair", "potentia.cli.resume:cmd_resume", 1),
+    ("resume-paused-hair", "potentia.runs:resume", 1),
+    ("resume-paused-hair", "potentia.runs:_continue", 1),
+    ("resume-paused-hair", "potentia.io.h5md.writer:TrajectoryWriter.reopen", 1),
+    ("resume-killed-hair", "potentia.io.h5md.writer:TrajectoryWriter.reopen", 1),
+    ("resume-killed-hair", "potentia.io.h5md.layout:rewrite_cleanly", 1),
     ("export-usd", "potentia.io.usd:write_usd", 1),
     ("export-vtk", "potentia.io.vtk:write_vtk", 1),
     ("export-vtk-force", "potentia.io.exports:replace_folder", 1),

@@ -139,7 +139,7 @@ class ParticleSystem:
 
     def unwrapped(self) -> np.ndarray:
         """x + images · L, (n, 3): the positions as if never wrapped (a copy of x without a box)."""
-        return self._x + self.images * self.box if self.box is not None else self._x.copy()
+        return unwrap(self._x, self.images, self.box) if self.box is not None else self._x.copy()
 
     def restart(self) -> None:
         """Make every term forget what earlier evaluations left (:meth:`Term.restart`): neighbour lists, caches.
@@ -315,6 +315,15 @@ class ParticleSystem:
     def __repr__(self) -> str:
         names = ", ".join(repr(t) for t in self.terms) or "no terms"
         return f"ParticleSystem({self.n} particles, {int(self.fixed.sum())} fixed; {names})"
+
+
+def unwrap(x: np.ndarray, images: np.ndarray, box: np.ndarray) -> np.ndarray:
+    """x + images · L, (n, 3): positions wrapped into a periodic box of edges ``box``, as if never wrapped.
+
+    ``images`` counts the box lengths each particle has been moved by (:attr:`ParticleSystem.images`);
+    the one place this sum is formed, for a system and for a trajectory's frames alike.
+    """
+    return x + images * box
 
 
 def _box(value) -> np.ndarray:

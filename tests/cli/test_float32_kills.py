@@ -20,7 +20,7 @@ from kill_campaign import FIELDS, LINE_KILL_DRIVER, append_line_runs, function_l
 from potentia.cli import main
 from potentia.io import TrajectoryFile, load
 
-APPEND = "potentia.io.h5md:TrajectoryWriter.append"
+APPEND = "potentia.io.h5md.writer:TrajectoryWriter.append"
 ARGS = ["run", "rope", "--steps", "24", "--record-every", "4", "--precision", "float32", "--out", "out", "--quiet",
         "--no-preview"]  # fmt: skip
 

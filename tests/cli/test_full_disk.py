@@ -20,7 +20,7 @@ ROPE = ["run", "rope", "--record-every", "1", "--steps", "400", "--quiet", "--no
 def potentia_limited(args, cwd, *, fsize=None, margin=None, timeout=300):
     """``potentia ARGS`` in a subprocess under RLIMIT_FSIZE = fsize bytes (SIGXFSZ ignored).
 
-    ``margin`` replaces ``h5md.METADATA_MARGIN``; a huge negative one switches the room check off, so
+    ``margin`` replaces ``potentia.io.h5md.room.METADATA_MARGIN``; a huge negative one switches the room check off, so
     that the write itself fails.
     """
     script = textwrap.dedent(f"""
@@ -29,9 +29,9 @@ def potentia_limited(args, cwd, *, fsize=None, margin=None, timeout=300):
         signal.signal(signal.SIGXFSZ, signal.SIG_IGN)
         if fsize is not None:
             resource.setrlimit(resource.RLIMIT_FSIZE, (fsize, fsize))
-        import potentia.io.h5md as h5md
+        import potentia.io.h5md.room as room
         if margin is not None:
-            h5md.METADATA_MARGIN = margin
+            room.METADATA_MARGIN = margin
         from potentia.cli import main
         sys.exit(main({list(args)!r}))
     """)

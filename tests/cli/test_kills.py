@@ -50,7 +50,7 @@ def test_random_sigkills_leave_resumable_trajectories_and_no_partial_export(camp
     "case, function, hit",
     [
         ("run-hair", "h5py._hl.files:make_fid", 1),  # the trajectory file was just created, nothing written yet
-        ("run-hair", "potentia.io.h5md:TrajectoryWriter.__init__", 1),  # its layout is written, frame 0 is not
+        ("run-hair", "potentia.io.h5md.writer:TrajectoryWriter.__init__", 1),  # its layout is written, frame 0 is not
         ("resume-paused-hair", "h5py._hl.files:make_fid", 2),  # resume has just opened it to write (1: to read)
     ],
     ids=["run-file-created", "run-before-first-frame", "resume-file-opened"],

@@ -13,6 +13,7 @@ from potentia.cli import main
 from potentia.cli.progress import Progress
 from potentia.io import TrajectoryFile
 from potentia.scenes import SceneError, load_scene, reference
+from potentia.scenes.units import scene_units
 
 #: 27 Lennard-Jones atoms in a periodic box, hot enough to cross it.
 LJ = """[simulation]
@@ -63,7 +64,7 @@ def test_a_reduced_run_prints_energies_in_epsilon_and_times_in_tau(tmp_path, cap
     assert re.search(r"energy +\S+ ε -> \S+ ε", info)
     assert not SI_UNIT.search(info) and " kg" not in info, info
     with TrajectoryFile(tmp_path / "lj.h5") as f:
-        assert f.units == "reduced"
+        assert scene_units(f.scene) == "reduced"
     with h5py.File(tmp_path / "lj.h5") as h:  # no SI unit attributes on numbers that are not in SI
         assert "unit" not in h["observables/kinetic_energy/value"].attrs
         assert "unit" not in h["particles/all/position/value"].attrs

@@ -253,7 +253,7 @@ def test_a_periodic_file_without_image_counts_says_it_cannot_be_unwrapped(tmp_pa
 
 
 # -- SIGKILL inside a frame's write --------------------------------------------------------------
-APPEND = "potentia.io.h5md:TrajectoryWriter.append"
+APPEND = "potentia.io.h5md.writer:TrajectoryWriter.append"
 #: 27 atoms in a periodic box under drag, hot enough to wrap between frames (every frame's images change).
 PERIODIC = """[simulation]\ndt = 0.005\nsteps = 24\nintegrator = "verlet"\nrecord_every = 4\ngravity = [0.0, 0.0, 0.0]
 drag = 0.5\n[lattice]\nkind = "sc"\ncells = [3, 3, 3]\ndensity = 0.2\ntemperature = 2000.0\n"""

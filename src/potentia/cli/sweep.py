@@ -5,6 +5,8 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
+from .common import EXIT_INTERRUPTED, Command, Failure, UsageError
+
 EPILOG = (
     "  potentia sweep rope --vary rope.stiffness=500,1000,2000 --out sweeps/stiffness\n"
     "  potentia sweep rope --vary rope.points=20,40 --vary simulation.dt=0.005,0.0025 --zip --out sweeps/res\n"
@@ -13,7 +15,7 @@ EPILOG = (
 )
 
 
-def add_parser(command) -> None:
+def add_parser(command: Command) -> None:
     """Add the ``sweep`` command; ``command(name, help, epilog)`` makes a subparser as the other commands do."""
     p = command("sweep", "run a scene many times, varying keys and seeds, on a Dask cluster, and summarise the runs",
                 EPILOG)  # fmt: skip
@@ -47,7 +49,6 @@ def add_parser(command) -> None:
 def cmd_sweep(args) -> int:
     """Run the sweep, or draw its plot; exit 0 when every member is done, 1 when some failed."""
     from ..sweep.members import SweepError
-    from . import UsageError
 
     try:
         return _plot(args) if args.plot is not None else _sweep(args)
@@ -75,7 +76,6 @@ def _sweep(args) -> int:
     from ..sweep.cluster import require
     from ..sweep.driver import sweep
     from ..sweep.members import SweepError, parse_vary
-    from . import EXIT_INTERRUPTED, Failure
 
     if args.scene is None:
         raise SweepError("name a scene (a built-in name or a .toml file) to sweep, or --plot DIR KEY [METRIC]")

@@ -26,13 +26,14 @@ import numpy as np
 from .. import _validate as check
 from .. import terms as term_classes
 from ..integrators import INTEGRATORS
-from ..io.h5md import PRECISIONS, UNIT_SYSTEMS
+from ..io.h5md import PRECISIONS
 from ..io.hair import HairFileError, read_hair
 from ..motion import RigidMotion
 from ..system import ParticleSystem
 from ..terms import Sphere, Spring, ZeroLengthSpring
 from .generators import CLOTH_FIXED, GENERATORS, HAIR_UP, LATTICE_BASES, Structure, hair_from_model
 from .strands import MAX_DAMPING_RATIO, StrandMaterial
+from .units import UNIT_SYSTEMS
 
 
 class SceneError(ValueError):

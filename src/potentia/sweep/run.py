@@ -23,8 +23,7 @@ from .._text import one_line
 from ..errors import SimulationError
 from ..io import TrajectoryFile, TrajectoryFileError, TrajectoryWriter
 from ..io.atomic import replacing
-from ..io.h5md import acquire_lock
-from ..runs import Checkpoint, Failure, append, reopen, run_parameters, start, write_failed
+from ..runs import Failure, append, resume_or_begin, run_parameters, write_failed
 from ..scenes import Scene, SceneError, scene_from_text
 from ..simulator import Simulator
 from .members import Member
@@ -34,8 +33,6 @@ from .summary import METRICS, file_stretch, max_stretch, metrics
 RESULT = "result.json"
 #: A member looks for the sweep's stop file at most this often (s).
 STOP_POLL = 0.25
-#: The run settings a member's file must share with the member to be continued (or counted as complete).
-_SETTINGS = ("dt", "steps", "integrator", "record_every", "seed", "precision")
 
 
 @dataclass(frozen=True)
@@ -186,16 +183,13 @@ def _run(run: MemberRun, row: dict) -> dict:
     folder.mkdir(parents=True, exist_ok=True)
     path = folder / f"{scene.name}.h5"
     row["file"] = path.name
-    lock = acquire_lock(path)  # another attempt at this member may still be writing it
-    try:
-        started = _start(scene, path, run, lock)
-    except BaseException:
-        lock.release()
-        raise
-    if started is None:  # complete already: only the summary is missing
-        lock.release()
-        return {"status": "done", **_report(scene, path)}
-    sim, writer, resumed_from, stretch = started
+    # locked first: another attempt at this member may still be writing it; a file an earlier attempt
+    # left is continued as `potentia resume` continues it, with its frames' largest stretch
+    started = resume_or_begin(scene, path, _parameters(scene, run), inspect=lambda f: file_stretch(scene, f))
+    if started.complete:  # only the summary is missing
+        return {"status": "done", **_report(scene, path, started.found)}
+    sim, writer, resumed_from = started.sim, started.writer, started.step
+    stretch = max_stretch(scene, scene.system.x) if started.found is None else started.found
     stopped, stretch = _record(scene, sim, writer, run.stop_file, stretch)
     end = {"steps": sim.step_count, "time": sim.time, "resumed_from": resumed_from}
     if stopped:
@@ -204,29 +198,6 @@ def _run(run: MemberRun, row: dict) -> dict:
         _previews(path)
     s = scene.system
     return {"status": "done", **end, **metrics(s.x, s.kinetic_energy(), s.potential_energy(), stretch)}
-
-
-def _start(scene: Scene, path: Path, run: MemberRun, lock) -> tuple[Simulator, TrajectoryWriter, int, float] | None:
-    """A simulator and a writer at the member's first frame, or at the last frame of its file; None if complete.
-
-    With them, the step it starts from and the largest spring stretch of the frames written so far.
-    """
-    if not path.exists():
-        sim, writer = start(scene, path, _parameters(scene, run), lock)
-        return sim, writer, 0, max_stretch(scene, scene.system.x)
-    with TrajectoryFile(path) as f:  # as `potentia resume` reads it
-        p = f.parameters
-        differs = [k for k in _SETTINGS if p.get(k) != getattr(scene, k)]
-        if f.scene != scene.text or differs:
-            what = f"its {', '.join(differs)}" if differs else "its scene"
-            raise TrajectoryFileError(f"{path}: holds another run ({what} differs from this member's); remove it "
-                                      "or choose another --out")  # fmt: skip
-        if f.n_frames and int(f.steps[-1]) >= scene.steps:
-            return None
-        checkpoint = Checkpoint.read(f)
-        stretch = file_stretch(scene, f)
-    sim = checkpoint.simulator(scene)
-    return sim, reopen(path, lock), checkpoint.step, stretch
 
 
 def _record(scene: Scene, sim: Simulator, writer: TrajectoryWriter, stop_file: str | None,
@@ -281,9 +252,12 @@ def _previews(path: Path) -> None:
         ) from None
 
 
-def _report(scene: Scene, path: Path) -> dict:
-    """The end of a member whose file is complete already (a worker died after its last frame)."""
+def _report(scene: Scene, path: Path, stretch: float) -> dict:
+    """The end of a member whose file is complete already (a worker died after its last frame).
+
+    ``stretch``: the largest spring stretch over the file's frames (:func:`~.summary.file_stretch`).
+    """
     with TrajectoryFile(path) as f:
         x, _ = f.frame(-1)
-        found = metrics(x, f.kinetic_energy[-1], f.potential_energy[-1], file_stretch(scene, f))
+        found = metrics(x, f.kinetic_energy[-1], f.potential_energy[-1], stretch)
         return {"steps": int(f.steps[-1]), "time": float(f.times[-1]), **found}

@@ -25,6 +25,7 @@ from .._text import unit  # noqa: E402
 from ..io import TrajectoryFile  # noqa: E402
 from ..io.atomic import replacing  # noqa: E402
 from ..io.topology import polylines, subsample  # noqa: E402
+from ..scenes.units import scene_units  # noqa: E402
 
 #: At most this many frames go into an animation (evenly spaced).
 MAX_FRAMES = 120
@@ -140,6 +141,7 @@ def render_animation(path, out, *, max_frames: int = MAX_FRAMES, fps: int | None
             else [ax.plot([], [], [], lw=0.6, alpha=0.5)[0] for _ in range(min(f.n_particles, 50))]
         )
         clock = ax.text2D(0.02, 0.95, "", transform=ax.transAxes, family="monospace")
+        seconds = unit(scene_units(f.scene), "time")
         history = []
         span = float(f.times[-1] - f.times[0]) if len(frames) > 1 else 0.0
         rate = len(frames) / span if np.isfinite(span) and span > 1e-12 else 10.0
@@ -159,7 +161,7 @@ def render_animation(path, out, *, max_frames: int = MAX_FRAMES, fps: int | None
                         trail.set_data_3d(h[:, k, 0], h[:, k, 1], h[:, k, 2])
                 fx = x[fixed]
                 pinned.set_data_3d(fx[:, 0], fx[:, 1], fx[:, 2])
-                clock.set_text(f"t = {f.times[i]:.4g} {unit(f.units, 'time')}")
+                clock.set_text(f"t = {f.times[i]:.4g} {seconds}")
                 writer.grab_frame()
         plt.close(fig)
     return out
@@ -171,7 +173,7 @@ def plot_energy(path, out) -> Path:
     with TrajectoryFile(path) as f:
         t, T, U = f.times, f.kinetic_energy, f.potential_energy
         name = f.parameters.get("scene_name", Path(path).stem)
-        units = f.units
+        units = scene_units(f.scene)
     fig, ax = plt.subplots(figsize=(7, 4), dpi=100)
     ax.plot(t, T, label="kinetic")
     ax.plot(t, U, label="potential")

@@ -28,6 +28,7 @@ import numpy as np
 from .._text import unit
 from ..io import TrajectoryFile
 from ..io.topology import grid_triangles, layout, subsample
+from ..scenes.units import scene_units
 
 #: The address the viewer listens on unless told otherwise: this machine only.
 LOOPBACK = "127.0.0.1"
@@ -166,13 +167,14 @@ class TrajectoryViewer:
 
         self._read_energies()
         uplot = viser.uplot
+        units = scene_units(f.scene)
         self._plot = gui.add_uplot(
             data=(*self._energies, self._marker(0)),
             series=(
-                uplot.Series(label=f"t ({unit(f.units, 'time')})"),
-                uplot.Series(label=f"kinetic ({unit(f.units, 'energy')})", stroke="#d62728", width=1.5),
-                uplot.Series(label=f"potential ({unit(f.units, 'energy')})", stroke="#1f77b4", width=1.5),
-                uplot.Series(label=f"total ({unit(f.units, 'energy')})", stroke="#222222", width=2),
+                uplot.Series(label=f"t ({unit(units, 'time')})"),
+                uplot.Series(label=f"kinetic ({unit(units, 'energy')})", stroke="#d62728", width=1.5),
+                uplot.Series(label=f"potential ({unit(units, 'energy')})", stroke="#1f77b4", width=1.5),
+                uplot.Series(label=f"total ({unit(units, 'energy')})", stroke="#222222", width=2),
                 uplot.Series(
                     label="shown", stroke="#ff7f0e", width=0, auto=False, points=uplot.Series_Points(show=True, size=9)
                 ),

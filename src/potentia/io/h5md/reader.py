@@ -1,0 +1,279 @@
+"""Reading trajectory files: :class:`TrajectoryFile` (frame by frame) and :func:`load` (whole).
+
+A file is opened for reading by :func:`open_for_reading`, which also opens the file of a running or
+killed writer (in HDF5's SWMR mode) and refuses a truncated one; its layout is then checked
+(:mod:`~potentia.io.h5md.layout`) before anything of it is read.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+from pathlib import Path
+
+import h5py
+import numpy as np
+
+from ...simulator import Trajectory
+from ...system import unwrap
+from .layout import (
+    CHECKPOINT,
+    IMAGE,
+    TrajectoryFileError,
+    check_layout,
+    check_parameters,
+    checkpoint_datasets,
+    damage,
+    extended,
+    frame_count,
+    scene_text,
+)
+
+
+class TrajectoryFile:
+    """Read access to a potentia H5MD file, frame by frame or whole.
+
+    Frames are read on demand (:meth:`frame`, :meth:`frames`), so a file larger
+    than memory can be processed. Use as a context manager, or call :meth:`close`.
+
+    Raises
+    ------
+    TrajectoryFileError
+        When the file is missing, is not HDF5, or lacks potentia's layout.
+    """
+
+    def __init__(self, path) -> None:
+        self.path = Path(path)
+        self._f = open_for_reading(self.path)
+        try:
+            with damage(self.path):
+                check_layout(self._f, self.path)
+                self._read_header()
+        except BaseException:
+            self._f.close()
+            raise
+
+    def _read_header(self) -> None:
+        f = self._f
+        self.masses = f["particles/all/mass"][()].astype(np.float64, copy=False)
+        self.fixed = f["particles/all/fixed"][()].astype(bool)
+        edges = f["particles/all/box"].get("edges") if "particles/all/box" in f else None
+        #: (3,) edge lengths of a periodic box (m), or None for open space.
+        self.box = None if edges is None else edges[()]
+        if self.box is not None:
+            if not (isinstance(edges, h5py.Dataset) and edges.shape == (3,) and edges.dtype.kind == "f"
+                    and np.all(np.isfinite(self.box)) and np.all(self.box > 0)):  # fmt: skip
+                raise TrajectoryFileError(f"{self.path}: inconsistent file: /particles/all/box/edges is not three "
+                                          "positive edge lengths")  # fmt: skip
+            self.box = self.box.astype(np.float64)
+        #: Whether the file stores each frame's image counts (/particles/all/image): a periodic box.
+        self.has_images = IMAGE in f
+        if self.has_images and self.box is None:
+            raise TrajectoryFileError(f"{self.path}: inconsistent file: it has /{IMAGE} but no periodic box "
+                                      "(/particles/all/box/edges) for the image counts to count")  # fmt: skip
+        self.n_particles = len(self.masses)
+        #: How the file stores positions and velocities: "float64" or "float32" (read as float64 either way).
+        self.precision = str(f["particles/all/position/value"].dtype)
+        self._read_counts()
+        p = f["parameters/potentia"]
+        self.parameters = {k: _plain(v) for k, v in p.attrs.items()}
+        check_parameters(self.parameters, self.path)
+        self.scene = scene_text(p["scene"][()], self.path) if "scene" in p else ""
+        self.connectivity = {k: ds[()] for k, ds in f["connectivity"].items()}
+        for name, idx in self.connectivity.items():
+            if idx.ndim != 2 or idx.size and (idx.min() < -1 or idx.max() >= self.n_particles):
+                raise TrajectoryFileError(f"{self.path}: inconsistent file: /connectivity/{name} does not index "
+                                          f"{self.n_particles} particles")  # fmt: skip
+        self.geometry = {k: ds[()] for k, ds in p["geometry"].items()} if "geometry" in p else {}
+        spheres = self.geometry.get("spheres")
+        if spheres is not None and (spheres.ndim != 2 or spheres.shape[1] != 4):
+            raise TrajectoryFileError(f"{self.path}: inconsistent file: geometry/spheres is not (k, 4)")
+
+    def _read_counts(self) -> None:
+        f = self._f
+        self.n_frames = frame_count(f)
+        F = self.n_frames
+        self.steps = f["particles/all/position/step"][:F].astype(np.int64, copy=False)
+        self.times = f["particles/all/position/time"][:F].astype(np.float64, copy=False)
+        self.kinetic_energy = f["observables/kinetic_energy/value"][:F].astype(np.float64, copy=False)
+        self.potential_energy = f["observables/potential_energy/value"][:F].astype(np.float64, copy=False)
+
+    def refresh(self) -> int:
+        """Take in the frames a running writer has flushed since the file was opened; returns the frame count.
+
+        A file that a writer holds open is read in HDF5's SWMR mode, where new
+        frames appear only after this call. ``steps``, ``times`` and the
+        energies are re-read when the count has grown.
+        """
+        f = self._f
+        with damage(self.path):
+            if f.swmr_mode:
+                for name in extended(f):
+                    f[name].refresh()
+            if frame_count(f) != self.n_frames:
+                self._read_counts()
+        return self.n_frames
+
+    def _index(self, i: int) -> int:
+        if not -self.n_frames <= i < self.n_frames:
+            raise IndexError(f"frame {i} out of range: {self.path} holds {self.n_frames} frames")
+        return i % self.n_frames
+
+    def frame(self, i: int, unwrapped: bool = False) -> tuple[np.ndarray, np.ndarray]:
+        """(positions, velocities) of frame ``i``, each (n, 3); negative i counts from the end.
+
+        In a periodic box the positions are wrapped into it; with ``unwrapped`` they are
+        positions + images · edges instead, as if never wrapped (raises as :meth:`images` does).
+        """
+        i = self._index(i)
+        with damage(self.path, f"frame {i}"):
+            # float64 whatever the file stores (another writer may use float32)
+            x = self._f["particles/all/position/value"][i].astype(np.float64, copy=False)
+            v = self._f["particles/all/velocity/value"][i].astype(np.float64, copy=False)
+        if unwrapped and self.box is not None:
+            x = unwrap(x, self.images(i), self.box)
+        return x, v
+
+    def images(self, i: int) -> np.ndarray:
+        """The image counts of frame ``i``, (n, 3) int64: the box lengths each particle has been wrapped by.
+
+        As :attr:`~potentia.ParticleSystem.images` was when the frame was recorded;
+        zeros for a file in open space (no periodic box). Negative i counts from the end.
+
+        Raises
+        ------
+        TrajectoryFileError
+            When the file has a periodic box but no image counts (written before
+            potentia kept them), or they cannot be read.
+        """
+        i = self._index(i)
+        if self.box is None:
+            return np.zeros((self.n_particles, 3), dtype=np.int64)
+        if not self.has_images:
+            raise TrajectoryFileError(f"{self.path}: holds no image counts (/{IMAGE}; it was written before potentia "
+                                      "kept them), so its unwrapped positions cannot be rebuilt")  # fmt: skip
+        with damage(self.path, f"the image counts of frame {i}"):
+            return self._f[f"{IMAGE}/value"][i].astype(np.int64, copy=False)
+
+    def unwrapped(self, i: int) -> np.ndarray:
+        """The positions of frame ``i`` as if never wrapped into the box, (n, 3): positions + images · edges.
+
+        The positions themselves (:meth:`frame`) for a file in open space.
+
+        Raises
+        ------
+        TrajectoryFileError
+            As :meth:`images` does.
+        """
+        return self.frame(i, unwrapped=True)[0]
+
+    def last_state(self) -> tuple[int, np.ndarray, np.ndarray]:
+        """The step, positions and velocities of the last frame, exactly as the simulation had them.
+
+        What ``resume`` continues from: the last frame itself in a float64 file;
+        in a float32 file, its float64 copy in the checkpoint (see the module
+        docstring), checked against the frame.
+
+        Raises
+        ------
+        TrajectoryFileError
+            When the file holds no frame, or its frames are float32 and it has
+            no intact float64 copy of the last one.
+        """
+        F = self.n_frames
+        if F == 0:
+            raise TrajectoryFileError(f"{self.path}: holds no frame to resume from")
+        x, v = self.frame(-1)
+        step = int(self.steps[-1])
+        if self.precision == "float64":
+            return step, x, v
+        ck = checkpoint_datasets(self._f, self.n_particles, self.path)
+        if ck is None:
+            raise TrajectoryFileError(f"{self.path}: its frames are stored as {self.precision} and it holds no "
+                                      f"float64 copy of the last one (/{CHECKPOINT}), so no run can continue "
+                                      "from it exactly")  # fmt: skip
+        slot = (F - 1) % 2
+        with damage(self.path, f"the checkpoint of frame {F - 1}"):
+            position, velocity, steps = ck
+            tag = int(steps[slot])
+            exact = position[slot], velocity[slot]
+        stored = np.dtype(self.precision)
+        if tag != step or not all(np.array_equal(e.astype(stored).astype(np.float64), r, equal_nan=True)
+                                  for e, r in zip(exact, (x, v), strict=True)):  # fmt: skip
+            held = f"step {tag}" if tag >= 0 else "no frame"
+            raise TrajectoryFileError(f"{self.path}: inconsistent file: the float64 checkpoint (slot {slot}: "
+                                      f"{held}) does not hold the last frame (step {step}), so no run can "
+                                      "continue from it exactly")  # fmt: skip
+        return step, *exact
+
+    def frames(self, start: int = 0, stop: int | None = None, step: int = 1) -> Iterator[tuple]:
+        """Yield (time, positions, velocities) for frames start:stop:step, one at a time."""
+        for i in range(*slice(start, stop, step).indices(self.n_frames)):
+            x, v = self.frame(i)
+            yield self.times[i], x, v
+
+    def to_trajectory(self) -> Trajectory:
+        """Load every frame into a :class:`~potentia.Trajectory`."""
+        F = self.n_frames
+        with damage(self.path):
+            return Trajectory(
+                times=self.times.copy(),
+                steps=self.steps.copy(),
+                positions=self._f["particles/all/position/value"][:F].astype(np.float64, copy=False),
+                velocities=self._f["particles/all/velocity/value"][:F].astype(np.float64, copy=False),
+                kinetic_energy=self.kinetic_energy.copy(),
+                potential_energy=self.potential_energy.copy(),
+            )
+
+    def close(self) -> None:
+        if self._f.id.valid:
+            self._f.close()
+
+    def __enter__(self) -> TrajectoryFile:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+
+def load(path) -> Trajectory:
+    """Read a trajectory file written by ``potentia run`` into a :class:`~potentia.Trajectory`.
+
+    For files too large for memory, use :class:`TrajectoryFile` and read frame by frame.
+    """
+    with TrajectoryFile(path) as f:
+        return f.to_trajectory()
+
+
+def open_for_reading(path: Path) -> h5py.File:
+    """The HDF5 file at ``path``, open for reading (in SWMR mode if a writer holds it, or was killed holding it).
+
+    Raises TrajectoryFileError when it is missing, not HDF5, damaged or truncated.
+    """
+    if not path.exists():
+        raise TrajectoryFileError(f"{path}: no such file")
+    if not h5py.is_hdf5(path):
+        raise TrajectoryFileError(
+            f"{path}: not an HDF5 file (a potentia trajectory is H5MD, written by 'potentia run')"
+        )
+    try:
+        f = h5py.File(path, "r")
+    except OSError as exc:
+        if "already open for write" not in str(exc):
+            raise TrajectoryFileError(f"{path}: cannot be read, the file is damaged or truncated ({exc})") from None
+        try:  # a writer is running, or was killed: SWMR readers still see every flushed frame
+            f = h5py.File(path, "r", swmr=True, libver="latest")
+        except OSError as exc:
+            raise TrajectoryFileError(f"{path}: cannot be read, the file is damaged ({exc})") from None
+    if f.id.get_filesize() > path.stat().st_size:  # HDF5's own end of file lies past the real one
+        f.close()
+        raise TrajectoryFileError(f"{path}: the file is truncated (shorter than HDF5 says it is)")
+    return f
+
+
+def _plain(value):
+    """An attribute's value as plain Python: str for bytes, int or float for a NumPy scalar."""
+    if isinstance(value, bytes):
+        return value.decode()
+    if isinstance(value, np.generic):
+        return value.item()
+    return value
