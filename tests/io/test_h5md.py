@@ -13,6 +13,7 @@ import pytest
 from trajectories import LiveWriter, frame_positions
 
 from potentia.io import TrajectoryFile, TrajectoryFileError, TrajectoryWriter, load
+from potentia.io.h5md import ANONYMOUS
 
 rng = np.random.default_rng(0)
 N = 7
@@ -115,3 +116,37 @@ def test_refresh_takes_in_frames_a_running_writer_flushes(tmp_path):
             assert np.array_equal(f.frame(3)[0], frame_positions(3, N))
     finally:
         assert writer.finish() == 0
+
+
+def test_no_user_name_is_written_unless_an_author_is_given(tmp_path, monkeypatch):
+    """H5MD requires /h5md/author with a name: a neutral one by default, whatever $USER says; the given one else."""
+    monkeypatch.setenv("USER", "zq_user_name_xq")
+    w, _ = write(tmp_path / "t.h5", 1)
+    w.close()
+    with h5py.File(tmp_path / "t.h5", "r") as f:
+        assert f["h5md/author"].attrs["name"] == ANONYMOUS
+    assert b"zq_user_name_xq" not in (tmp_path / "t.h5").read_bytes()
+    with TrajectoryWriter(tmp_path / "a.h5", np.ones(N), np.zeros(N, bool), {"scene": ""}, author="Ada Lovelace") as w:
+        w.append(0, 0.0, np.zeros((N, 3)), np.zeros((N, 3)), 0.0, 0.0)
+    with h5py.File(tmp_path / "a.h5", "r") as f:
+        assert f["h5md/author"].attrs["name"] == "Ada Lovelace"
+
+
+@pytest.mark.parametrize("author", ["", "  ", "two\nlines", 7])
+def test_an_author_that_is_not_a_name_is_refused_before_anything_is_written(tmp_path, author):
+    with pytest.raises(ValueError, match="author must be a name"):
+        TrajectoryWriter(tmp_path / "t.h5", np.ones(N), np.zeros(N, bool), {"scene": ""}, author=author)
+    assert list(tmp_path.iterdir()) == []  # no file, no temporary file, no lock file
+
+
+def test_unit_attributes_are_written_for_si_numbers_only(tmp_path):
+    """The writer is told whether the numbers are SI (the scene's units are not the file format's business)."""
+    for si in (True, False):
+        path = tmp_path / f"{si}.h5"
+        with TrajectoryWriter(path, np.ones(N), np.zeros(N, bool), {"scene": ""}, si_units=si) as w:
+            w.append(0, 0.0, np.zeros((N, 3)), np.zeros((N, 3)), 0.0, 0.0)
+        with h5py.File(path, "r") as f:
+            units = {name: f[f"{group}/value"].attrs.get("unit") for name, group in
+                     [("x", "particles/all/position"), ("v", "particles/all/velocity"),
+                      ("K", "observables/kinetic_energy"), ("U", "observables/potential_energy")]}  # fmt: skip
+        assert units == ({"x": "m", "v": "m s-1", "K": "J", "U": "J"} if si else dict.fromkeys(units))

@@ -31,7 +31,7 @@ def fresh_sibling(path: Path, suffix: str | None = None) -> Path:
     for _ in range(100):
         candidate = temporary_sibling(path, suffix)
         try:
-            os.close(os.open(candidate, os.O_WRONLY | os.O_CREAT | os.O_EXCL | os.O_CLOEXEC, 0o666))
+            os.close(os.open(candidate, os.O_WRONLY | os.O_CREAT | os.O_EXCL | getattr(os, "O_CLOEXEC", 0), 0o666))
         except FileExistsError:
             continue
         return candidate

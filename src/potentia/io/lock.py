@@ -11,17 +11,33 @@ the writer's process id, for the message a second writer sees, and is removed
 when the writer closes.
 
 Readers (``info``, ``view``, ``export``) take no lock.
+
+``flock`` is POSIX's: where Python has no :mod:`fcntl` (Windows), ``import potentia`` and every
+reader still work, and taking a lock raises :class:`LockUnavailableError`, in one line.
 """
 
 from __future__ import annotations
 
-import fcntl
+import errno
 import os
 from pathlib import Path
+
+try:
+    import fcntl
+except ImportError:  # not POSIX
+    fcntl = None
 
 
 class FileBusyError(ValueError):
     """Another process is writing the file; the message names it and its process id."""
+
+
+class LockUnavailableError(OSError):
+    """This platform has no POSIX file locks (Python's :mod:`fcntl`), so no trajectory can be written safely."""
+
+
+#: Close the descriptor in a child after exec (POSIX; Python makes descriptors non-inheritable anyway).
+_CLOEXEC = getattr(os, "O_CLOEXEC", 0)
 
 
 def lock_path(path: Path) -> Path:
@@ -36,6 +52,8 @@ class WriterLock:
     ------
     FileBusyError
         When another process holds it.
+    LockUnavailableError
+        Where Python has no :mod:`fcntl` (not POSIX: Windows).
     OSError
         When the lock file cannot be created (a read-only folder, say).
     """
@@ -43,8 +61,11 @@ class WriterLock:
     def __init__(self, path: str | os.PathLike) -> None:
         self.path = Path(path)
         self._lock = lock_path(self.path)
+        if fcntl is None:
+            raise LockUnavailableError(errno.ENOTSUP, "writing a trajectory needs POSIX file locks (Python's fcntl "
+                                       "module), which this platform does not have", str(self.path))  # fmt: skip
         while True:
-            fd = os.open(self._lock, os.O_RDWR | os.O_CREAT | os.O_CLOEXEC, 0o644)
+            fd = os.open(self._lock, os.O_RDWR | os.O_CREAT | _CLOEXEC, 0o644)
             try:
                 fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
             except BlockingIOError:
