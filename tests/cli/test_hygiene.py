@@ -35,23 +35,22 @@ def test_run_records_an_author_only_when_asked(tmp_path, monkeypatch, capsys):
     assert not (tmp_path / "c").exists()
 
 
-class Tether(pt.Term):
-    """A user's term (not one of potentia's classes): zero-length springs f = −k (p_i − p_j), with exact blocks."""
+class Leash(pt.Term):
+    """A user's term (not one of potentia's classes): U = k |p_i − p_j|² / 2 between two particles."""
 
-    def __init__(self, pairs, k):
-        self.pairs, self.k = np.asarray(pairs), float(k)
+    def __init__(self, i: int, j: int, k: float):
+        self.i, self.j, self.k = i, j, k
 
     def energy(self, x, v):
-        d = x[self.pairs[:, 0]] - x[self.pairs[:, 1]]
-        return 0.5 * self.k * float(np.sum(d * d))
+        return 0.5 * self.k * float(np.sum((x[self.i] - x[self.j]) ** 2))
 
     def add_forces(self, x, v, f):
-        d = x[self.pairs[:, 0]] - x[self.pairs[:, 1]]
-        np.add.at(f, self.pairs[:, 0], -self.k * d)
-        np.add.at(f, self.pairs[:, 1], self.k * d)
+        pull = self.k * (x[self.i] - x[self.j])
+        f[self.i] -= pull
+        f[self.j] += pull
 
     def add_jacobians(self, x, v, jac, definite):
-        jac.add_pair_blocks(self.pairs, dfdx=np.broadcast_to(-self.k * np.eye(3), (len(self.pairs), 3, 3)))
+        jac.add_pair_blocks(np.array([[self.i, self.j]]), dfdx=-self.k * np.eye(3)[None])
 
 
 def test_the_strand_solvers_fallback_warning_reaches_the_user_once_in_one_line(tmp_path, monkeypatch, capsys):
@@ -63,7 +62,7 @@ def test_the_strand_solvers_fallback_warning_reaches_the_user_once_in_one_line(t
 
     def with_a_tether(name, overrides):
         scene = load_scene(name, overrides)
-        scene.system.add(Tether([[1, scene.system.n - 1]], 1e-3))  # the first strand to the last
+        scene.system.add(Leash(1, scene.system.n - 1, 1e-3))  # the first strand to the last
         return scene
 
     monkeypatch.setattr(command, "load_scene", with_a_tether)
@@ -74,7 +73,7 @@ def test_the_strand_solvers_fallback_warning_reaches_the_user_once_in_one_line(t
     err = capsys.readouterr().err.splitlines()
     shown = [line for line in err if "strand solver does not apply" in line]
     assert len(shown) == 1, err
-    assert shown[0].startswith("potentia: warning: ImplicitEuler: the strand solver does not apply (Tether element 0")
+    assert shown[0].startswith("potentia: warning: ImplicitEuler: the strand solver does not apply (Leash element 0")
     assert shown[0].endswith("using the general sparse solve")
     assert err == shown  # nothing else on stderr (a quiet run)
 
