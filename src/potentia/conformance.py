@@ -165,7 +165,8 @@ def _elements(term: Term, system: ParticleSystem) -> Check:
         return Check("elements", None, "records of a kind the strand solver does not evaluate")
     plan.step(system, 1e-6)
     f = system.forces(terms=[term])
-    scale = max(float(np.abs(f).max(initial=0.0)), 1e-300)
+    K, _ = system.jacobians(terms=[term])
+    scale = max(float(np.abs(f).max(initial=0.0)), float(np.abs(K.data).max(initial=0.0)) * _extent(system.x), 1e-300)
     err = float(np.abs(plan.f - f).max(initial=0.0)) / scale
     return Check("elements", err <= PATH_TOLERANCE, f"forces of the records vs add_forces: {err:.1e} relative")
 
@@ -185,8 +186,9 @@ def _paths(system: ParticleSystem, dt: float) -> Check:
             raise
         return Check("strand and general paths", None, str(exc).split(": ", 1)[-1])
     (xs, vs), (xg, vg) = out["strands"], out["general"]
-    dx = max(float(np.abs(xg - system.x).max(initial=0.0)), 1e-300)
-    dv = max(float(np.abs(vg - system.v).max(initial=0.0)), 1e-300)
+    # the motion's scale, with a floor of rounding in the positions for a system at rest
+    dx = max(float(np.abs(xg - system.x).max(initial=0.0)), 1e-12 * _extent(system.x))
+    dv = max(float(np.abs(vg - system.v).max(initial=0.0)), 1e-12 * _extent(system.x) / dt)
     err = max(float(np.abs(xs - xg).max(initial=0.0)) / dx, float(np.abs(vs - vg).max(initial=0.0)) / dv)
     return Check("strand and general paths", err <= 1e-7, f"one step of {dt:g} s: {err:.1e} of the motion")
 
@@ -203,8 +205,11 @@ def _rigid_motion(term: Term, system: ParticleSystem, rng) -> Check:
     U1 = system.potential_energy(x1, v1, terms=[term])
     f0 = system.forces(x, v, terms=[term])
     f1 = system.forces(x1, v1, terms=[term])
-    f_scale = max(float(np.abs(f0).max(initial=0.0)), 1e-300)
-    e_scale = max(abs(U0), f_scale * max(float(np.ptp(x, axis=0).max()), 1e-300), 1e-300)
+    # the term's own scales, as check_derivatives takes them: at rest its forces vanish, its stiffness does not
+    length = _extent(x)
+    K, _ = system.jacobians(x, v, terms=[term])
+    f_scale = max(float(np.abs(f0).max(initial=0.0)), float(np.abs(K.data).max(initial=0.0)) * length, 1e-300)
+    e_scale = max(abs(U0), f_scale * length)
     eU = abs(U1 - U0) / e_scale
     ef = float(np.abs(f1 - f0 @ R.T).max(initial=0.0)) / f_scale
     what = "translation" if system.box is not None else "rotation and translation"
@@ -216,3 +221,8 @@ def _rotation(rng) -> np.ndarray:
     q, r = np.linalg.qr(rng.normal(size=(3, 3)))
     q *= np.sign(np.diag(r))
     return q if np.linalg.det(q) > 0 else -q
+
+
+def _extent(x: np.ndarray) -> float:
+    """The largest extent of the positions (m), 1 for a single particle."""
+    return float(np.ptp(x, axis=0).max()) if len(x) > 1 and np.ptp(x, axis=0).max() > 0 else 1.0
