@@ -173,9 +173,11 @@ def _check_term(system, term, x0, v0, sc: _Scales, directions, tolerance) -> Der
             errors.append(e)
     note = ""
     if notes:
-        note = (f"{', '.join(notes)} not checked at this state: its forward and backward differences disagree as "
-                "much as they disagree with the derivative (a kink, such as a contact exactly at its threshold, "
-                "or rounding where the forces vanish by symmetry)")  # fmt: skip
+        note = (
+            f"{', '.join(notes)} not checked at this state: the forward and backward differences disagree as much as "
+            "they disagree with the derivative (a kink or near-kink: a contact exactly at its threshold, a bend with "
+            "a rest angle almost straight; or rounding where the forces vanish by symmetry)"
+        )
     ok = all(e <= tolerance for e in errors if not np.isnan(e))
     return DerivativeRow(term.label, *errors, ok, note)
 

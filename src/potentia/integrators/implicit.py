@@ -156,7 +156,8 @@ class ImplicitEuler(Integrator):
         return None
 
     def reset(self) -> None:
-        """Forget the strand solver's plan (made on the first step), e.g. after changing terms' arrays in place."""
+        """Forget the strand solver's plan (made on the first step), e.g. after writing new particle indices into a
+        term's index arrays in place. (Parameters are read afresh every step, and new index arrays are noticed.)"""
         self._plan = None
         self._declined = None
 
