@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import trimesh
+from user_terms import Morse
 
 import potentia as pt
 
@@ -35,26 +36,6 @@ def _system(term_of, seed: int = 0) -> tuple[pt.ParticleSystem, pt.Term]:
     s.add(pt.BendSpring.at_rest(triples, 1e-3, x))
     term = s.add(term_of(x, pairs, triples))
     return s, term
-
-
-class Morse(pt.RadialPair):
-    """A radial potential of the user's own, in NumPy: φ = D (1 − exp(−a (l − r0)))²."""
-
-    def __init__(self, pairs, r0):
-        super().__init__(pairs)
-        self.r0, self.D, self.a = r0, 2e-3, 40.0
-        self.damping = np.zeros(self.size)
-
-    def phi(self, l):
-        return self.D * (1 - np.exp(-self.a * (l - self.r0))) ** 2
-
-    def dphi(self, l):
-        e = np.exp(-self.a * (l - self.r0))
-        return 2 * self.D * self.a * e * (1 - e)
-
-    def d2phi(self, l):
-        e = np.exp(-self.a * (l - self.r0))
-        return 2 * self.D * self.a**2 * e * (2 * e - 1)
 
 
 def _lengths(x, pairs):
@@ -112,7 +93,7 @@ def test_terms_that_declare_rigid_invariance_are_checked_for_it(name):
 
 
 def test_a_users_radial_pair_gets_the_native_path_and_passes():
-    s, term = _system(lambda x, p, t: Morse(p, 0.9 * _lengths(x, p)))
+    s, term = _system(lambda x, p, t: Morse(p, D=2e-3, a=40.0, r0=0.9 * _lengths(x, p)))
     report = pt.check_term(term, s)
     assert report.ok and report["elements"].ok is True, str(report)
     plan = pt.Simulator(s, 1e-3, "implicit_euler", solver="strands").integrator

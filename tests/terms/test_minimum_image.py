@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from user_terms import Morse
 
 import potentia as pt
 
@@ -20,26 +21,6 @@ def _unwrapped_points(seed: int) -> tuple[np.ndarray, np.ndarray]:
     """Points within 0.2 of the box's corner (0, 0, 0), on both sides of every face: all separations < L/2."""
     rng = np.random.default_rng(seed)
     return rng.uniform(-0.2, 0.2, (N, 3)), rng.normal(size=(N, 3))
-
-
-class Morse(pt.RadialPair):
-    """φ = D (1 − e^{−a (l − r0)})², a radial profile of the user's own, written in NumPy."""
-
-    def __init__(self, pairs, D=2.0, a=3.0, r0=0.15) -> None:
-        super().__init__(pairs)
-        self.D, self.a, self.r0 = D, a, r0
-        self.damping = np.zeros(self.size)
-
-    def phi(self, l):
-        return self.D * (1 - np.exp(-self.a * (l - self.r0))) ** 2
-
-    def dphi(self, l):
-        e = np.exp(-self.a * (l - self.r0))
-        return 2 * self.D * self.a * e * (1 - e)
-
-    def d2phi(self, l):
-        e = np.exp(-self.a * (l - self.r0))
-        return 2 * self.D * self.a**2 * e * (2 * e - 1)
 
 
 def _distance(p):

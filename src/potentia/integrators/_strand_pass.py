@@ -47,7 +47,10 @@ class PairArgs(NamedTuple):
 
 
 class BendArgs(NamedTuple):
-    """:class:`BendTriples` of every term in strand order, and each strand's first triple (S + 1,)."""
+    """:class:`BendTriples` of every term in strand order, and each strand's first triple (S + 1,).
+
+    The fields are the record's (the pass's typed tuple of them), as :class:`PairArgs`'s are :class:`RadialPairs`'s.
+    """
 
     i0: np.ndarray
     i1: np.ndarray
