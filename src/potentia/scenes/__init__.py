@@ -1,7 +1,8 @@
 """Scenes: TOML descriptions of simulations, their generators, and the built-in ones."""
 
 from .generators import GENERATORS, Structure, cloth, hair, hair_from_model, orbit, rope
-from .scene import Scene, SceneError, builtin_names, builtin_text, load_scene, reference, scene_from_text
+from .scene import Scene, SceneError, builtin_names, builtin_text, load_scene, scene_from_text
+from .schema import reference
 
 __all__ = [
     "GENERATORS",
