@@ -41,3 +41,39 @@ def test_the_box_is_written_as_h5md_periodic_edges(tmp_path):
 
         with h5py.File(path) as f:
             assert list(f["particles/all/box"].attrs["boundary"]) == [boundary] * 3
+
+
+BOX = np.array([1.27, 1.5, 0.73])  # edges L with L · (1/L) < 1: x / L and x · (1/L) round apart at x = L
+#: (coordinate along x, where the wrap puts it, the image count it adds): the edges of [0, L).
+EDGES = [
+    (BOX[0], 0.0, 1),  # x = L exactly: the next image's 0, never L itself
+    (-0.0, -0.0, 0),  # −0.0 is already inside, and stays as it is
+    (-1e-20, 0.0, 0),  # a hair below 0: x + L rounds to L, so it is 0 and no image is counted
+    (-1e-9, BOX[0] - 1e-9, -1),  # below 0 by more than rounding: the image below
+    (2 * BOX[0], 0.0, 2),
+]
+
+
+@pytest.mark.parametrize(("x0", "wrapped", "image"), EDGES)
+def test_a_coordinate_at_an_edge_of_the_box_wraps_the_same_in_the_system_and_in_the_neighbour_list(x0, wrapped, image):
+    from potentia.terms import _neighbours as nb
+
+    rng = np.random.default_rng(3)
+    x = rng.uniform(0.0, 1.0, (40, 3)) * BOX
+    x[7] = [x0, 0.5 * BOX[1], BOX[2]]  # and z = L too
+    s = pt.ParticleSystem(x, box=BOX)
+    assert s.x[7, 0] == wrapped and np.signbit(s.x[7, 0]) == np.signbit(wrapped)
+    assert s.x[7, 2] == 0.0 and s.images[7, 2] == 1
+    assert s.images[7, 0] == image and np.all((s.x >= 0.0) & (s.x < BOX))
+    # the list's cells and build positions wrap x exactly as the system does, edge included
+    lists = [nb.VerletList(0.2, 0.05, len(x), BOX, np.zeros((0, 2), dtype=np.int64)) for _ in range(2)]
+    lists[0].build(x)
+    lists[1].build(s.x)
+    np.testing.assert_array_equal(lists[0].order, lists[1].order)
+    np.testing.assert_array_equal(lists[0].xb, s.x[lists[0].order])
+    np.testing.assert_array_equal(lists[0].xb, lists[1].xb)
+    assert np.all((lists[0].xb >= 0.0) & (lists[0].xb < BOX))
+    # so a Lennard-Jones liquid has the same forces, to the bit, at the edge and at its wrap
+    lj = pt.ParticleSystem(x, box=BOX)
+    lj.add(pt.LennardJones(epsilon=1.0, sigma=0.1, cutoff=0.25, skin=0.05))
+    np.testing.assert_array_equal(lj.forces(x=x), lj.forces())

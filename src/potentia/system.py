@@ -7,6 +7,7 @@ import scipy.sparse as sp
 
 from . import _validate as check
 from .assembly import JacobianAccumulator
+from .motion import RigidMotion
 from .terms import _kernels as kern
 from .terms.base import Term
 
@@ -129,13 +130,7 @@ class ParticleSystem:
         """Move particles outside the periodic box back into [0, L), counting the move in :attr:`images`."""
         if self.box is None:
             return
-        shift = np.floor(self._x / self.box).astype(np.int64)
-        if shift.any():
-            self._x -= shift * self.box
-            over = self._x >= self.box  # x − shift·L rounded up to L itself
-            self._x[over] = 0.0
-            shift[over] += 1
-            self.images += shift
+        kern.wrap_positions(self._x, self.box, self.images)  # x − ⌊x / L⌋ L, never L itself (``_kernels.wrap``)
 
     def unwrapped(self) -> np.ndarray:
         """x + images · L, (n, 3): the positions as if never wrapped (a copy of x without a box)."""
@@ -170,8 +165,6 @@ class ParticleSystem:
         velocity to the right-hand side of its linear system, so that the
         particles they pull on feel it within the step.
         """
-        from .motion import RigidMotion  # the motion module imports nothing of the system's
-
         idx = np.asarray(indices)
         if idx.ndim != 1 or idx.size == 0 or idx.dtype.kind not in "iu":
             raise ValueError(f"drive: indices must be a non-empty 1-d array of particle indices, got {indices!r}")

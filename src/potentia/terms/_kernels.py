@@ -25,7 +25,9 @@ centre).
 separations with :func:`separation`, the minimum image d − L rint(d / L) in
 an orthorhombic periodic box. The box reaches the kernels as the (2, 3) array
 ``box`` = [L; 1/L] of :func:`image_box`, rows of zeros in open space (and for
-a particle against a collider's own point, which is not a pair of particles).
+a particle against a collider's own point, which is not a pair of particles). A
+coordinate is wrapped into [0, L) by :func:`wrap`, the one wrap of the system and of the
+neighbour lists.
 
 Degenerate geometry (NOTES.md, "Degenerate cases"): when ``l <=
 COINCIDENT`` the direction u is undefined. The element then exerts no force
@@ -43,6 +45,11 @@ from numba import njit, prange
 #: Floating-point contraction only (a·b + c as one fused multiply-add), for the
 #: block kernels of the implicit step: no reassociation, NaN and inf kept.
 CONTRACT = {"contract"}
+
+#: Below this many particles kernels run on one thread, in the simulator's steps and in the cutoff
+#: pair terms' kernels wherever they are called: waking the threads costs more than they save, and
+#: far more on a machine whose other cores are busy. The bits are the same either way.
+PARALLEL_MIN_PARTICLES = 8000
 
 #: Separation (length units) at or below which two points count as coincident.
 COINCIDENT = 1e-30
@@ -68,6 +75,34 @@ def minimum_image(d0, d1, d2, L, inv):
     while every |d_r| < L_r / 2 is as far as any pair term reaches.
     """
     return d0 - L[0] * np.rint(d0 * inv[0]), d1 - L[1] * np.rint(d1 * inv[1]), d2 - L[2] * np.rint(d2 * inv[2])
+
+
+@njit(cache=True, inline="always")
+def wrap(y, L):
+    """(y − s L, s) with s = ⌊y / L⌋: the coordinate y moved into the periodic interval [0, L), and by how many L.
+
+    Where y − s L rounds up to L itself (y a hair below 0), the result is 0 and s + 1, so that it
+    lies in [0, L) always: y = L wraps to 0, y = −0.0 stays as it is (s = 0). A y whose s is not
+    finite is returned as it is, with s = 0. :meth:`ParticleSystem.wrap <potentia.ParticleSystem.wrap>`
+    and the neighbour lists' cells (``_neighbours``) wrap through this one function.
+    """
+    s = math.floor(y / L)
+    if s == 0.0 or not math.isfinite(s):
+        return y, 0.0
+    y = y - s * L
+    if y >= L:
+        return 0.0, s + 1.0
+    return y, s
+
+
+@njit(cache=True)
+def wrap_positions(x, box, images):
+    """Wrap every coordinate of x (n, 3) into [0, L) of the box (3,), in place (:func:`wrap`), adding s to images."""
+    for i in range(x.shape[0]):
+        for r in range(3):
+            y, s = wrap(x[i, r], box[r])
+            x[i, r] = y
+            images[i, r] += int(s)
 
 
 @njit(cache=True, inline="always")
@@ -807,27 +842,48 @@ def all_pairs_power_energy(x, w, box, k, alpha):
     return U
 
 
+# -- one-sided penalties (note §5): the plane's here, and the mesh collider's (terms/mesh.py) --------
+@njit(cache=True, inline="always")
+def penalty_multiplier(C, g0, g1, g2, w0, w1, w2, ks, kd):
+    """λ = ks C + kd ∇C·w of a one-sided penalty with ∇C = g, at the velocity w relative to the surface.
+
+    While C < 0 the force is f = −λ ∇C (note §5: U = ks/2 min(C, 0)², damped along ∇C); the
+    caller tests C.
+    """
+    return ks * C + kd * (g0 * w0 + g1 * w1 + g2 * w2)
+
+
+@njit(cache=True, inline="always")
+def penalty_block(g0, g1, g2, on, k, out, e):
+    """out[e] = −k (on g gᵀ): ∂f/∂p (k = ks) or ∂f/∂v (k = kd) of a one-sided penalty with ∇C = g.
+
+    The part in ∇²C aside (zero for a plane); ``on`` is 1 while C < 0, else 0 (a zero block).
+    """
+    g = (g0, g1, g2)
+    for r in range(3):
+        for t in range(3):
+            out[e, r, t] = -k * (on * g[r] * g[t])
+
+
 @njit(cache=True, inline="always")
 def plane_penalty(x, v, i, q, nrm, ks, kd):
     """(λ, on) of particle i against the half-space C = n·(p − q) >= 0 (note §5, one-sided).
 
-    While C < 0: λ = ks C + kd n·v and on = 1, and the force is f = −λ n; else (0, 0).
+    While C < 0: λ = ks C + kd n·v (:func:`penalty_multiplier`) and on = 1, and the force is
+    f = −λ n; else (0, 0).
     """
     C = nrm[0] * (x[i, 0] - q[0]) + nrm[1] * (x[i, 1] - q[1]) + nrm[2] * (x[i, 2] - q[2])
     if C < 0.0:
-        return ks * C + kd * (nrm[0] * v[i, 0] + nrm[1] * v[i, 1] + nrm[2] * v[i, 2]), 1.0
+        return penalty_multiplier(C, nrm[0], nrm[1], nrm[2], v[i, 0], v[i, 1], v[i, 2], ks, kd), 1.0
     return 0.0, 0.0
 
 
 @njit(cache=True, inline="always")
 def plane_element_blocks(x, v, i, q, nrm, ks, kd, K, D, e):
-    """K[e] = ∂f/∂p = −ks n nᵀ and D[e] = ∂f/∂v = −kd n nᵀ of particle i while C < 0, else 0."""
+    """K[e] = ∂f/∂p = −ks n nᵀ and D[e] = ∂f/∂v = −kd n nᵀ of particle i while C < 0, else 0 (:func:`penalty_block`)."""
     _, on = plane_penalty(x, v, i, q, nrm, ks, kd)
-    for r in range(3):
-        for t in range(3):
-            nn = on * nrm[r] * nrm[t]
-            K[e, r, t] = -ks * nn
-            D[e, r, t] = -kd * nn
+    penalty_block(nrm[0], nrm[1], nrm[2], on, ks, K, e)
+    penalty_block(nrm[0], nrm[1], nrm[2], on, kd, D, e)
 
 
 @njit(cache=True, parallel=True)

@@ -1,24 +1,25 @@
-"""Cell-list Verlet neighbour lists, and the cutoff pair kernels that walk them (compiled).
+"""Cell-list Verlet neighbour lists (compiled): the pairs of particles closer than a reach, found in O(n).
 
 Notation (as in :mod:`potentia.terms._kernels`): for a pair (i, j), d = p_i − p_j,
-l = |d|, u = d / l, r_s = rc + skin. In a periodic box of edges L = (Lx, Ly, Lz) a
-separation is the minimum image, componentwise::
+l = |d|, r_s = rc + skin. In a periodic box of edges L = (Lx, Ly, Lz) a separation is
+the minimum image, componentwise (``_kernels.minimum_image``)::
 
     d ← d − L rint(d / L)
 
 the nearest image as long as l < L/2: the terms refuse boxes with an edge shorter than
-2 r_s, so that each pair has at most one image closer than r_s.
+2 r_s, so that each pair has at most one image closer than r_s. The pair kernels that walk
+the lists are :mod:`potentia.terms._pair_kernels`.
 
 **The list** (Verlet 1967) is a half list: each unordered pair closer than r_s at the
 build is stored once, in CSR form over the particles in *cell order* (``order[k]`` is
 the particle at sorted position k; the partners of k are the sorted positions
 ``nbr[start[k]:start[k + 1]]``, int32). A build (:class:`VerletList`) sorts the
 particles into cells of edge h ≥ r_s / 2 by a counting sort (:func:`cell_of`,
-:func:`sort_by_cell`), gathers their positions in that order, wrapped into the box
-(``xb``), and searches for each particle the cells of a stencil: the offsets o with
-|o_a| ≤ ⌈r_s / h_a⌉ and Σ_a (max(|o_a| − 1, 0) h_a)² < r_s² (the cells' least
-distance). The stencil is searched by rows along the last axis, contiguous in the sort,
-each at one image t of the box, so that no candidate needs a rounding
+:func:`sort_by_cell`), gathers their positions in that order, wrapped into the box as the
+system wraps them (``xb``, ``_kernels.wrap``), and searches for each particle the cells of a
+stencil: the offsets o with |o_a| ≤ ⌈r_s / h_a⌉ and Σ_a (max(|o_a| − 1, 0) h_a)² < r_s² (the
+cells' least distance). The stencil is searched by rows along the last axis, contiguous in
+the sort, each at one image t of the box, so that no candidate needs a rounding
 (:func:`search_rows`; :func:`search_cells` for boxes of so few cells that a row would
 meet a cell twice). O(n) time, O(n × partners) memory. It is rebuilt when some
 particle has moved more than skin / 2 since the build: two particles then approach by
@@ -31,27 +32,15 @@ has wrapped round the box since is where the build expects it: the plain partner
 need no minimum image until the next build, and only the others (a few per cent) are
 rounded.
 
-**Slabs: parallel and deterministic.** The cell layers along the axis of most cells are
-grouped into S slabs at least r_s thick, so that a pair joins particles of one slab or of
-two adjacent ones. A pair is kept by the particle of the slab that the other's follows
-(``next_slab``), or, within one slab, by the one earlier in the sort. Slab s then writes
-only into itself and ``next_slab[s]``; with S even in a periodic box (a ring), the even
-slabs write into pairwise disjoint particles, and so do the odd ones. The force kernel
-adds the even slabs in parallel, then the odd ones: no two threads ever add into one
-particle, and every particle receives its contributions in one fixed order, the same
-bits on any number of threads (S depends on the geometry only; a multiple of 4 from 8
-on, so that two or four threads share each colour evenly). The search runs over all slabs
-in parallel, each filling its own region of the buffer, which is then compacted in slab
-order.
-
-**The lifting.** The kernels make the shared kernels' frame (l, u, Δv = 0) of each
-separation (:func:`image_frame`, the minimum-image variant of
-:func:`~potentia.terms._kernels.axial_frame`) and lift φ′ and φ″ through
-:func:`~potentia.terms._kernels.axial_force_at` and
-:func:`~potentia.terms._kernels.axial_blocks_at` with the per-element profile
-``_kernels.TABLE``: the formulas of every radial term (note §4), written once. φ′ and φ″
-come either from the compiled Lennard-Jones profile (:func:`lj_profile`) or, for a
-profile written in NumPy, from per-entry arrays.
+**Slabs.** The cell layers along the axis of most cells are grouped into S slabs at least
+r_s thick, so that a pair joins particles of one slab or of two adjacent ones. A pair is
+kept by the particle of the slab that the other's follows (``next_slab``), or, within one
+slab, by the one earlier in the sort. Slab s then writes only into itself and
+``next_slab[s]``, which is what lets the pair kernels add forces in parallel and
+deterministically. S depends on the geometry only: a multiple of 4 from 8 on, so that two
+or four threads share each colour of slabs evenly, and even in a periodic box (a ring).
+The search runs over all slabs in parallel, each filling its own region of the buffer,
+which is then compacted in slab order.
 
 References
 ----------
@@ -69,14 +58,6 @@ from numba import njit, prange
 
 from . import _kernels as kern
 
-#: Where the kernels take φ′ and φ″ from: per-entry arrays (a profile written in NumPy) ...
-PER_ENTRY = 0
-#: ... or the compiled Lennard-Jones profile, φ = 4ε[(σ/l)¹² − (σ/l)⁶] − U(rc) (:func:`lj_profile`).
-LENNARD_JONES = 1
-
-#: Particles per chunk of the block kernel (each chunk has its own scratch blocks).
-BLOCK_CHUNK = 256
-
 
 # -- separations --------------------------------------------------------------------------
 @njit(cache=True, inline="always")
@@ -93,65 +74,15 @@ def image_separation(xa, i, xb, j, box, inv_box, periodic):
     return d0, d1, d2
 
 
-@njit(cache=True, inline="always")
-def entry_separation(xs, k, j, image, box, inv_box):
-    """d = xs[k] − xs[j] of a list entry, by minimum image if the entry is one listed with an ``image``."""
-    return image_separation(xs, k, xs, j, box, inv_box, image)
-
-
-@njit(cache=True, inline="always")
-def image_frame(d0, d1, d2, r2):
-    """The shared kernels' frame (l, u, Δv) of :func:`~potentia.terms._kernels.axial_frame` for a separation d.
-
-    l = √r2 with r2 = |d|², u = d (1 / l), Δv = 0 (cutoff pairs have no damping); u = 0 for
-    coincident points (l ≤ COINCIDENT), where the lifting gives no force and zero blocks.
-    The separation is given (a minimum image, say) rather than taken from two positions.
-    """
-    l = math.sqrt(r2)
-    if l <= kern.COINCIDENT:
-        return l, (0.0, 0.0, 0.0), (0.0, 0.0, 0.0)
-    inv = 1.0 / l
-    return l, (d0 * inv, d1 * inv, d2 * inv), (0.0, 0.0, 0.0)
-
-
-@njit(cache=True, inline="always")
-def lj_profile(l, eps4, sigma2, shift):
-    """(φ, φ′, φ″) of the Lennard-Jones profile at l > 0, with s = (σ/l)⁶::
-
-        φ   = 4ε (s² − s) − shift
-        φ′  = −4ε (12 s² − 6 s) / l
-        φ″  = 4ε (156 s² − 42 s) / l²
-
-    ``eps4`` = 4ε, ``sigma2`` = σ², ``shift`` = U(rc) or 0 (Lennard-Jones 1924; Allen &
-    Tildesley, *Computer Simulation of Liquids*, §1.4.2).
-    """
-    inv = 1.0 / l
-    s2 = sigma2 * inv * inv
-    s6 = s2 * s2 * s2
-    s12 = s6 * s6
-    phi = eps4 * (s12 - s6) - shift
-    dphi = -eps4 * (12.0 * s12 - 6.0 * s6) * inv
-    d2phi = eps4 * (156.0 * s12 - 42.0 * s6) * (inv * inv)
-    return phi, dphi, d2phi
-
-
-@njit(cache=True)
-def lj_profiles(l, eps4, sigma2):
-    """(φ, φ′, φ″) of :func:`lj_profile`, unshifted, at every length of the (m,) array l: three (m,) arrays."""
-    out = np.empty((3, l.shape[0]))
-    for e in range(l.shape[0]):
-        out[0, e], out[1, e], out[2, e] = lj_profile(l[e], eps4, sigma2, 0.0)
-    return out
-
-
 # -- building -----------------------------------------------------------------------------
 @njit(cache=True, parallel=True)
-def cell_of(x, lo, inv_h, nc, axes, box, inv_box, periodic, cells):
+def cell_of(x, lo, inv_h, nc, axes, box, periodic, cells):
     """cells[i] = (c_a n_b + c_b) n_c + c_c, the linear cell of particle i, with (a, b, c) = ``axes``.
 
     c_t = ⌊(y − lo_t) / h_t⌋ clamped to [0, n_t − 1] (0 if not finite), y the coordinate along axis t,
-    wrapped into [0, L) first in a periodic box (lo = 0). The slab axis a varies slowest,
-    so that each slab's cells, and after the sort its particles, are contiguous.
+    wrapped into [0, L) first in a periodic box (lo = 0; ``_kernels.wrap``, as the system wraps).
+    The slab axis a varies slowest, so that each slab's cells, and after the sort its particles,
+    are contiguous.
     """
     for i in prange(x.shape[0]):
         lin = 0
@@ -159,7 +90,7 @@ def cell_of(x, lo, inv_h, nc, axes, box, inv_box, periodic, cells):
             r = axes[t]
             y = x[i, r]
             if periodic:
-                y -= box[r] * math.floor(y * inv_box[r])
+                y, _ = kern.wrap(y, box[r])
             f = math.floor((y - lo[t]) * inv_h[t])
             c = 0  # and for a position that is not finite (its forces will not be either)
             if f >= nc[t] - 1:
@@ -186,14 +117,14 @@ def sort_by_cell(cells, ncells, order, cell_start):
 
 
 @njit(cache=True, parallel=True)
-def gather_wrapped(x, order, box, inv_box, periodic, out):
-    """out[k] = x[order[k]], wrapped into the box, x − L ⌊x / L⌋, in a periodic one (the build's positions)."""
+def gather_wrapped(x, order, box, periodic, out):
+    """out[k] = x[order[k]], wrapped into [0, L) in a periodic box (``_kernels.wrap``): the build's positions."""
     for k in prange(order.shape[0]):
         i = order[k]
         for r in range(3):
             y = x[i, r]
             if periodic:
-                y -= box[r] * math.floor(y * inv_box[r])
+                y, _ = kern.wrap(y, box[r])
             out[k, r] = y
 
 
@@ -434,123 +365,6 @@ def differing_wrapped(x, order, xs, box, inv_box, periodic, tolerance):
     return bad
 
 
-# -- evaluation ---------------------------------------------------------------------------
-@njit(cache=True, parallel=True)
-def entry_lengths(xs, nbr, start, plain, box, inv_box, rc2, out):
-    """out[e] = l of list entry e when |d|² < rc2, else −1 (beyond the cutoff): the lengths for a NumPy profile."""
-    for k in prange(start.shape[0] - 1):
-        for e in range(start[k], start[k + 1]):
-            d0, d1, d2 = entry_separation(xs, k, nbr[e], e >= start[k] + plain[k], box, inv_box)
-            r2 = d0 * d0 + d1 * d1 + d2 * d2
-            out[e] = math.sqrt(r2) if r2 < rc2 else -1.0
-
-
-@njit(cache=True, parallel=True)
-def pair_forces(xs, nbr, start, plain, slab_lo, next_slab, box, inv_box, rc2, kind, eps4, sigma2, shift, dphi, energy,
-                fs, slab_energy):  # fmt: skip
-    """fs[k] = Σ the forces of the pairs of k closer than rc; slab_energy[s] = Σ φ over slab s's pairs (if ``energy``).
-
-    For each pair (k, j) of the list with l < rc, the force of the radial φ(l) lifted by
-    ``_kernels.axial_force_at``::
-
-        f_k −= φ′(l) u,   f_j += φ′(l) u
-
-    φ′ from :func:`lj_profile` (``kind`` = LENNARD_JONES) or dphi[e] (PER_ENTRY; energy 0
-    then, the caller sums φ itself). Even slabs in parallel, then odd slabs: see the module.
-    """
-    S = slab_lo.shape[0] - 1
-    for colour in range(2):
-        for t in prange((S - colour + 1) // 2):
-            s = 2 * t + colour
-            if colour == 0:  # slab s and the next are written by s first: s clears them (every slab is one of them)
-                for q in (s, next_slab[s]):
-                    if q >= 0:
-                        for k in range(slab_lo[q], slab_lo[q + 1]):
-                            fs[k, 0] = 0.0
-                            fs[k, 1] = 0.0
-                            fs[k, 2] = 0.0
-            U = 0.0
-            for k in range(slab_lo[s], slab_lo[s + 1]):
-                y0, y1, y2 = xs[k, 0], xs[k, 1], xs[k, 2]  # (entry_separation, with x_k loaded once)
-                g0 = 0.0
-                g1 = 0.0
-                g2 = 0.0
-                split = start[k] + plain[k]  # the partners listed with an image of the box follow
-                for e in range(start[k], start[k + 1]):
-                    j = nbr[e]
-                    d0 = y0 - xs[j, 0]
-                    d1 = y1 - xs[j, 1]
-                    d2 = y2 - xs[j, 2]
-                    if e >= split:
-                        d0 -= box[0] * np.rint(d0 * inv_box[0])
-                        d1 -= box[1] * np.rint(d1 * inv_box[1])
-                        d2 -= box[2] * np.rint(d2 * inv_box[2])
-                    r2 = d0 * d0 + d1 * d1 + d2 * d2
-                    if r2 >= rc2:
-                        continue
-                    frame = image_frame(d0, d1, d2, r2)
-                    if kind == LENNARD_JONES:
-                        phi, dp, _ = lj_profile(frame[0], eps4, sigma2, shift)
-                        if energy:
-                            U += phi
-                    else:
-                        dp = dphi[e]
-                    F0, F1, F2 = kern.axial_force_at(frame, kern.TABLE, dp, 0.0, 0.0)
-                    g0 -= F0
-                    g1 -= F1
-                    g2 -= F2
-                    fs[j, 0] += F0
-                    fs[j, 1] += F1
-                    fs[j, 2] += F2
-                fs[k, 0] += g0
-                fs[k, 1] += g1
-                fs[k, 2] += g2
-            slab_energy[s] = U
-
-
-@njit(cache=True, parallel=True)
-def pair_blocks(xs, nbr, start, plain, box, inv_box, rc2, kind, eps4, sigma2, dphi, d2phi, definite, K):
-    """K[e] = ∂f_k/∂p_k of every list entry e = (k, j), by ``_kernels.axial_blocks_at`` (zero beyond rc)::
-
-        ∂f_k/∂p_k = −[φ″(l) u uᵀ + (φ′(l) / l) (I − u uᵀ)]
-
-    With ``definite`` φ″ and φ′/l are clamped at 0 (negative semi-definite). The other
-    blocks of the pair are ±K[e] (``assembly.PAIR_SIGNS``).
-    """
-    n = start.shape[0] - 1
-    for c in prange((n + BLOCK_CHUNK - 1) // BLOCK_CHUNK):
-        Kt = np.empty((1, 3, 3))
-        Dt = np.empty((1, 3, 3))
-        for k in range(c * BLOCK_CHUNK, min(n, (c + 1) * BLOCK_CHUNK)):
-            for e in range(start[k], start[k + 1]):
-                d0, d1, d2 = entry_separation(xs, k, nbr[e], e >= start[k] + plain[k], box, inv_box)
-                r2 = d0 * d0 + d1 * d1 + d2 * d2
-                if r2 >= rc2:
-                    for r in range(3):
-                        for q in range(3):
-                            K[e, r, q] = 0.0
-                    continue
-                frame = image_frame(d0, d1, d2, r2)
-                if kind == LENNARD_JONES:
-                    _, dp, d2p = lj_profile(frame[0], eps4, sigma2, 0.0)
-                else:
-                    dp, d2p = dphi[e], d2phi[e]
-                kern.axial_blocks_at(frame, kern.TABLE, dp, d2p, 0.0, definite, Kt, Dt, 0)
-                for r in range(3):
-                    for q in range(3):
-                        K[e, r, q] = Kt[0, r, q]
-
-
-@njit(cache=True, parallel=True)
-def scatter_add(fs, order, f):
-    """f[order[k]] += fs[k] (order is a permutation: no two threads write one row)."""
-    for k in prange(order.shape[0]):
-        i = order[k]
-        f[i, 0] += fs[k, 0]
-        f[i, 1] += fs[k, 1]
-        f[i, 2] += fs[k, 2]
-
-
 # -- the list -----------------------------------------------------------------------------
 #: Cells have an edge of at least (rc + skin) / CELLS_PER_REACH (a stencil of ±CELLS_PER_REACH cells).
 CELLS_PER_REACH = 2
@@ -725,12 +539,12 @@ class VerletList:
         n = self.n
         g = Grid(x, self.box if self.periodic else None, self.reach)
         cells = np.empty(n, dtype=np.int64)
-        cell_of(x, g.lo, g.inv_h, g.nc, g.axes, self.box, self.inv_box, self.periodic, cells)
+        cell_of(x, g.lo, g.inv_h, g.nc, g.axes, self.box, self.periodic, cells)
         order = np.empty(n, dtype=np.int64)
         cell_start = np.empty(g.cells + 1, dtype=np.int64)
         sort_by_cell(cells, g.cells, order, cell_start)
         del cells
-        gather_wrapped(x, order, self.box, self.inv_box, self.periodic, self.xb)
+        gather_wrapped(x, order, self.box, self.periodic, self.xb)
         self.xs[...] = self.xb
         slab_lo = np.ascontiguousarray(cell_start[g.slab_cells])
         if self._per_particle is None:  # the first build: half the partners of a uniform density

@@ -1,10 +1,10 @@
 """Pair potentials with a cutoff: U = Σ_{l_ij < rc} φ(l_ij) over every pair closer than rc.
 
 Molecular dynamics' pair terms. The pairs are found by cell-list Verlet neighbour lists
-(:mod:`potentia.terms._neighbours`), rebuilt only when a particle has moved more than
-half the skin, and measured by minimum image when the system has a periodic box
-(``ParticleSystem(..., box=...)``). The profile φ(l) is lifted to forces and Jacobian
-blocks by the kernels every radial term shares (``_kernels.axial_force_at`` and
+(:mod:`potentia.terms._neighbours`, walked by the kernels of :mod:`potentia.terms._pair_kernels`),
+rebuilt only when a particle has moved more than half the skin, and measured by minimum image when
+the system has a periodic box (``ParticleSystem(..., box=...)``). The profile φ(l) is lifted to forces
+and Jacobian blocks by the kernels every radial term shares (``_kernels.axial_force_at`` and
 ``axial_blocks_at``, note §4), as :class:`~potentia.RadialPair` lifts it.
 
 :class:`LennardJones` is the compiled fast path; :class:`CutoffPair` takes any φ, φ′, φ″
@@ -20,20 +20,21 @@ import numba
 import numpy as np
 
 from .. import _validate as check
+from . import _kernels as kern
 from . import _neighbours as nb
+from . import _pair_kernels as pk
 from .base import Term
-
-#: Below this many particles the term's kernels run on one thread, as the simulator's steps do
-#: (``simulator.PARALLEL_MIN_PARTICLES``): waking the threads costs more than they save, and
-#: far more on a machine whose other cores are busy. The bits are the same either way.
-SERIAL_BELOW = 8000
 
 
 @contextmanager
 def _threads_for(n: int):
-    """One Numba thread for the duration when n < SERIAL_BELOW; the caller's threads otherwise."""
+    """One Numba thread for the duration when n < ``_kernels.PARALLEL_MIN_PARTICLES``, the caller's threads otherwise.
+
+    The term's kernels then run serially below the size at which the simulator's steps do, wherever they
+    are called from: waking the threads costs more than they save. The bits are the same either way.
+    """
     threads = numba.get_num_threads()
-    if n >= SERIAL_BELOW or threads == 1:
+    if n >= kern.PARALLEL_MIN_PARTICLES or threads == 1:
         yield
         return
     numba.set_num_threads(1)
@@ -136,8 +137,8 @@ class CutoffPair(Term):
     True
     """
 
-    #: Where the kernels take φ′, φ″ from (``_neighbours.PER_ENTRY``: the NumPy methods).
-    kind: int = nb.PER_ENTRY
+    #: Where the kernels take φ′, φ″ from (``_pair_kernels.PER_ENTRY``: the NumPy methods).
+    kind: int = pk.PER_ENTRY
 
     def __init__(self, cutoff: float, phi: Callable | None = None, dphi: Callable | None = None,
                  d2phi: Callable | None = None, shift: bool = False, exclude=None,
@@ -150,7 +151,7 @@ class CutoffPair(Term):
             if fn is not None and not callable(fn):
                 raise ValueError(f"{self.label}: {name} must be a function of the (m,) lengths, got {fn!r}")
         self._phi, self._dphi, self._d2phi = phi, dphi, d2phi
-        if self.kind == nb.PER_ENTRY and phi is None and type(self).phi is CutoffPair.phi:
+        if self.kind == pk.PER_ENTRY and phi is None and type(self).phi is CutoffPair.phi:
             raise ValueError(f"{self.label}: give phi, dphi and d2phi (functions of the (m,) lengths), "
                              "or subclass and override them")  # fmt: skip
         self._shift = bool(shift)
@@ -258,7 +259,7 @@ class CutoffPair(Term):
     def _lengths(self, lst: nb.VerletList) -> tuple[np.ndarray, np.ndarray]:
         """(l of the listed pairs closer than rc, their mask over the list) for the NumPy profile."""
         l = np.empty(lst.size)
-        nb.entry_lengths(lst.xs, lst.nbr, lst.start, lst.plain, lst.box, lst.inv_box, self.cutoff**2, l)
+        pk.entry_lengths(lst.xs, lst.nbr, lst.start, lst.plain, lst.box, lst.inv_box, self.cutoff**2, l)
         inside = l >= 0.0
         return l[inside], inside
 
@@ -267,7 +268,7 @@ class CutoffPair(Term):
         S = lst.slab_lo.shape[0] - 1
         if self._slab_energy.shape[0] != S:
             self._slab_energy = np.zeros(S)
-        if self.kind == nb.LENNARD_JONES:
+        if self.kind == pk.LENNARD_JONES:
             dphi, shift = self._no_entries, self.energy_shift
         else:
             l, inside = self._lengths(lst)
@@ -276,8 +277,8 @@ class CutoffPair(Term):
                 dphi[inside] = self.dphi(l)
                 if energy:
                     self._energy = float(np.sum(self.phi(l))) - self.energy_shift * len(l)
-        compiled_energy = energy and self.kind == nb.LENNARD_JONES
-        nb.pair_forces(lst.xs, lst.nbr, lst.start, lst.plain, lst.slab_lo, lst.grid.next_slab, lst.box, lst.inv_box,
+        compiled_energy = energy and self.kind == pk.LENNARD_JONES
+        pk.pair_forces(lst.xs, lst.nbr, lst.start, lst.plain, lst.slab_lo, lst.grid.next_slab, lst.box, lst.inv_box,
                        self.cutoff**2, self.kind, self._eps4, self._sigma2, shift, dphi, compiled_energy, self._fs,
                        self._slab_energy)  # fmt: skip
         if compiled_energy:
@@ -300,7 +301,7 @@ class CutoffPair(Term):
             lst = self._at(x)
             if not self._forces_current:
                 self._evaluate(lst, energy=False)
-            nb.scatter_add(self._fs, lst.order, f)
+            pk.scatter_add(self._fs, lst.order, f)
 
     def add_jacobians(self, x, v, jac, definite) -> None:
         with _threads_for(x.shape[0]):
@@ -309,14 +310,14 @@ class CutoffPair(Term):
     def _add_jacobians(self, x, jac, definite) -> None:
         lst = self._at(x)
         K = np.empty((lst.size, 3, 3))
-        if self.kind == nb.LENNARD_JONES:
+        if self.kind == pk.LENNARD_JONES:
             dphi = d2phi = self._no_entries
         else:
             l, inside = self._lengths(lst)
             dphi, d2phi = np.zeros(lst.size), np.zeros(lst.size)
             with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
                 dphi[inside], d2phi[inside] = self.dphi(l), self.d2phi(l)
-        nb.pair_blocks(lst.xs, lst.nbr, lst.start, lst.plain, lst.box, lst.inv_box, self.cutoff**2, self.kind,
+        pk.pair_blocks(lst.xs, lst.nbr, lst.start, lst.plain, lst.box, lst.inv_box, self.cutoff**2, self.kind,
                        self._eps4, self._sigma2, dphi, d2phi, bool(definite), K)  # fmt: skip
         jac.add_pair_blocks(lst.pairs(), dfdx=K)
 
@@ -327,7 +328,7 @@ class CutoffPair(Term):
 class LennardJones(CutoffPair):
     """The Lennard-Jones potential, cut off at rc: U = Σ_{l < rc} 4ε[(σ/l)¹² − (σ/l)⁶] (− U(rc) if shift).
 
-    The compiled fast path of :class:`CutoffPair` (profile ``_neighbours.lj_profile``)::
+    The compiled fast path of :class:`CutoffPair` (profile ``_pair_kernels.lj_profile``)::
 
         φ′(l) = −(24ε/l) [2 (σ/l)¹² − (σ/l)⁶],   φ″(l) = (24ε/l²) [26 (σ/l)¹² − 7 (σ/l)⁶]
 
@@ -360,7 +361,7 @@ class LennardJones(CutoffPair):
     -1.0
     """
 
-    kind = nb.LENNARD_JONES
+    kind = pk.LENNARD_JONES
     epsilon = property(lambda self: self._epsilon, doc="ε (energy), read-only.")
     sigma = property(lambda self: self._sigma, doc="σ (length), read-only.")
 
@@ -373,9 +374,9 @@ class LennardJones(CutoffPair):
         self._sigma2 = self.sigma**2
 
     def _profiles(self, l: np.ndarray, k: int) -> np.ndarray:
-        """Row k of (φ, φ′, φ″) at the lengths l, from the compiled profile the kernels use (``nb.lj_profile``)."""
+        """Row k of (φ, φ′, φ″) at the lengths l, from the compiled profile the kernels use (``pk.lj_profile``)."""
         l = np.asarray(l, dtype=np.float64)
-        return nb.lj_profiles(np.ascontiguousarray(l.reshape(-1)), self._eps4, self._sigma2)[k].reshape(l.shape)
+        return pk.lj_profiles(np.ascontiguousarray(l.reshape(-1)), self._eps4, self._sigma2)[k].reshape(l.shape)
 
     def phi(self, l: np.ndarray) -> np.ndarray:
         """φ(l) = 4ε[(σ/l)¹² − (σ/l)⁶], shape (m,)."""
