@@ -69,20 +69,39 @@ def copy_bounds(x, xc, inv_h, lohi):
             lohi[a, r] = math.floor(lohi[a, r]) if finite and math.isfinite(lohi[a, r]) else math.nan
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
+def _weight(t, o):
+    """φ of one axis: t for the upper corner (o = 1), 1 − t for the lower one (o = 0)."""
+    return t if o == 1 else 1.0 - t
+
+
+@njit(cache=True, inline="always")
 def _axis(t, o, inv_h):
-    """(φ, φ') of one axis: φ = t for the upper corner (o = 1), 1 − t for the lower one; φ' = ±1/h."""
-    if o == 1:
-        return t, inv_h
-    return 1.0 - t, -inv_h
+    """(φ, φ') of one axis: φ of :func:`_weight`, φ' = ∂φ/∂x = 1/h for the upper corner, −1/h for the lower."""
+    return _weight(t, o), (inv_h if o == 1 else -inv_h)
 
 
-@njit(cache=True)
+@njit(cache=True)  # not inline="always": Numba's parfor analysis rejects inlined tuples (exact_*_blocks)
 def locate(x, i, inv_h, lo):
     """(a − lo, t) of particle i: its cell relative to the box (3 ints) and fractional coordinates (3 floats)."""
     s0, s1, s2 = x[i, 0] * inv_h, x[i, 1] * inv_h, x[i, 2] * inv_h
     f0, f1, f2 = math.floor(s0), math.floor(s1), math.floor(s2)
     return (int(f0) - lo[0], int(f1) - lo[1], int(f2) - lo[2]), (s0 - f0, s1 - f1, s2 - f2)
+
+
+@njit(cache=True, inline="always")
+def cell_index(c0, c1, c2, cd):
+    """k = (c_0 C_1 + c_1) C_2 + c_2: the number of the local cell c in a box of C = ``cd`` cells."""
+    return (c0 * cd[1] + c1) * cd[2] + c2
+
+
+@njit(cache=True, inline="always")
+def node_index(a0, a1, a2, cd):
+    """n = (a_0 N_1 + a_1) N_2 + a_2 with N = C + 1: the number of the local node a in a box of C = ``cd`` cells.
+
+    Linear in a: node_index(o) is also the offset of corner o of a cell from its corner (0, 0, 0).
+    """
+    return (a0 * (cd[1] + 1) + a1) * (cd[2] + 1) + a2
 
 
 @njit(cache=True)
@@ -99,9 +118,8 @@ def corner(t, q, inv_h):
 
 @njit(cache=True)
 def node_of(cell, q, cd):
-    """Index of corner q of the local cell ``cell`` among the (C + 1) nodes of a box of C = ``cd`` cells."""
-    n1, n2 = cd[1] + 1, cd[2] + 1
-    return ((cell[0] + ((q >> 2) & 1)) * n1 + cell[1] + ((q >> 1) & 1)) * n2 + cell[2] + (q & 1)
+    """Index of corner q = 4 o_0 + 2 o_1 + o_2 of the local cell ``cell``: :func:`node_index` of cell + o."""
+    return node_index(cell[0] + ((q >> 2) & 1), cell[1] + ((q >> 1) & 1), cell[2] + (q & 1), cd)
 
 
 @njit(cache=True)
@@ -117,14 +135,11 @@ def sort_cells(x, v, m, inv_h, lo, cd, keys, starts, order, rank, R):
     """
     n = x.shape[0]
     cells = cd[0] * cd[1] * cd[2]
-    n1, n2 = cd[1] + 1, cd[2] + 1
     for k in range(cells + 1):
         starts[k] = 0
     for i in range(n):
-        c0 = int(math.floor(x[i, 0] * inv_h)) - lo[0]
-        c1 = int(math.floor(x[i, 1] * inv_h)) - lo[1]
-        c2 = int(math.floor(x[i, 2] * inv_h)) - lo[2]
-        k = (c0 * cd[1] + c1) * cd[2] + c2
+        c, _ = locate(x, i, inv_h, lo)
+        k = cell_index(c[0], c[1], c[2], cd)
         keys[i] = k
         starts[k] += 1
     total = 0
@@ -138,10 +153,9 @@ def sort_cells(x, v, m, inv_h, lo, cd, keys, starts, order, rank, R):
         p = starts[k]
         order[p] = i
         rank[i] = p
-        s0, s1, s2 = x[i, 0] * inv_h, x[i, 1] * inv_h, x[i, 2] * inv_h
-        f0, f1, f2 = math.floor(s0), math.floor(s1), math.floor(s2)
-        R[p, 0], R[p, 1], R[p, 2] = s0 - f0, s1 - f1, s2 - f2
-        R[p, 3] = ((int(f0) - lo[0]) * n1 + int(f1) - lo[1]) * n2 + int(f2) - lo[2]
+        c, t = locate(x, i, inv_h, lo)
+        R[p, 0], R[p, 1], R[p, 2] = t
+        R[p, 3] = node_index(c[0], c[1], c[2], cd)
         R[p, 4], R[p, 5], R[p, 6], R[p, 7] = m[i], v[i, 0], v[i, 1], v[i, 2]
 
 
@@ -150,16 +164,15 @@ def _clear_corners(cd, starts, b0, lower, upper, G):
     """Zero the corners in node planes ``lower`` … ``upper`` of the occupied cells of slab b0 (if it exists)."""
     if b0 < 0 or b0 >= cd[0]:
         return
-    n1, n2 = cd[1] + 1, cd[2] + 1
     for c1 in range(cd[1]):
         for c2 in range(cd[2]):
-            k = (b0 * cd[1] + c1) * cd[2] + c2
+            k = cell_index(b0, c1, c2, cd)
             if starts[k + 1] > starts[k]:
                 for a in range(2):
                     if lower <= b0 + a <= upper:
                         for b in range(2):
                             for c in range(2):
-                                node = ((b0 + a) * n1 + c1 + b) * n2 + c2 + c
+                                node = node_index(b0 + a, c1 + b, c2 + c, cd)
                                 for r in range(4):
                                     G[node, r] = 0.0
 
@@ -177,22 +190,21 @@ def _splat_slab(cd, starts, R, G, c0, ghost, private):
 
     With ``private``, the additions to plane c0 go to ``ghost`` (that plane's nodes) instead.
     """
-    n2 = cd[2] + 1
-    plane = (cd[1] + 1) * n2
+    plane = node_index(1, 0, 0, cd)
     slab = cd[1] * cd[2]
     for p in range(starts[c0 * slab], starts[(c0 + 1) * slab]):
         t0, t1, t2 = R[p, 0], R[p, 1], R[p, 2]
         base = int(R[p, 3])
         mi, v0, v1, v2 = R[p, 4], R[p, 5], R[p, 6], R[p, 7]
         for a in range(2):
-            wa = mi * (t0 if a == 1 else 1.0 - t0)
+            wa = mi * _weight(t0, a)
             T = ghost if private and a == 0 else G
             first = base - c0 * plane if private and a == 0 else base + a * plane
             for b in range(2):
-                wab = wa * (t1 if b == 1 else 1.0 - t1)
+                wab = wa * _weight(t1, b)
                 for c in range(2):
-                    w = wab * (t2 if c == 1 else 1.0 - t2)  # w_ic m_i
-                    node = first + b * n2 + c
+                    w = wab * _weight(t2, c)  # w_ic m_i
+                    node = first + node_index(0, b, c, cd)
                     T[node, 0] += w
                     T[node, 1] += w * v0
                     T[node, 2] += w * v1
@@ -262,24 +274,23 @@ def node_sums(cd, starts, G, k, rho0, h3inv):
 
     U = k/2 Σ_c max(ρ_c − ρ0, 0)². A node counts when it is a corner of an occupied cell.
     """
-    n1, n2 = cd[1] + 1, cd[2] + 1
     U = 0.0
     mass = 0.0
     square = 0.0
     for a0 in range(cd[0] + 1):
-        for a1 in range(n1):
-            for a2 in range(n2):
+        for a1 in range(cd[1] + 1):
+            for a2 in range(cd[2] + 1):
                 used = False
                 for r in range(8):  # the cells of node a: a − e, e ∈ {0, 1}³
                     b0, b1, b2 = a0 - ((r >> 2) & 1), a1 - ((r >> 1) & 1), a2 - (r & 1)
                     if b0 < 0 or b1 < 0 or b2 < 0 or b0 >= cd[0] or b1 >= cd[1] or b2 >= cd[2]:
                         continue
-                    key = (b0 * cd[1] + b1) * cd[2] + b2
+                    key = cell_index(b0, b1, b2, cd)
                     if starts[key + 1] > starts[key]:
                         used = True
                         break
                 if used:
-                    Mc = G[(a0 * n1 + a1) * n2 + a2, 0]
+                    Mc = G[node_index(a0, a1, a2, cd), 0]
                     mass += Mc
                     square += Mc * Mc
                     excess = Mc * h3inv - rho0
@@ -308,8 +319,6 @@ def forces(inv_h, cd, R, G, mu, k, rho0, h3inv, with_blocks, F, C):
 
         ∂f_i/∂x_i ≈ −k (m_i / h³)² Σ_c [ρ_c > ρ0] ∇w_ic ∇w_icᵀ
     """
-    n2 = cd[2] + 1
-    plane = (cd[1] + 1) * n2
     for p in prange(R.shape[0]):
         t0, t1, t2 = R[p, 0], R[p, 1], R[p, 2]
         base = int(R[p, 3])
@@ -318,12 +327,12 @@ def forces(inv_h, cd, R, G, mu, k, rho0, h3inv, with_blocks, F, C):
         s = 0.0  # s_i / m_i
         Gxx = Gyy = Gzz = Gxy = Gxz = Gyz = 0.0  # Σ_c [ρ_c > ρ0] ∇w_ic ∇w_icᵀ
         for a in range(2):
-            pa, da = (t0, inv_h) if a == 1 else (1.0 - t0, -inv_h)
+            pa, da = _axis(t0, a, inv_h)
             for b in range(2):
-                pb, db = (t1, inv_h) if b == 1 else (1.0 - t1, -inv_h)
+                pb, db = _axis(t1, b, inv_h)
                 for c in range(2):
-                    pc, dc = (t2, inv_h) if c == 1 else (1.0 - t2, -inv_h)
-                    node = base + a * plane + b * n2 + c
+                    pc, dc = _axis(t2, c, inv_h)
+                    node = base + node_index(a, b, c, cd)
                     Mc = G[node, 0]
                     w = pa * pb * pc
                     if Mc > 0.0:
@@ -399,7 +408,7 @@ def _visit_pairs(x, inv_h, lo, cd, starts, order, pairs, fill):
         for b0 in range(max(cell[0] - 1, 0), min(cell[0] + 2, cd[0])):
             for b1 in range(max(cell[1] - 1, 0), min(cell[1] + 2, cd[1])):
                 for b2 in range(max(cell[2] - 1, 0), min(cell[2] + 2, cd[2])):
-                    key = (b0 * cd[1] + b1) * cd[2] + b2
+                    key = cell_index(b0, b1, b2, cd)
                     for p in range(starts[key], starts[key + 1]):
                         j = order[p]
                         if j > i:
