@@ -11,13 +11,19 @@ and moves with the rigid velocity field::
 
     dp/dt = V(t) + ω(t) × (p(t) − c − T(t)),    V = dT/dt,    [ω]× = (dR/dt) Rᵀ
 
-It is evaluated once per force evaluation, not per particle, so it is plain NumPy.
+The interpolation is evaluated once per force evaluation, not per particle, so it is plain
+NumPy. What is applied per point is compiled, the one place of each formula: :func:`carry`
+(a reference point to the world, p = c + T + R (p0 − c)), :func:`to_body` (its inverse),
+:func:`rotate` (R a) and :func:`surface_velocity` (V + ω × r). :meth:`RigidMotion.apply`
+(driven particles, the moving sphere), the moving plane (``terms/colliders.py``) and the
+moving mesh (``terms/mesh.py``) all go through them.
 """
 
 from __future__ import annotations
 
 import numpy as np
 import scipy.linalg as la
+from numba import njit
 
 from . import _validate as check
 
@@ -160,12 +166,7 @@ class RigidMotion:
         velocities : (k, 3) float64 (m/s)
         """
         p0 = check.vectors(points, "RigidMotion.apply: points")
-        R, T, omega, V = self.at(t)
-        arm = (p0 - self.center) @ R.T  # R (p0 − c) = p − c − T
-        # p0 + T + (R − I)(p0 − c): the identity pose returns the points bit for bit
-        positions = p0 + T + (arm - (p0 - self.center))
-        velocities = V + np.cross(omega, arm)
-        return positions, velocities
+        return carry_points(p0, self.at(t), self.center)  # the identity pose returns the points bit for bit
 
     def to_body(self, x, t: float) -> np.ndarray:
         """World points back to the reference frame: p0 = c + Rᵀ (x − c − T), the inverse of :meth:`apply`.
@@ -181,8 +182,9 @@ class RigidMotion:
         """
         x = check.vectors(x, "RigidMotion.to_body: x")
         R, T, _, _ = self.at(t)
-        y = x - T - self.center
-        return x - T + (y @ R - y)  # x − T + (Rᵀ − I)(x − T − c)
+        out = np.empty_like(x)
+        _to_body_points(x, _float64(R), _float64(T), self.center, out)  # x − T + (Rᵀ − I)(x − T − c)
+        return out
 
     def __repr__(self) -> str:
         span = f"t = {self.times[0]:g} s" if len(self.times) == 1 else f"{self.times[0]:g} s to {self.times[-1]:g} s"
@@ -213,6 +215,124 @@ class RigidMotion:
         R = self._R[i] @ E1 @ E2 @ E3
         body = E3.T @ (E2.T @ (a1 * dbeta[0]) + a2 * dbeta[1]) + a3 * dbeta[2]
         return R, R @ body
+
+
+# -- a pose applied to points: compiled, the one place of each formula ----------------------------
+@njit(cache=True, inline="always")
+def rotate(R, a0, a1, a2):
+    """R a of the vector a = (a0, a1, a2), each row's sum from left to right."""
+    return (
+        R[0, 0] * a0 + R[0, 1] * a1 + R[0, 2] * a2,
+        R[1, 0] * a0 + R[1, 1] * a1 + R[1, 2] * a2,
+        R[2, 0] * a0 + R[2, 1] * a1 + R[2, 2] * a2,
+    )
+
+
+@njit(cache=True, inline="always")
+def carry(p0, p1, p2, R, T, c):
+    """(p, r): the reference point p0 carried by the pose (R, T) about c, and its arm r = R (p0 − c) = p − c − T.
+
+    p = p0 + T + (r − a) with a = p0 − c: that is c + T + R a, and the identity pose returns p0
+    bit for bit (r − a = 0 exactly).
+    """
+    a0, a1, a2 = p0 - c[0], p1 - c[1], p2 - c[2]
+    r0, r1, r2 = rotate(R, a0, a1, a2)
+    return (p0 + T[0] + (r0 - a0), p1 + T[1] + (r1 - a1), p2 + T[2] + (r2 - a2)), (r0, r1, r2)
+
+
+@njit(cache=True, inline="always")
+def arm(x0, x1, x2, T, c):
+    """r = x − T − c: the arm of a world point x about the carried centre c + T."""
+    return x0 - T[0] - c[0], x1 - T[1] - c[1], x2 - T[2] - c[2]
+
+
+@njit(cache=True, inline="always")
+def to_body(x0, x1, x2, R, T, c):
+    """The reference point c + Rᵀ (x − c − T) of the world point x: the inverse of :func:`carry`.
+
+    Evaluated as x − T + (Rᵀ − I) r with r = :func:`arm`, so that the identity pose gives x − T exactly.
+    """
+    r0, r1, r2 = arm(x0, x1, x2, T, c)
+    return (
+        x0 - T[0] + ((R[0, 0] - 1.0) * r0 + R[1, 0] * r1 + R[2, 0] * r2),
+        x1 - T[1] + (R[0, 1] * r0 + (R[1, 1] - 1.0) * r1 + R[2, 1] * r2),
+        x2 - T[2] + (R[0, 2] * r0 + R[1, 2] * r1 + (R[2, 2] - 1.0) * r2),
+    )
+
+
+@njit(cache=True, inline="always")
+def surface_velocity(r0, r1, r2, omega, V):
+    """V + ω × r: the velocity of the body point at arm r (:func:`carry`, :func:`arm`)."""
+    return (
+        V[0] + (omega[1] * r2 - omega[2] * r1),
+        V[1] + (omega[2] * r0 - omega[0] * r2),
+        V[2] + (omega[0] * r1 - omega[1] * r0),
+    )
+
+
+@njit(cache=True)
+def _carry_points(p0, R, T, c, omega, V, x, v):
+    """x[k], v[k] = the point p0[k] carried by the pose, and its velocity (:func:`carry`, :func:`surface_velocity`)."""
+    for k in range(p0.shape[0]):
+        p, r = carry(p0[k, 0], p0[k, 1], p0[k, 2], R, T, c)
+        x[k, 0], x[k, 1], x[k, 2] = p
+        v[k, 0], v[k, 1], v[k, 2] = surface_velocity(r[0], r[1], r[2], omega, V)
+
+
+@njit(cache=True)
+def _to_body_points(x, R, T, c, out):
+    """out[k] = the reference point of the world point x[k] (:func:`to_body`)."""
+    for k in range(x.shape[0]):
+        out[k, 0], out[k, 1], out[k, 2] = to_body(x[k, 0], x[k, 1], x[k, 2], R, T, c)
+
+
+@njit(cache=True)
+def _surface_velocities(x, T, omega, V, c, out):
+    """out[k] = V + ω × (x[k] − T − c): the velocity of the body point at the world point x[k]."""
+    for k in range(x.shape[0]):
+        r0, r1, r2 = arm(x[k, 0], x[k, 1], x[k, 2], T, c)
+        out[k, 0], out[k, 1], out[k, 2] = surface_velocity(r0, r1, r2, omega, V)
+
+
+@njit(cache=True)
+def _rotate_vectors(R, a, out):
+    """out[k] = R a[k] (:func:`rotate`)."""
+    for k in range(a.shape[0]):
+        out[k, 0], out[k, 1], out[k, 2] = rotate(R, a[k, 0], a[k, 1], a[k, 2])
+
+
+def _float64(a) -> np.ndarray:
+    return np.ascontiguousarray(a, dtype=np.float64)
+
+
+def carry_points(points, pose, center) -> tuple[np.ndarray, np.ndarray]:
+    """Reference points (k, 3) carried by ``pose`` = (R, T, ω, V) about ``center``: (positions, velocities).
+
+    p = c + T + R (p0 − c) and dp/dt = V + ω × (p − c − T), each (k, 3), as :meth:`RigidMotion.apply`
+    gives them (:func:`carry`, :func:`surface_velocity`).
+    """
+    R, T, omega, V = (_float64(a) for a in pose)
+    p0 = _float64(points)
+    x, v = np.empty_like(p0), np.empty_like(p0)
+    _carry_points(p0, R, T, _float64(center), omega, V, x, v)
+    return x, v
+
+
+def rotate_vectors(R, vectors) -> np.ndarray:
+    """R a of every row a of ``vectors`` (k, 3): directions carried by the rotation R (3, 3) (:func:`rotate`)."""
+    a = _float64(vectors)
+    out = np.empty_like(a)
+    _rotate_vectors(_float64(R), a, out)
+    return out
+
+
+def surface_velocities(x, pose, center) -> np.ndarray:
+    """V + ω × (x − c − T) at every world point x (k, 3): the velocity there of the body carried by ``pose``."""
+    _, T, omega, V = (_float64(a) for a in pose)
+    x = _float64(x)
+    out = np.empty_like(x)
+    _surface_velocities(x, T, omega, V, _float64(center), out)
+    return out
 
 
 # -- input ----------------------------------------------------------------------------------

@@ -20,7 +20,7 @@ from __future__ import annotations
 import numpy as np
 
 from .. import _validate as check
-from ..motion import RigidMotion
+from ..motion import RigidMotion, carry_points, rotate_vectors, surface_velocities
 from . import _kernels as kern
 from .base import ElementPartition, Term
 
@@ -62,8 +62,7 @@ class _Collider(Term):
 
     def _surface_velocity(self, x: np.ndarray, pose) -> np.ndarray:
         """v_s(p) = V + ω × (p − c − T) of every particle, shape (n, 3), at the pose (R, T, ω, V)."""
-        _, T, omega, V = pose
-        return V + np.cross(omega, x - (self.motion.center + T))
+        return surface_velocities(x, pose, self.motion.center)
 
 
 class Plane(_Collider):
@@ -114,9 +113,8 @@ class Plane(_Collider):
 
     def _placed(self, pose) -> tuple[np.ndarray, np.ndarray]:
         """The moving plane's point q = c + T + R (point − c) and normal R normal at the pose (R, T, ω, V)."""
-        R, T, _, _ = pose
-        arm = self.point - self.motion.center
-        return self.point + T + (R @ arm - arm), R @ self.normal  # RigidMotion.apply's arithmetic
+        q, _ = carry_points(self.point[None], pose, self.motion.center)  # RigidMotion.apply's arithmetic
+        return q[0], rotate_vectors(pose[0], self.normal[None])[0]
 
     def gap(self, x: np.ndarray) -> np.ndarray:
         """C = n·(p − point) of every particle, shape (n,); negative inside (moving: at the system's time)."""
