@@ -22,6 +22,7 @@ import potentia as pt
 from potentia.integrators import _band
 from potentia.integrators.strands import StrandPlan
 from potentia.scenes import generators
+from potentia.terms import _bend_kernels as bk
 from potentia.terms import _kernels as kern
 
 
@@ -39,9 +40,9 @@ def _springs(x, v, pk, pl, p0, p1, kd, f, tK, tD):
 @njit
 def _bends(x, i0, i1, i2, k, c0, s0, f, t9):
     for e in range(i0.shape[0]):
-        frame = kern.bend_frame(x, i0[e], i1[e], i2[e], kern.OPEN_SPACE)
-        kern.bend_forces_at(frame, i0[e], i1[e], i2[e], k[e], c0[e], s0[e], f)
-        kern.bend_blocks_gauss_newton_at(frame, k[e], c0[e], s0[e], t9, e % 64)
+        frame = bk.bend_frame(x, i0[e], i1[e], i2[e], kern.OPEN_SPACE)
+        bk.bend_forces_at(frame, i0[e], i1[e], i2[e], k[e], c0[e], s0[e], f)
+        bk.bend_blocks_gauss_newton_at(frame, k[e], c0[e], s0[e], t9, e % 64)
 
 
 @njit

@@ -227,15 +227,15 @@ def test_check_passes_built_in_scenes(capsys):
 
 
 def test_check_exits_1_when_a_term_fails(tmp_path, capsys, monkeypatch):
-    from potentia.terms import _kernels
+    from potentia.terms import _bend_kernels
 
-    original = _kernels.bend_blocks
+    original = _bend_kernels.bend_blocks
 
     def wrong(*args):  # a deliberately broken Jacobian: the blocks are the last argument
         original(*args)
         args[-1][...] *= 1.5
 
-    monkeypatch.setattr(_kernels, "bend_blocks", wrong)
+    monkeypatch.setattr(_bend_kernels, "bend_blocks", wrong)
     assert main(["check", "rope"]) == 1
     captured = capsys.readouterr()
     assert "FAIL" in captured.out and "BendSpring" in captured.out

@@ -100,17 +100,17 @@ def test_bad_hair_files_are_scene_errors(tmp_path, model):
 def test_check_passes_on_an_imported_model_and_still_catches_a_wrong_jacobian(tmp_path, monkeypatch, capsys):
     """Short segments and small rest angles: the check refines its step instead of reporting truncation error."""
     from potentia.cli import main
-    from potentia.terms import _kernels
+    from potentia.terms import _bend_kernels
 
     write_hair(tmp_path / "many.hair", curly_strands(40, seed=3))
     (tmp_path / "many.toml").write_text('[hair]\nfile = "many.hair"\nup = "y"\nscale = 0.01\n')
     assert main(["check", str(tmp_path / "many.toml")]) == 0, capsys.readouterr().out
-    original = _kernels.bend_blocks
+    original = _bend_kernels.bend_blocks
 
     def wrong(*args):
         original(*args)
         args[-1][...] *= 1.001  # 0.1 % off
 
-    monkeypatch.setattr(_kernels, "bend_blocks", wrong)
+    monkeypatch.setattr(_bend_kernels, "bend_blocks", wrong)
     assert main(["check", str(tmp_path / "many.toml")]) == 1
     assert "BendSpring" in capsys.readouterr().out

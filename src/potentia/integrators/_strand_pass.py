@@ -14,6 +14,7 @@ from typing import NamedTuple
 import numpy as np
 from numba import njit, prange
 
+from ..terms import _bend_kernels as bend_kernels
 from ..terms import _kernels as kern
 from ._band import add_block, cholesky, cholesky_solve, symv
 
@@ -278,12 +279,12 @@ def _strand(s, blk, h, definite, q, state, pairs, bends, colliders, fields, extr
     # bend triples (note §6)
     bi0, bi1, bi2, bk, bcos0, bsin0 = bends.i0, bends.i1, bends.i2, bends.stiffness, bends.cos0, bends.sin0
     for e in range(bends.start[s], bends.start[s + 1]):
-        frame = kern.bend_frame(x, bi0[e], bi1[e], bi2[e], box)
-        kern.bend_forces_at(frame, bi0[e], bi1[e], bi2[e], bk[e], bcos0[e], bsin0[e], f)
+        frame = bend_kernels.bend_frame(x, bi0[e], bi1[e], bi2[e], box)
+        bend_kernels.bend_forces_at(frame, bi0[e], bi1[e], bi2[e], bk[e], bcos0[e], bsin0[e], f)
         if definite:
-            kern.bend_blocks_gauss_newton_at(frame, bk[e], bcos0[e], bsin0[e], t9, blk)
+            bend_kernels.bend_blocks_gauss_newton_at(frame, bk[e], bcos0[e], bsin0[e], t9, blk)
         else:
-            kern.bend_blocks_at(frame, bk[e], bcos0[e], bsin0[e], t9, blk)
+            bend_kernels.bend_blocks_at(frame, bk[e], bcos0[e], bsin0[e], t9, blk)
         tri = (bi0[e] - a0, bi1[e] - a0, bi2[e] - a0)
         for al in range(3):
             for be in range(3):

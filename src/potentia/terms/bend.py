@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from .. import _validate as check
+from . import _bend_kernels as bk
 from . import _kernels as kern
 from .base import ElementPartition, Term
 from .elements import BendTriples
@@ -23,15 +24,15 @@ class BendSpring(Term):
     A rest angle θ0 > 0 (a curly strand's rest shape, see :meth:`at_rest`)
     writes U = k/2 (1 − cos θ cos θ0 − sin θ sin θ0), a function of c = â·b̂
     alone; forces and Jacobian follow from dU/dc and d²U/dc² by the chain
-    rule (``_kernels.bend_weights``). Only the angle is held, not the plane
+    rule (``_bend_kernels.bend_weights``). Only the angle is held, not the plane
     of the bend: turning the triple about a segment costs nothing. For
     θ0 > 0 the energy has a cone at θ = 0 and θ = π, where its gradient has
     no direction; there (sin θ <= 1e-8) the sin θ0 part is dropped.
 
-    The Jacobian is the exact Hessian (``_kernels.bend_blocks``), indefinite
+    The Jacobian is the exact Hessian (``_bend_kernels.bend_blocks``), indefinite
     for a triple away from its rest angle. With ``definite=True`` it is the
     Gauss–Newton part of U written as a sum of squares
-    (``_kernels.bend_blocks_gauss_newton``): negative semi-definite, and exact
+    (``_bend_kernels.bend_blocks_gauss_newton``): negative semi-definite, and exact
     at the rest angle. A triple with a zero-length segment exerts no force.
 
     Parameters
@@ -77,7 +78,7 @@ class BendSpring(Term):
         x = check.vectors(positions, "BendSpring: positions")
         check.indices_in_range(triples, "BendSpring: triples", len(x))
         c, s = np.empty(len(triples)), np.empty(len(triples))
-        kern.bend_angles(x, *[np.ascontiguousarray(triples[:, a]) for a in range(3)], kern.OPEN_SPACE, c, s)
+        bk.bend_angles(x, *[np.ascontiguousarray(triples[:, a]) for a in range(3)], kern.OPEN_SPACE, c, s)
         return cls(triples, stiffness, np.arctan2(s, c))
 
     @property
@@ -93,7 +94,7 @@ class BendSpring(Term):
     def angles(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(cos θ, sin θ) of every triple, each of shape (m,)."""
         c, s = np.empty(self.size), np.empty(self.size)
-        kern.bend_angles(x, *self._i, self._box, c, s)
+        bk.bend_angles(x, *self._i, self._box, c, s)
         return c, s
 
     def energy(self, x, v) -> float:
@@ -102,11 +103,11 @@ class BendSpring(Term):
 
     def add_forces(self, x, v, f) -> None:
         p = self._partition
-        kern.bend_forces(x, *self._i, self._box, self.stiffness, self._cos0, self._sin0, p.order, p.starts, f)
+        bk.bend_forces(x, *self._i, self._box, self.stiffness, self._cos0, self._sin0, p.order, p.starts, f)
 
     def add_jacobians(self, x, v, jac, definite) -> None:
         K = np.empty((self.size, 3, 3, 3, 3))
-        blocks = kern.bend_blocks_gauss_newton if definite else kern.bend_blocks
+        blocks = bk.bend_blocks_gauss_newton if definite else bk.bend_blocks
         blocks(x, *self._i, self._box, self.stiffness, self._cos0, self._sin0, K)
         jac.add_blocks(self.triples, dfdx=K)
 
@@ -130,7 +131,7 @@ class BendDamper(Term):
     the plane of the bend: a change of the bend's plane at a fixed angle is not
     damped. At an exactly straight triple (sin θ <= 1e-8) the direction of ∇θ
     is undefined and the force is 0; near it the force stays bounded. Exact
-    Jacobians are in ``_kernels.bend_damping_blocks_at``; with ``definite``
+    Jacobians are in ``_bend_kernels.bend_damping_blocks_at``; with ``definite``
     ∂f/∂p (not symmetric) is dropped and ∂f/∂v is negative semi-definite.
 
     A Kelvin–Voigt rod, whose bending moment is E I (κ + τ κ̇), has on a triple
@@ -167,10 +168,10 @@ class BendDamper(Term):
 
     def add_forces(self, x, v, f) -> None:
         p = self._partition
-        kern.bend_damping_forces(x, v, *self._i, self._box, self.damping, p.order, p.starts, f)
+        bk.bend_damping_forces(x, v, *self._i, self._box, self.damping, p.order, p.starts, f)
 
     def add_jacobians(self, x, v, jac, definite) -> None:
         K = np.empty((self.size, 3, 3, 3, 3))
         D = np.empty((self.size, 3, 3, 3, 3))
-        kern.bend_damping_blocks(x, v, *self._i, self._box, self.damping, definite, K, D)
+        bk.bend_damping_blocks(x, v, *self._i, self._box, self.damping, definite, K, D)
         jac.add_blocks(self.triples, dfdx=None if definite else K, dfdv=D)

@@ -84,8 +84,8 @@ class RadialPairs(Elements):
 class BendTriples(Elements):
     """Bend triples (p0, p1, p2) of U = k/2 (1 − cos(θ − θ0)) (note §6), a = p1 − p0, b = p2 − p1.
 
-    Forces by ``_kernels.bend_forces_at``; blocks by ``_kernels.bend_blocks_at``
-    (exact) or ``_kernels.bend_blocks_gauss_newton_at`` (``definite``).
+    Forces by ``_bend_kernels.bend_forces_at``; blocks by ``_bend_kernels.bend_blocks_at``
+    (exact) or ``_bend_kernels.bend_blocks_gauss_newton_at`` (``definite``).
 
     Attributes
     ----------
