@@ -150,6 +150,7 @@ def cholesky_solve(L, q, P, inv, b):
         r1 = (r1 - g[1, 0] * r0) * inv[3 * p + 1]
         r2 = (r2 - g[2, 0] * r0 - g[2, 1] * r1) * inv[3 * p + 2]
         b[3 * p], b[3 * p + 1], b[3 * p + 2] = r0, r1, r2
+    # The back substitution has the forward one's shape with Gᵀ for G: the transposed blocks, in reverse order.
     for p in range(P - 1, -1, -1):  # Gᵀ y = z: y_p = G[p, p]⁻ᵀ (z_p − Σ_k G[k, p]ᵀ y_k)
         r0, r1, r2 = b[3 * p], b[3 * p + 1], b[3 * p + 2]
         for k in range(p + 1, min(P, p + q + 1)):

@@ -36,6 +36,8 @@ class SymplecticEuler(Integrator):
 
     name = "symplectic_euler"
 
+    # The same two updates as ExplicitEuler's, in the other order (x from v1, not v0): that order is the method.
+
     def advance(self, system, dt):
         x, v, n = system.x, system.v, system.n
         a = system.accelerations(x, v, out=self.buffer("a", n))

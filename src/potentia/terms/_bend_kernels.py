@@ -229,6 +229,7 @@ def bend_blocks_gauss_newton_at(frame, k, cos0, sin0, K, e):
     (−(k/2) ∇θ ∇θᵀ, exact at the rest angle). Where s <= SINE_MIN the
     straight form is used.
     """
+    # The preamble is bend_blocks_at's (a degenerate triple has zero blocks): the two block kernels differ after it.
     sa, sb = BEND_SA, BEND_SB
     la, lb, c, ah, bh = frame
     if la == 0.0:

@@ -11,7 +11,32 @@ from .base import ElementPartition, Term
 from .elements import BendTriples
 
 
-class BendSpring(Term):
+class TripleTerm(Term):
+    """Common base of three-particle terms: holds and validates ``triples`` (m, 3), (p0, p1, p2) with p1 the middle.
+
+    Each triple's segments a = p1 − p0 and b = p2 − p1 are minimum images in a periodic box
+    (``ParticleSystem(..., box=...)``; ``_kernels.separation``).
+    """
+
+    rigid_invariant = True
+    _box = kern.OPEN_SPACE
+
+    def __init__(self, triples) -> None:
+        self.triples = check.index_tuples(triples, f"{type(self).__name__}: triples", 3)
+        self._i = [np.ascontiguousarray(self.triples[:, a]) for a in range(3)]
+
+    @property
+    def size(self) -> int:
+        """Number of triples m."""
+        return self.triples.shape[0]
+
+    def bind(self, system) -> None:
+        check.indices_in_range(self.triples, f"{self.label}: triples", system.n)
+        self._partition = ElementPartition(self.triples, system.n)
+        self._box = kern.image_box(system.box)
+
+
+class BendSpring(TripleTerm):
     """Bend spring U = k/2 (1 − cos(θ − θ0)) on triples, a = p1 − p0, b = p2 − p1 (note §6).
 
     θ is the angle between the segments, cos θ = â·b̂ and sin θ = |â × b̂|.
@@ -54,11 +79,8 @@ class BendSpring(Term):
     (1.570796, True)
     """
 
-    rigid_invariant = True
-
     def __init__(self, triples, stiffness, rest_angles=0.0) -> None:
-        self.triples = check.index_tuples(triples, "BendSpring: triples", 3)
-        self._i = [np.ascontiguousarray(self.triples[:, a]) for a in range(3)]
+        super().__init__(triples)
         self.stiffness = check.coefficient(stiffness, "BendSpring: stiffness", self.size)
         theta0 = check.coefficient(rest_angles, "BendSpring: rest_angles", self.size)
         above = theta0 > np.pi
@@ -80,16 +102,6 @@ class BendSpring(Term):
         c, s = np.empty(len(triples)), np.empty(len(triples))
         bk.bend_angles(x, *[np.ascontiguousarray(triples[:, a]) for a in range(3)], kern.OPEN_SPACE, c, s)
         return cls(triples, stiffness, np.arctan2(s, c))
-
-    @property
-    def size(self) -> int:
-        """Number of triples m."""
-        return self.triples.shape[0]
-
-    def bind(self, system) -> None:
-        check.indices_in_range(self.triples, "BendSpring: triples", system.n)
-        self._partition = ElementPartition(self.triples, system.n)
-        self._box = kern.image_box(system.box)
 
     def angles(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(cos θ, sin θ) of every triple, each of shape (m,)."""
@@ -116,7 +128,7 @@ class BendSpring(Term):
         return (BendTriples(*self._i, self.stiffness, self._cos0, self._sin0),)
 
 
-class BendDamper(Term):
+class BendDamper(TripleTerm):
     """Viscous damping of the bend angle of triples: R = kd/2 θ̇², f = −∂R/∂v = −kd θ̇ ∇θ.
 
     θ is the angle of :class:`BendSpring` between a = p1 − p0 and b = p2 − p1
@@ -145,23 +157,11 @@ class BendDamper(Term):
     damping : float or (m,) array, kd >= 0 (N m s: J s per rad²)
     """
 
-    rigid_invariant = True
     has_potential = False
 
     def __init__(self, triples, damping) -> None:
-        self.triples = check.index_tuples(triples, "BendDamper: triples", 3)
-        self._i = [np.ascontiguousarray(self.triples[:, a]) for a in range(3)]
+        super().__init__(triples)
         self.damping = check.coefficient(damping, "BendDamper: damping", self.size)
-
-    @property
-    def size(self) -> int:
-        """Number of triples m."""
-        return self.triples.shape[0]
-
-    def bind(self, system) -> None:
-        check.indices_in_range(self.triples, "BendDamper: triples", system.n)
-        self._partition = ElementPartition(self.triples, system.n)
-        self._box = kern.image_box(system.box)
 
     def energy(self, x, v) -> float:
         return 0.0
