@@ -337,6 +337,9 @@ class StrandPlan:
         self._out = Output(np.zeros((n, 3)), np.zeros((n, 3)), np.zeros((n, 3)), np.full(B, -1, dtype=np.int64))
         self.fext = np.zeros((n, 3)) if self.others else _EMPTY_V
         self._box = kern.image_box(system.box)
+        self._colliders: ColliderArgs | None = None  # buffers of the colliders' values, filled every step
+        self._vflat: np.ndarray | None = None
+        self._frozen_records: dict[type, tuple] = {}  # each record kind's last (record, read-only record)
 
     @property
     def f(self) -> np.ndarray:
@@ -428,23 +431,32 @@ class StrandPlan:
             Bd = BendArgs(_EMPTY_I, _EMPTY_I, _EMPTY_I, _EMPTY_F, _EMPTY_F, _EMPTY_F, self._no_elements)
         spheres = [r for _, r in records[SphereContact]]
         planes = [r for _, r in records[PlaneContact]]
-        C = ColliderArgs(
-            np.array([r.center for r in spheres], dtype=float).reshape(-1, 3),
-            np.array([r.velocity for r in spheres], dtype=float).reshape(-1, 3),
-            np.array([r.radius for r in spheres], dtype=float),
-            np.array([r.stiffness for r in spheres], dtype=float),
-            np.array([r.damping for r in spheres], dtype=float),
-            np.array([r.point for r in planes], dtype=float).reshape(-1, 3),
-            np.array([r.normal for r in planes], dtype=float).reshape(-1, 3),
-            np.array([r.stiffness for r in planes], dtype=float),
-            np.array([r.damping for r in planes], dtype=float),
-        )
+        C = self._colliders
+        if C is None or len(C.radii) != len(spheres) or len(C.plane_ks) != len(planes):
+            c, p = len(spheres), len(planes)
+            C = self._colliders = ColliderArgs(np.zeros((c, 3)), np.zeros((c, 3)), np.zeros(c), np.zeros(c),
+                                               np.zeros(c), np.zeros((p, 3)), np.zeros((p, 3)), np.zeros(p),
+                                               np.zeros(p))  # fmt: skip
+        for k, r in enumerate(spheres):  # the records' values of this step, into buffers kept between steps
+            C.centers[k], C.velocities[k] = r.center, r.velocity
+            C.radii[k], C.sphere_ks[k], C.sphere_kd[k] = r.radius, r.stiffness, r.damping
+        for k, r in enumerate(planes):
+            C.points[k], C.normals[k], C.plane_ks[k], C.plane_kd[k] = r.point, r.normal, r.stiffness, r.damping
         F = FieldArgs(
             _summed([r.coefficient for _, r in records[ParticleDrag]], _EMPTY_F),
             _summed([r.force for _, r in records[ParticleForces]], _EMPTY_V),
             self.fext,
         )
         return P, Bd, C, F
+
+    def _frozen(self, record):
+        """:func:`frozen` of a record, reused while the record holds the same arrays as the last step's."""
+        kept = self._frozen_records.get(type(record))
+        if kept is not None and all(a is b for a, b in zip(kept[0], record, strict=True)):
+            return kept[1]
+        out = frozen(record)
+        self._frozen_records[type(record)] = (record, out)
+        return out
 
     def step(self, system, h: float, dvp: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray] | int:
         """(x1, v1) of one linearised backward Euler step, or the first strand whose matrix is not definite.
@@ -460,9 +472,11 @@ class StrandPlan:
                 t.add_forces(x, v, self.fext)
             if self.with_jacobians:
                 self._gather_extra(x, v)
-        state = StrandState(x, v, v.reshape(-1), system.masses, system.fixed, _EMPTY_V if dvp is None else dvp,
+        if self._vflat is None or self._vflat.base is not v:
+            self._vflat = v.reshape(-1)  # a view of the same buffer, made once
+        state = StrandState(x, v, self._vflat, system.masses, system.fixed, _EMPTY_V if dvp is None else dvp,
                             self._box, self.offsets, self.blocks)  # fmt: skip
-        strand_step(float(h), self.definite, self.q, *(frozen(r) for r in (state, P, Bd, C, F, self._extra)),
+        strand_step(float(h), self.definite, self.q, *(self._frozen(r) for r in (state, P, Bd, C, F, self._extra)),
                     self._work, self._out)  # fmt: skip
         failed = self._out.failed[self._out.failed >= 0]
         if len(failed):
