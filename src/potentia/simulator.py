@@ -3,31 +3,20 @@
 from __future__ import annotations
 
 import numbers
+from contextlib import AbstractContextManager
 from dataclasses import dataclass
 
-import numba
 import numpy as np
-from threadpoolctl import ThreadpoolController
 
+from . import _threads
 from . import _validate as check
+from ._threads import PARALLEL_MIN_PARTICLES
 from .errors import SimulationError, SolverError
 from .integrators import Integrator, make_integrator
 from .system import ParticleSystem
 from .terms._kernels import all_finite
 
-#: BLAS runs single-threaded while the simulator steps: its idle threads spin
-#: after each call and take the cores from the compiled kernels' threads (on 2
-#: cores the 4,800-particle hair scene stepped 2-4x slower with both pools
-#: active), and the banded and sparse solves of these sizes gain nothing from it.
-_BLAS = ThreadpoolController()
-
-#: Below this many particles the compiled kernels run on one thread while
-#: stepping: waking a second thread for each kernel costs more than it saves
-#: (the 4,800-particle hair scene: 8.1 s on two threads, 5.4 s on one). The
-#: results are the same bits either way: the kernels' blocks are fixed when
-#: a term is added. An integrator may lower it (``parallel_min_particles``):
-#: the strand solver wakes the threads once per step, not once per kernel.
-PARALLEL_MIN_PARTICLES = 8000
+__all__ = ["PARALLEL_MIN_PARTICLES", "Simulator", "Trajectory"]  # the threshold lives in potentia._threads
 
 
 @dataclass
@@ -112,14 +101,21 @@ class Simulator:
             good state, and the error names the step, the time and the cause.
         """
         n = _count(n, "n")
-        threads = numba.get_num_threads()
-        least = self.integrator.parallel_min_particles or PARALLEL_MIN_PARTICLES
-        numba.set_num_threads(1 if self.system.n < least else threads)
-        try:
-            with _BLAS.limit(limits=1, user_api="blas"):
-                self._steps(n)
-        finally:
-            numba.set_num_threads(threads)
+        with self.stepping():
+            self._steps(n)
+
+    def stepping(self) -> AbstractContextManager[None]:
+        """The threads the steps run on (:mod:`potentia._threads`), held for a whole run.
+
+        Every :meth:`step` applies them; a caller that steps in a loop holds them once around it
+        (as :meth:`run` and ``potentia run`` do), and the caller's Numba threads and BLAS pool are
+        restored when it ends::
+
+            with sim.stepping():
+                for _ in range(1000):
+                    sim.step()
+        """
+        return _threads.stepping(self.system.n, self.integrator.parallel_min_particles)
 
     def _steps(self, n: int) -> None:
         s = self.system
@@ -178,15 +174,16 @@ class Simulator:
             potential_energy=np.empty(F),
         )
         start = self.step_count
-        for frame in range(F):
-            if frame:
-                self.step(min(record_every, start + steps - self.step_count))
-            traj.times[frame] = self.time
-            traj.steps[frame] = self.step_count
-            traj.positions[frame] = s.x
-            traj.velocities[frame] = s.v
-            traj.kinetic_energy[frame] = s.kinetic_energy()
-            traj.potential_energy[frame] = s.potential_energy()
+        with self.stepping():
+            for frame in range(F):
+                if frame:
+                    self.step(min(record_every, start + steps - self.step_count))
+                traj.times[frame] = self.time
+                traj.steps[frame] = self.step_count
+                traj.positions[frame] = s.x
+                traj.velocities[frame] = s.v
+                traj.kinetic_energy[frame] = s.kinetic_energy()
+                traj.potential_energy[frame] = s.potential_energy()
         return traj
 
 

@@ -107,3 +107,33 @@ def test_subsample_keeps_the_bound_for_strands_of_different_lengths():
     assert subsample(lines, 10**6)[1] == 1
     with pytest.raises(ValueError, match="max_segments must be >= 1"):
         subsample(lines, 0)
+
+
+def test_drawing_a_preview_leaves_the_users_backend_and_figures_alone(tmp_path):
+    """Importing the preview module and drawing with it changes neither pyplot's backend nor its figures."""
+    import subprocess
+    import sys
+    import textwrap
+
+    code = textwrap.dedent(f"""
+        import matplotlib
+        matplotlib.use("svg")  # the user's choice, not Agg
+        import matplotlib.pyplot as plt
+        import numpy as np
+        mine = plt.figure()
+        from potentia.io import TrajectoryWriter
+        from potentia.viz import preview
+        x = np.zeros((4, 3)); x[:, 0] = np.arange(4)
+        path = {str(tmp_path / "t.h5")!r}
+        with TrajectoryWriter(path, np.ones(4), np.zeros(4, bool), {{"scene": "", "scene_name": "t"}},
+                              {{"strands": np.arange(4)[None]}}) as w:
+            for i in range(3):
+                w.append(i, 0.1 * i, x + [0, 0, i], np.zeros_like(x), 1.0 * i, -1.0 * i)
+        preview.render_animation(path, {str(tmp_path / "t.gif")!r})
+        preview.plot_energy(path, {str(tmp_path / "t.png")!r})
+        print(matplotlib.get_backend(), plt.get_fignums(), plt.gcf() is mine)
+    """)
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
+    assert out.split() == ["svg", "[1]", "True"], out
+    assert Image.open(tmp_path / "t.gif").n_frames == 3
+    assert Image.open(tmp_path / "t.png").size == (700, 400)

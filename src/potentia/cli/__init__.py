@@ -7,7 +7,6 @@ import os
 import signal
 import sys
 import threading
-import time
 import tomllib
 import traceback
 import warnings
@@ -16,6 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from .. import __version__, runs
+from .._compile import watch_compilation
 from .._text import one_line, unit
 from ..diagnostics import check_derivatives
 from ..errors import SimulationError
@@ -196,7 +196,8 @@ def cmd_run(args) -> int:
         sim, writer = runs.start(scene, path, runs.run_parameters(scene), lock)
     except OSError as exc:
         raise UsageError(f"cannot write {path}: {exc.strerror or exc}") from None
-    return _record(scene, sim, writer, args)
+    with sim.stepping():  # the run's threads, set once
+        return _record(scene, sim, writer, args)
 
 
 def cmd_resume(args) -> int:
@@ -233,7 +234,8 @@ def _resume(args, lock) -> int:
         raise UsageError(f"{args.file}: cannot be opened for writing ({exc.strerror or exc})") from None
     print(f"resuming {args.file} at step {step} of {scene.steps} (t = {sim.time:.6g} {unit(scene.units, 'time')})")
     args.out = args.file.parent
-    return _record(scene, sim, writer, args)
+    with sim.stepping():  # the run's threads, set once
+        return _record(scene, sim, writer, args)
 
 
 def _record(scene: Scene, sim: Simulator, writer: TrajectoryWriter, args) -> int:
@@ -250,7 +252,7 @@ def _record(scene: Scene, sim: Simulator, writer: TrajectoryWriter, args) -> int
     handlers = {sig: signal.signal(sig, request_stop) for sig in (signal.SIGINT, signal.SIGTERM)}
     progress = Progress(total, sim.step_count, scene.dt, enabled=not args.quiet and sys.stderr.isatty(),
                         time_unit=unit(scene.units, "time"))  # fmt: skip
-    start_step, t0 = sim.step_count, time.perf_counter()
+    start_step = sim.step_count
     try:
         while sim.step_count < total and stop["signal"] is None:
             target = min((sim.step_count // every + 1) * every, total)
@@ -275,10 +277,10 @@ def _record(scene: Scene, sim: Simulator, writer: TrajectoryWriter, args) -> int
     progress.close()
     frames = writer.frames
     writer.close()
-    wall = time.perf_counter() - t0
     steps = sim.step_count - start_step
     energy, seconds = unit(scene.units, "energy"), unit(scene.units, "time")
-    speed = f"{steps} steps in {wall:.2f} s wall time ({steps / max(wall, 1e-9):,.0f} steps/s)"
+    timing = progress.timing(steps)  # the stepping and writing, not the preview below; compilation apart
+    speed = f"{steps} steps {timing}"
     if stop["signal"] is not None:
         paused = stop["signal"] == "pause"
         name = "paused" if paused else signal.Signals(stop["signal"]).name
@@ -306,8 +308,8 @@ def _record(scene: Scene, sim: Simulator, writer: TrajectoryWriter, args) -> int
     drift = (E[-1] - E0) / abs(E0) if E0 != 0 else float("nan")
     print(f"{scene.name}: {s.n} particles ({int(s.fixed.sum())} fixed), {len(s.terms)} terms: "
           + ", ".join(t.label for t in s.terms))  # fmt: skip
-    print(f"  {steps} steps of {scene.dt:.4g} {seconds} with {scene.integrator} in {wall:.2f} s wall time "
-          f"({steps / max(wall, 1e-9):,.0f} steps/s), t = {sim.time:.6g} {seconds}")  # fmt: skip
+    print(f"  {steps} steps of {scene.dt:.4g} {seconds} with {scene.integrator} {timing}, "
+          f"t = {sim.time:.6g} {seconds}")  # fmt: skip
     print(f"  energy {E0:.6g} {energy} -> {E[-1]:.6g} {energy} (relative drift {drift:+.3g})")
     print("  wrote " + ", ".join(str(p) for p in written) + f" ({frames} frames)")
     return 0
@@ -478,6 +480,7 @@ def main(argv: list[str] | None = None) -> int:
         if args.command is None:
             parser.print_help()
             return 0
+        watch_compilation(sys.stderr if sys.stderr.isatty() else None)  # says so once when kernels compile
         with np.errstate(all="ignore"), warnings.catch_warnings():
             # Floating-point trouble in the user's numbers shows up as the non-finite values that
             # validation and the simulator report in one line; NumPy's warnings would only add lines.

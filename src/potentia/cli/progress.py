@@ -1,10 +1,15 @@
-"""A progress bar for long runs, drawn on a terminal only."""
+"""A progress bar for long runs, drawn on a terminal only, and the speed a run reports at its end.
+
+Time spent compiling kernels (:func:`potentia._compile.compile_seconds`) is not stepping: the rates
+leave it out, and the closing line says it apart.
+"""
 
 from __future__ import annotations
 
 import sys
 import time
 
+from .._compile import compile_seconds
 from .._text import clock
 
 
@@ -32,6 +37,7 @@ class Progress:
         self.stream = stream or sys.stderr
         self.enabled = enabled
         self._t0 = time.perf_counter()
+        self._compiled0 = compile_seconds()
         self._last = 0.0
         self._step = start
 
@@ -44,7 +50,7 @@ class Progress:
             return
         self._last = now
         done = step - self.start
-        rate = done / max(now - self._t0, 1e-9)
+        rate = done / max(now - self._t0 - self.compiling(), 1e-9)
         eta = (self.total - step) / rate if rate > 0 else float("inf")
         frac = step / self.total if self.total else 1.0
         bar = "#" * int(24 * frac)
@@ -54,6 +60,21 @@ class Progress:
             f"ETA {eta_s}  "
         )
         self.stream.flush()
+
+    def compiling(self) -> float:
+        """Seconds spent compiling kernels since the bar was made."""
+        return compile_seconds() - self._compiled0
+
+    def timing(self, steps: int) -> str:
+        """How long the ``steps`` steps since the bar was made took, compilation apart.
+
+        For example "in 5.10 s wall time (94 steps/s)", followed by ", after 35.2 s compiling kernels
+        once" when kernels were compiled meanwhile.
+        """
+        compiling = self.compiling()
+        wall = time.perf_counter() - self._t0 - compiling
+        text = f"in {wall:.2f} s wall time ({steps / max(wall, 1e-9):,.0f} steps/s)"
+        return text + (f", after {compiling:.1f} s compiling kernels once" if compiling > 0 else "")
 
     def close(self) -> None:
         if self.enabled:

@@ -1,5 +1,8 @@
 """Previews of trajectory files, drawn with matplotlib (Agg, no display needed).
 
+Each figure is drawn on its own Agg canvas, outside pyplot: the user's backend and pyplot figures in
+the same process are left as they are.
+
 Strands and chains are drawn as polylines, cloth as the lines of its grid, other
 springs as segments, and anything else as points with trails. Frames are read
 one at a time from the file, so a large trajectory is never loaded whole. Above
@@ -13,18 +16,16 @@ from __future__ import annotations
 
 from pathlib import Path
 
-import matplotlib
+import numpy as np
+from matplotlib import animation
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.figure import Figure
+from mpl_toolkits.mplot3d.art3d import Line3DCollection
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-from matplotlib import animation  # noqa: E402
-from mpl_toolkits.mplot3d.art3d import Line3DCollection  # noqa: E402
-
-from .._text import unit  # noqa: E402
-from ..io import TrajectoryFile  # noqa: E402
-from ..io.atomic import replacing  # noqa: E402
-from ..io.topology import polylines, subsample  # noqa: E402
+from .._text import unit
+from ..io import TrajectoryFile
+from ..io.atomic import replacing
+from ..io.topology import polylines, subsample
 
 #: At most this many frames go into an animation (evenly spaced).
 MAX_FRAMES = 120
@@ -39,6 +40,13 @@ MAX_POINTS = 5_000
 def mp4_available() -> bool:
     """Whether an MP4 writer (ffmpeg on the PATH) is available to matplotlib."""
     return animation.writers.is_available("ffmpeg")
+
+
+def _figure(**kwargs) -> Figure:
+    """A figure on its own Agg canvas: pyplot neither knows it nor needs closing it."""
+    fig = Figure(**kwargs)
+    FigureCanvasAgg(fig)
+    return fig
 
 
 def _frame_indices(n_frames: int, limit: int) -> np.ndarray:
@@ -113,7 +121,7 @@ def render_animation(path, out, *, max_frames: int = MAX_FRAMES, fps: int | None
         if not np.all(np.isfinite(lo) & np.isfinite(hi)):
             lo, hi = -np.ones(3), np.ones(3)
         centre, half = (lo + hi) / 2, min(max((hi - lo).max() / 2, 1e-9), 1e300) * 1.05
-        fig = plt.figure(figsize=(6, 6), dpi=80)
+        fig = _figure(figsize=(6, 6), dpi=80)
         ax = fig.add_subplot(projection="3d")
         ax.set_xlim(centre[0] - half, centre[0] + half)
         ax.set_ylim(centre[1] - half, centre[1] + half)
@@ -161,7 +169,6 @@ def render_animation(path, out, *, max_frames: int = MAX_FRAMES, fps: int | None
                 pinned.set_data_3d(fx[:, 0], fx[:, 1], fx[:, 2])
                 clock.set_text(f"t = {f.times[i]:.4g} {unit(f.units, 'time')}")
                 writer.grab_frame()
-        plt.close(fig)
     return out
 
 
@@ -172,7 +179,8 @@ def plot_energy(path, out) -> Path:
         t, T, U = f.times, f.kinetic_energy, f.potential_energy
         name = f.parameters.get("scene_name", Path(path).stem)
         units = f.units
-    fig, ax = plt.subplots(figsize=(7, 4), dpi=100)
+    fig = _figure(figsize=(7, 4), dpi=100)
+    ax = fig.add_subplot()
     ax.plot(t, T, label="kinetic")
     ax.plot(t, U, label="potential")
     ax.plot(t, T + U, label="total", color="black", lw=1.5)
@@ -182,9 +190,6 @@ def plot_energy(path, out) -> Path:
     ax.grid(alpha=0.3)
     ax.legend()
     fig.tight_layout()
-    try:
-        with replacing(out) as tmp:
-            fig.savefig(tmp)
-    finally:
-        plt.close(fig)
+    with replacing(out) as tmp:
+        fig.savefig(tmp)
     return out

@@ -1,0 +1,99 @@
+"""Compile the kernels that a first run needs into Numba's cache, at install time: ``python -m potentia.warmup``.
+
+Each built-in scene is built and run for two steps the way ``potentia run`` runs it (a trajectory in a
+temporary folder, its first frame, steps, a frame appended), so every kernel those runs call is compiled
+and saved; a user's first ``potentia run`` then loads them from the cache. ``make`` runs it after
+installing. The scenes are split over two processes (disjoint sets, of about equal compile time);
+access to the cache is serialised between them (:func:`potentia._compile.serialise_cache_access`).
+
+The full head (3.2 million particles) is warmed at 400 strands: the kernels depend on the types of
+their arguments, not on the sizes, and 12,800 particles still take the multi-threaded paths.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import re
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+from ._compile import CompileWatch, serialise_cache_access
+
+#: The two disjoint sets, of about equal compile time on a fresh install (the strand solver's scenes
+#: share most of their kernels, and so do the others).
+GROUPS = (("hair", "head"), ("rope", "cloth", "lj", "orbit", "oscillator"))
+
+#: Replacements in a built-in scene's text that keep its kernels and make it quick to build.
+SMALLER = {"head": (r"(?m)^(strands\s*=\s*)\d+", r"\g<1>400")}
+
+STEPS = 2
+
+
+def warm(name: str, folder: Path) -> tuple[float, int]:
+    """Build the built-in scene ``name`` and run it as ``potentia run`` would for two steps, in ``folder``.
+
+    Returns the seconds spent compiling and the number of compilations.
+    """
+    from . import runs
+    from .io.h5md import acquire_lock
+    from .scenes import builtin_text, scene_from_text
+
+    text = builtin_text(name)
+    if name in SMALLER:
+        text = re.sub(*SMALLER[name], text, count=1)
+    with CompileWatch() as watch:
+        scene = scene_from_text(text, label=name, base_dir=folder, overrides={"steps": STEPS, "record_every": 1})
+        path = folder / f"{scene.name}.h5"
+        sim, writer = runs.start(scene, path, runs.run_parameters(scene), acquire_lock(path))
+        try:
+            for _ in range(STEPS):
+                sim.step()
+                runs.append(writer, sim)
+        finally:
+            writer.close()
+    return watch.seconds, watch.compilations
+
+
+def _warm_all(names, out) -> None:
+    serialise_cache_access()
+    with tempfile.TemporaryDirectory(prefix="potentia-warmup-") as tmp:
+        for name in names:
+            t0 = time.perf_counter()
+            seconds, count = warm(name, Path(tmp))
+            print(f"  {name}: {count} kernels compiled in {seconds:.1f} s ({time.perf_counter() - t0:.1f} s in all)",
+                  file=out, flush=True)  # fmt: skip
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Warm the cache for every built-in scene, over two processes; returns the exit code."""
+    parser = argparse.ArgumentParser(prog="python -m potentia.warmup", description=__doc__.splitlines()[0])
+    parser.add_argument("--scenes", help="comma-separated built-in scenes, in this process only (default: all, "
+                        "over two processes)")  # fmt: skip
+    args = parser.parse_args(argv)
+    if args.scenes:
+        _warm_all(args.scenes.split(","), sys.stdout)
+        return 0
+    from .scenes import builtin_names
+
+    first, second = GROUPS[0], GROUPS[1] + tuple(n for n in builtin_names() if n not in GROUPS[0] + GROUPS[1])
+    t0 = time.perf_counter()
+    print("potentia: compiling the kernels of the built-in scenes into the cache (once)", flush=True)
+    env = {**os.environ, "PYTHONUNBUFFERED": "1"}
+    other = subprocess.Popen([sys.executable, "-m", "potentia.warmup", "--scenes", ",".join(second)], env=env)
+    try:
+        _warm_all(first, sys.stdout)
+    finally:
+        rc = other.wait()
+    if rc:
+        print(f"potentia: the warm-up of {', '.join(second)} failed (exit code {rc})", file=sys.stderr)
+        return 1
+    print(f"potentia: kernels compiled and cached in {time.perf_counter() - t0:.1f} s", flush=True)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
