@@ -1,4 +1,6 @@
 # potentia: `make demo` and `make test` work on a fresh clone with Python >= 3.11 and make.
+# Installing (the stamp below) also compiles the built-in scenes' kernels into Numba's cache
+# (python -m potentia.warmup), so that a first run loads them instead of compiling.
 PYTHON ?= python3
 VENV   := .venv
 BIN    := $(VENV)/bin
@@ -11,10 +13,13 @@ $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
 	$(BIN)/python -m pip install --quiet -e '.[dev]'
+	$(BIN)/python -m potentia.warmup
 	@touch $(STAMP)
 
+# The suite over every core (pytest-xdist; make test PYTEST_WORKERS=0 runs it in one process).
+PYTEST_WORKERS ?= auto
 test: $(STAMP)
-	$(BIN)/python -m pytest
+	$(BIN)/python -m pytest -n $(PYTEST_WORKERS)
 
 demo: $(STAMP)
 	$(BIN)/potentia run hair --out out --force

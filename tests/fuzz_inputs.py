@@ -20,6 +20,7 @@ import re
 import tomllib
 from collections import defaultdict
 
+from fuzz_runner import ESCAPE
 from hypothesis import HealthCheck, Phase, settings
 from hypothesis import strategies as st
 
@@ -178,7 +179,7 @@ NUMBERS = [0, -1, 1, 0.0, -0.0, 1.0, -1.0, 0.5, 1e308, -1e308, 1.797693134862315
            -1e-300, 2**63 - 1, -(2**63), 2**31, 2**64, 3.4e38, 1e-30, 1e30]  # fmt: skip
 STRINGS = ["", "x", "nan", "inf", "1.0", "both", "none", "z", "y", "scene.toml", "model.hair", ".", "..", "/",
            "nowhere.npy", "/dev/null", "a\x00b", "tab\there", "\u00e9\U0001f600", "x" * 300]  # fmt: skip
-NAMES = ["/tmp/x", "@ROOT@/abs", "a/b", "../../x", "../../../x", "", ".", "..", "a\x00b", "tab\there", "x" * 300,
+NAMES = [ESCAPE, "@ROOT@/abs", "a/b", "../../x", "../../../x", "", ".", "..", "a\x00b", "tab\there", "x" * 300,
          "-rf", "con", "a\\b", " ", "nul\n", "\u00e9t\u00e9", "x.h5", "out", "scene.toml"]  # fmt: skip
 OTHER = [True, False, [], [[]], [[], []], [1.0, 2.0], [0.0, 0.0, 0.0], [INF, NAN, 0.0], [1e308, 1e308, 1e308],
          [[0.0, 0.0, 0.0]], [[0, 1]], [[0, 0]], [[-1, 0]], [[0, 2**63 - 1]], [0, "x", 1.0], {}, {"a": 1},

@@ -47,8 +47,11 @@ from pathlib import Path
 NEST = ("n1", "n2", "n3", "n4")
 #: Written in scene text, replaced by the case's root folder (an absolute path that can be checked).
 ROOT_TOKEN = "@ROOT@"
-#: Absolute paths outside every case's root that scene names such as "/tmp/x" point at: none may appear.
-WATCHED = tuple(f"/tmp/x{suffix}" for suffix in (".h5", ".gif", ".mp4", "_energy.png", ".usdc", ".pvd"))
+#: An absolute path outside every case's root, a scene name among the fuzzed ones; its own in each test
+#: process, so that parallel test workers (and other test runs) do not see each other's files.
+ESCAPE = f"{tempfile.gettempdir()}/potentia-fuzz-{os.getpid()}-x"
+#: The files a scene named ESCAPE would write: none may appear.
+WATCHED = tuple(f"{ESCAPE}{suffix}" for suffix in (".h5", ".gif", ".mp4", "_energy.png", ".usdc", ".pvd"))
 #: Extra address space a child may take beyond the worker's, so that an absurd size
 #: fails with MemoryError instead of exhausting the machine.
 EXTRA_MEMORY = 4 << 30

@@ -11,7 +11,7 @@ from pathlib import Path
 
 import numpy as np
 from fuzz_inputs import NAMES, NUMBERS, dumps, same, values
-from fuzz_runner import Case, run_cases, violations, worker
+from fuzz_runner import ESCAPE, Case, run_cases, violations, worker
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -83,7 +83,7 @@ def test_crashes_hangs_and_stray_files_are_reported():
         Case([], exec="import sys\nsys.stderr.write('one\\ntwo\\n')\nraise SystemExit(2)"),
         Case([], exec="raise ValueError('boom')"),
         Case([], exec="import os\nos.remove('input.txt')", files={"input.txt": "x"}),
-        Case([], exec="open('/tmp/x.h5', 'w').close()"),  # a scene named "/tmp/x" would write there
+        Case([], exec=f"open({ESCAPE + '.h5'!r}, 'w').close()"),  # a scene named ESCAPE would write there
     ]
     crash, hang, stray, two_lines, traceback, removed, absolute = run_cases(cases)
     assert crash.signal == signal.SIGSEGV and violations(crash)
@@ -92,7 +92,7 @@ def test_crashes_hangs_and_stray_files_are_reported():
     assert violations(two_lines) == ["exit 2 with 2 lines on stderr, not one"]
     assert traceback.code == 1 and "a traceback on stderr" in violations(traceback)
     assert removed.changed == ["n1/n2/n3/n4/input.txt"]
-    assert absolute.outside == ["/tmp/x.h5"] and not Path("/tmp/x.h5").exists()
+    assert absolute.outside == [ESCAPE + ".h5"] and not Path(ESCAPE + ".h5").exists()
 
 
 @settings(max_examples=60, deadline=None, derandomize=True, database=None)

@@ -1,0 +1,45 @@
+"""Settings of the whole suite, which ``make test`` runs over every core with pytest-xdist.
+
+- Numba's cache is shared by the workers (and by the ``potentia`` processes the tests start, which
+  lock it themselves): its index is read and written under a file lock, so that two workers compiling
+  the same kernel at once cannot leave an index that names the other's machine code
+  (:func:`potentia._compile.serialise_cache_access`).
+- Tests that share a costly fixture run on one worker: the sweep tests share one Dask cluster
+  (``tests/sweep/conftest.py``), and a module's module-scoped fixtures (the kill campaign's reference
+  runs, a fuzz test's worker) are built once; ``--dist loadgroup`` keeps each group on one worker.
+"""
+
+from __future__ import annotations
+
+import pytest
+
+#: Folders and files whose tests run on one worker, as one group.
+GROUPS = {"tests/sweep/": "sweep"}
+
+
+def pytest_configure(config):
+    from potentia._compile import serialise_cache_access
+
+    serialise_cache_access()
+
+
+def pytest_collection_modifyitems(config, items):
+    for item in items:
+        path = item.nodeid.split("::")[0]
+        group = next((g for prefix, g in GROUPS.items() if path.startswith(prefix)), None)
+        if group is None and _module_fixtures(item):
+            group = path
+        if group is not None:
+            item.add_marker(pytest.mark.xdist_group(group))
+
+
+def _module_fixtures(item) -> bool:
+    """Whether the test uses a fixture that is built once per module or class (and would be built on each worker)."""
+    info = getattr(item, "_fixtureinfo", None)
+    if info is None:
+        return False
+    for name in info.names_closure:
+        for definition in info.name2fixturedefs.get(name, ()):
+            if definition.scope in ("module", "class", "package"):
+                return True
+    return False
