@@ -19,7 +19,7 @@ $(STAMP): pyproject.toml
 # The suite over every core (pytest-xdist; make test PYTEST_WORKERS=0 runs it in one process).
 PYTEST_WORKERS ?= auto
 test: $(STAMP)
-	$(BIN)/python -m pytest -n $(PYTEST_WORKERS)
+	$(BIN)/python -m pytest -n $(PYTEST_WORKERS) --dist loadgroup
 
 demo: $(STAMP)
 	$(BIN)/potentia run hair --out out --force

@@ -14,13 +14,16 @@ class Integrator:
     An integrator sees only the system's state (``x``, ``v``), its masses and
     fixed mask, and its derivative evaluations (``accelerations``, and for
     implicit methods ``forces`` and ``jacobians``). Subclasses override
-    :meth:`advance`, which returns the new state without changing the system;
-    the :class:`~potentia.Simulator` checks it, puts the driven particles
-    where their motion is at the step's end, and commits it. Fixed and driven
-    particles have zero acceleration (``ParticleSystem.accelerations``), so an
-    integrator never moves a fixed one. The system's ``time`` is the step's
-    start; an integrator that evaluates at another time sets it first
-    (:func:`at`), and the simulator sets it back.
+    :meth:`advance`, which returns the new state without changing the
+    system's state (``x``, ``v``); the :class:`~potentia.Simulator` checks
+    it, puts the driven particles where their motion is at the step's end,
+    and commits it. Fixed and driven particles have zero acceleration
+    (``ParticleSystem.accelerations``), so an integrator never moves a fixed
+    one. The system's ``time`` is the step's start when :meth:`advance` is
+    called; an integrator that evaluates at another time sets ``system.time``
+    to it first (:func:`at`; implicit Euler evaluates at the step's end), and
+    leaves it there: the simulator sets it back to the step's start, and then
+    to the step's end once the new state is committed.
 
     The explicit integrators work in buffers kept between steps
     (:meth:`buffer`), so a step allocates nothing proportional to the system.
@@ -35,7 +38,9 @@ class Integrator:
     def advance(self, system: ParticleSystem, dt: float) -> tuple[np.ndarray, np.ndarray]:
         """Return (x1, v1), the state one step of ``dt`` after the system's state.
 
-        The arrays may be the integrator's own buffers, overwritten by the next step.
+        The arrays may be the integrator's own buffers, overwritten by the next step. The system's
+        ``x`` and ``v`` are not changed; its ``time`` may be, to the time of the last evaluation
+        (the caller, :class:`~potentia.Simulator`, restores it).
         """
         raise NotImplementedError(f"{type(self).__name__} must override advance(system, dt)")
 

@@ -108,6 +108,11 @@ class ImplicitEuler(Integrator):
         self._pattern: tuple | None = None
 
     def advance(self, system, dt):
+        """(x1, v1) one backward Euler step after the system's state; ``system.time`` is left at the step's end.
+
+        The forces are evaluated at the step's end, so ``system.time`` is moved there first and left
+        there (the :class:`~potentia.Simulator` sets it back); ``x`` and ``v`` are not changed.
+        """
         system.time += dt  # backward Euler evaluates at the step's end, f(x1, v1, t1), linearised at (x0, v0)
         dvp = self._prescribed_change(system, dt)
         if self.solver in ("auto", "strands"):
