@@ -28,7 +28,7 @@ demo: $(STAMP)
 fuzz: $(STAMP)
 	POTENTIA_FUZZ=long $(BIN)/python -m pytest tests/fuzz -q
 
-# A long SIGKILL campaign (make test kills 22 times): KILLS=N SEED=S.
+# A long SIGKILL campaign (make test kills 18 times and 3 times at chosen lines): KILLS=N SEED=S.
 KILLS ?= 200
 SEED ?= 1
 kills: $(STAMP)

@@ -3,9 +3,10 @@
 After each kill (``tests/kill_campaign.py`` has the checks): a trajectory file left behind opens, holds
 the reference's first frames, and ``potentia resume`` completes it bit for bit as one uninterrupted run;
 no file is left only if nothing else is; an export is absent or complete. The kill times come from a
-seeded RNG (``POTENTIA_KILLS_SEED``, default 0; ``POTENTIA_KILLS`` kills, default 36), over the whole
-lifetime of each command and, for a third of them, within 0.12 s after its first write (the file's
-creation). ``benchmarks/kills.py`` runs the same campaign with any number of kills.
+seeded RNG (``POTENTIA_KILLS_SEED``, default 0; ``POTENTIA_KILLS`` kills, default 18: every case at
+least once, a bounded sample for ``make test``), over the whole lifetime of each command and, for a
+third of them, within 0.12 s after its first write (the file's creation). ``make kills`` runs a long
+campaign of the same cases and checks (``benchmarks/kills.py``, 200 kills by default).
 """
 
 from __future__ import annotations
@@ -25,7 +26,7 @@ WEIGHTS = {
     "resume-paused-hair": 4, "resume-killed-rope": 3,
     "export-usd": 2, "export-vtk": 2, "export-hair": 2,
 }  # fmt: skip
-KILLS = int(os.environ.get("POTENTIA_KILLS", "36"))
+KILLS = int(os.environ.get("POTENTIA_KILLS", "18"))
 SEED = int(os.environ.get("POTENTIA_KILLS_SEED", "0"))
 
 
@@ -38,7 +39,7 @@ def test_random_sigkills_leave_resumable_trajectories_and_no_partial_export(camp
     t0 = time.monotonic()
     campaign.prepare(WEIGHTS)
     kills = campaign.plan(KILLS, SEED, WEIGHTS, early=1 / 3)
-    assert len(kills) >= 20 and {k.case for k in kills} == set(WEIGHTS)
+    assert len(kills) == KILLS and {k.case for k in kills} == set(WEIGHTS)
     results = campaign.execute_all(kills, workers=2)
     report = summary(results, wall=time.monotonic() - t0)
     print(report)
