@@ -23,9 +23,9 @@ from pathlib import Path
 
 from ._compile import CompileWatch, serialise_cache_access
 
-#: The two disjoint sets, of about equal compile time on a fresh install (the strand solver's scenes
-#: share most of their kernels, and so do the others).
-GROUPS = (("hair", "head"), ("rope", "cloth", "lj", "orbit", "oscillator"))
+#: The two disjoint sets, of about equal compile time on a fresh install: the strand solver's scenes
+#: (whose kernels are most of the compile time, and the same for all three), and the others.
+GROUPS = (("hair", "head", "rope"), ("lj", "cloth", "oscillator", "orbit"))
 
 #: Replacements in a built-in scene's text that keep its kernels and make it quick to build.
 SMALLER = {"head": (r"(?m)^(strands\s*=\s*)\d+", r"\g<1>400")}
