@@ -91,12 +91,18 @@ class CompileWatch(event.Listener):
         event.unregister("numba:compile", self)
 
 
+_held = threading.local()  # the cache folders this thread holds the lock of (a load may import, and load again)
+
+
 @contextlib.contextmanager
 def _locked(directory: str):
     """An exclusive lock on ``directory``'s cache files, across processes (none where flock is missing)."""
+    held = _held.__dict__.setdefault("folders", set())
     try:
         import fcntl
     except ImportError:  # not POSIX: Numba's own behaviour
+        fcntl = None
+    if fcntl is None or directory in held:
         yield
         return
     try:
@@ -106,8 +112,10 @@ def _locked(directory: str):
         return
     try:
         fcntl.flock(fd, fcntl.LOCK_EX)
+        held.add(directory)
         yield
     finally:
+        held.discard(directory)
         os.close(fd)  # releases the lock
 
 
