@@ -1,25 +1,21 @@
 """Explicit integrators allocate nothing proportional to the scene once running, in Python or in compiled code.
 
-Two measures, each shown to fail by the last tests, on terms whose compiled kernels allocate:
+Two measures (``tests/allocations.py``), each shown to fail by the last tests, on terms whose compiled
+kernels allocate; all measured in one fresh interpreter, where no other test's threads allocate:
 
-- tracemalloc's peak: the bytes of NumPy's arrays and of compiled code's arrays alive at once (Numba's
-  runtime allocates through CPython's raw allocator, which tracemalloc traces, on every thread). It
-  stays below 5 % of the state's bytes: no (n, 3) temporary is made.
-- Numba's runtime statistics: the number of allocations compiled code makes, whatever their size and
-  however briefly they live (many small arrays never raise the peak). Parallel kernels allocate a few
-  small scheduling arrays per call; the count per step is the same for a larger system: no allocation
-  per particle.
+- tracemalloc's peak, which sees NumPy's arrays and compiled code's: below 5 % of the state's bytes,
+  so no (n, 3) temporary is made.
+- the number of allocations compiled code makes (Numba's runtime statistics): parallel kernels
+  allocate a few small scheduling arrays per call, and the count per step is the same for a larger
+  system, so no allocation is made per particle.
 """
 
 from __future__ import annotations
 
-import tracemalloc
-from contextlib import contextmanager
-
 import numpy as np
 import pytest
+from allocations import allocations, in_child
 from numba import njit
-from numba.core.runtime import _nrt_python as nrt
 
 import potentia as pt
 from potentia.scenes import generators
@@ -38,24 +34,6 @@ def scene(side=SIDES[0]):
     return s
 
 
-@contextmanager
-def allocations():
-    """Measures a block: ``compiled``, the allocations made by compiled code; ``peak``, tracemalloc's peak bytes."""
-    seen = {}
-    enabled = nrt.memsys_stats_enabled()
-    nrt.memsys_enable_stats()
-    before = nrt.memsys_get_stats_alloc()
-    tracemalloc.start()
-    try:
-        yield seen
-    finally:
-        _, seen["peak"] = tracemalloc.get_traced_memory()
-        tracemalloc.stop()
-        seen["compiled"] = nrt.memsys_get_stats_alloc() - before
-        if not enabled:
-            nrt.memsys_disable_stats()
-
-
 def steady_state(s, integrator, steps=20):
     sim = pt.Simulator(s, 1e-4, integrator=integrator)
     sim.step(3)  # warm-up: compilation and the integrator's buffers
@@ -64,28 +42,43 @@ def steady_state(s, integrator, steps=20):
     return seen
 
 
-def check(integrator, extra=()):
-    """The two measures' failures for 20 steady-state steps of the two cloth sizes with the terms ``extra``."""
-    systems, seen = [], []
-    for side in SIDES:
-        s = scene(side)
-        for term in extra:
-            s.add(term)
-        systems.append(s)
-        seen.append(steady_state(s, integrator))
-    failures = []
-    state_bytes = systems[0].x.nbytes  # 240 kB: one (n, 3) temporary exceeds the bound, a few Python objects do not
-    if seen[0]["peak"] >= 0.05 * state_bytes:
-        failures.append(f"{seen[0]['peak']} bytes allocated at once during 20 steps ({state_bytes=})")
-    if seen[0]["compiled"] != seen[1]["compiled"]:
-        failures.append(f"compiled code made {seen[0]['compiled']} and {seen[1]['compiled']} allocations during "
-                        f"20 steps of {systems[0].n} and {systems[1].n} particles")  # fmt: skip
-    return failures
+INTEGRATORS = ["explicit_euler", "symplectic_euler", "verlet", "rk4"]
+#: The cases measured: each integrator alone, and verlet with each allocating kernel below.
+CASES = [(integrator, None) for integrator in INTEGRATORS] + [("verlet", "work-array"), ("verlet", "per-particle")]
 
 
-@pytest.mark.parametrize("integrator", ["explicit_euler", "symplectic_euler", "verlet", "rk4"])
-def test_steady_state_steps_allocate_nothing_proportional_to_the_system(integrator):
-    assert check(integrator) == []
+def measure_all() -> dict:
+    """Every case's measures at both sizes (run in a fresh interpreter by :func:`measured`)."""
+    out = {}
+    for integrator, kernel in CASES:
+        for side in SIDES:
+            s = scene(side)
+            if kernel is not None:
+                s.add(Pull(1e-3, KERNELS[kernel]))
+            out[f"{integrator} {kernel} {side}"] = {**steady_state(s, integrator), "n": s.n, "bytes": s.x.nbytes}
+    return out
+
+
+@pytest.fixture(scope="module")
+def measured():
+    return in_child(measure_all)
+
+
+def failures(measured, integrator, kernel=None) -> list[str]:
+    """What the two measures find wrong in 20 steady-state steps of the two cloth sizes."""
+    small, large = (measured[f"{integrator} {kernel} {side}"] for side in SIDES)
+    found = []
+    if small["peak"] >= 0.05 * small["bytes"]:  # 240 kB: one (n, 3) temporary exceeds it, a few objects do not
+        found.append(f"{small['peak']} bytes allocated at once during 20 steps (state: {small['bytes']} bytes)")
+    if small["compiled"] != large["compiled"]:
+        found.append(f"compiled code made {small['compiled']} and {large['compiled']} allocations during 20 steps "
+                     f"of {small['n']} and {large['n']} particles")  # fmt: skip
+    return found
+
+
+@pytest.mark.parametrize("integrator", INTEGRATORS)
+def test_steady_state_steps_allocate_nothing_proportional_to_the_system(measured, integrator):
+    assert failures(measured, integrator) == []
 
 
 @njit(cache=True)
@@ -122,11 +115,13 @@ class Pull(pt.Term):
         self.kernel(x, f, self.k)
 
 
-def test_the_peak_sees_a_compiled_kernel_that_makes_a_temporary_on_every_step():
-    (failure,) = check("verlet", [Pull(1e-3, _pull_with_a_work_array)])
-    assert "bytes allocated at once" in failure
+KERNELS = {"work-array": _pull_with_a_work_array, "per-particle": _pull_with_an_array_per_particle}
 
 
-def test_the_count_sees_a_compiled_kernel_that_allocates_per_particle():
-    (failure,) = check("verlet", [Pull(1e-3, _pull_with_an_array_per_particle)])
-    assert "allocations during 20 steps" in failure
+def test_the_peak_sees_a_compiled_kernel_that_makes_a_temporary_on_every_step(measured):
+    assert any("bytes allocated at once" in f for f in failures(measured, "verlet", "work-array"))
+
+
+def test_the_count_sees_a_compiled_kernel_that_allocates_per_particle(measured):
+    found = failures(measured, "verlet", "per-particle")
+    assert any("allocations during 20 steps" in f for f in found), found

@@ -2,12 +2,12 @@
 
 from __future__ import annotations
 
-import tracemalloc
 import warnings
 
 import numba
 import numpy as np
 import pytest
+from allocations import allocations, in_child
 
 import potentia as pt
 from potentia.integrators import _band
@@ -78,15 +78,19 @@ def test_bit_identical_across_runs_and_thread_counts():
         assert np.array_equal(a[0], b[0]) and np.array_equal(a[1], b[1])
 
 
-def test_a_step_allocates_nothing_proportional_to_the_scene():
+def strand_steps_allocations() -> dict:
+    """The allocations of 10 steps of the strand solver after 3 (run in a fresh interpreter: ``tests/allocations.py``)."""
     s = mixed_hair(strands=1000, points=16)
     sim = run(s, 3, solver="strands")  # warm-up: compilation and the plan's buffers
-    tracemalloc.start()
-    sim.step(10)
-    _, peak = tracemalloc.get_traced_memory()
-    tracemalloc.stop()
+    with allocations() as seen:
+        sim.step(10)
+    return {**seen, "bytes": s.x.nbytes}
+
+
+def test_a_step_allocates_nothing_proportional_to_the_scene():
+    seen = in_child(strand_steps_allocations)
     # 384 kB of state: one (n, 3) temporary would exceed the bound, a few Python objects per step do not
-    assert peak < 0.05 * s.x.nbytes, f"{peak} bytes allocated during 10 steps (state: {s.x.nbytes} bytes)"
+    assert seen["peak"] < 0.05 * seen["bytes"], f"{seen['peak']} bytes allocated during 10 steps ({seen['bytes']=})"
 
 
 def test_a_spring_between_strands_is_refused_by_name():
