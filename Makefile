@@ -28,11 +28,14 @@ demo: $(STAMP)
 fuzz: $(STAMP)
 	POTENTIA_FUZZ=long $(BIN)/python -m pytest tests/fuzz -q
 
-# A long SIGKILL campaign (make test kills 18 times and 3 times at chosen lines): KILLS=N SEED=S.
+# A long SIGKILL campaign: KILLS=N random kills (SEED=S), then a kill at every run of every line of a
+# periodic frame's write. make test kills 18 times at random, 3 times at chosen lines, and at each line's
+# first and last run in a periodic frame.
 KILLS ?= 200
 SEED ?= 1
 kills: $(STAMP)
 	$(BIN)/python benchmarks/kills.py --kills $(KILLS) --seed $(SEED)
+	POTENTIA_KILL_LINES=all $(BIN)/python -m pytest -q -n $(PYTEST_WORKERS) tests/io/test_h5md_images.py -k killed_in_a_frame
 
 bench: $(STAMP)
 	$(BIN)/python -m pip install --quiet -e '.[bench]'

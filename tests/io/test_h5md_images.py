@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 import signal
 import subprocess
 import sys
@@ -260,12 +261,22 @@ drag = 0.5\n[lattice]\nkind = "sc"\ncells = [3, 3, 3]\ndensity = 0.2\ntemperatur
 RUN = ["run", "box.toml", "--out", "out", "--quiet", "--no-preview"]
 
 
+#: POTENTIA_KILL_LINES=all (``make kills``): every run of every line; by default (``make test``) each line's
+#: first and last run in the frame: of the loop over the frame's datasets, before the first (the positions)
+#: and before the last (the images).
+ALL_RUNS = os.environ.get("POTENTIA_KILL_LINES", "").lower() == "all"
+
+
 def _kill_points() -> list[tuple[int, int]]:
-    """(line, hit) for every run of each line of append, from the checkpoint to the flush, and its return (0),
-    in the third frame of a periodic file: a kill between any two of the frame's writes, the images' among them."""
+    """(line, hit) for runs of each line of append, from the checkpoint to the flush, and its return (0), in
+    the third frame of a periodic file: a kill between two of the frame's writes, the images' among them."""
     runs, lines = append_line_runs(box=(1.0, 1.0, 1.0))
+
+    def chosen(n):  # of a line's n runs in a frame
+        return range(1, n + 1) if ALL_RUNS else sorted({1, n}) if n else []
+
     return [(line, 2 * runs[line] + k) for line in function_lines(APPEND) if line in lines or line == 0
-            for k in range(1, runs[line] + 1)]  # fmt: skip
+            for k in chosen(runs[line])]  # fmt: skip
 
 
 @pytest.fixture(scope="module")
