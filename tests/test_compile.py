@@ -141,3 +141,15 @@ def test_the_command_line_says_once_on_a_terminal_that_it_compiles():
     for tty, expected in ((True, NOTICE + "\n"), (False, "")):
         r = subprocess.run([sys.executable, "-c", code % tty], capture_output=True, text=True, check=True)
         assert r.stdout.strip() == repr(expected), r.stdout
+
+
+def test_the_warm_up_runs_a_built_in_scene_through_the_command_line(tmp_path):
+    from potentia import warmup
+    from potentia.io import TrajectoryFile
+
+    warmup.warm("oscillator", tmp_path)  # compiles what is not cached yet, loads the rest
+    with TrajectoryFile(tmp_path / "oscillator" / "oscillator.h5") as f:
+        assert list(f.steps) == [0, 1, 2]
+    assert warmup.warm("oscillator", tmp_path) == (0.0, 0)  # everything it needs is compiled now
+    grouped = [name for group in warmup.GROUPS for name in group]
+    assert len(grouped) == len(set(grouped))  # disjoint

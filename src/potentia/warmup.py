@@ -1,10 +1,10 @@
 """Compile the kernels that a first run needs into Numba's cache, at install time: ``python -m potentia.warmup``.
 
-Each built-in scene is built and run for two steps the way ``potentia run`` runs it (a trajectory in a
-temporary folder, its first frame, steps, a frame appended), so every kernel those runs call is compiled
-and saved; a user's first ``potentia run`` then loads them from the cache. ``make`` runs it after
-installing. The scenes are split over two processes (disjoint sets, of about equal compile time);
-access to the cache is serialised between them (:func:`potentia._compile.serialise_cache_access`).
+Each built-in scene is run for two steps by ``potentia run`` (into a temporary folder, without
+previews), so every kernel those runs call is compiled and saved; a user's first ``potentia run`` then
+loads them from the cache. ``make`` runs it after installing. The scenes are split over two processes
+(disjoint sets, of about equal compile time); access to the cache is serialised between them
+(:func:`potentia._compile.serialise_cache_access`).
 
 The full head (3.2 million particles) is warmed at 400 strands: the kernels depend on the types of
 their arguments, not on the sizes, and 12,800 particles still take the multi-threaded paths.
@@ -13,6 +13,8 @@ their arguments, not on the sizes, and 12,800 particles still take the multi-thr
 from __future__ import annotations
 
 import argparse
+import contextlib
+import io
 import os
 import re
 import subprocess
@@ -34,27 +36,23 @@ STEPS = 2
 
 
 def warm(name: str, folder: Path) -> tuple[float, int]:
-    """Build the built-in scene ``name`` and run it as ``potentia run`` would for two steps, in ``folder``.
+    """Run the built-in scene ``name`` for two steps with ``potentia run``, in ``folder``.
 
     Returns the seconds spent compiling and the number of compilations.
     """
-    from . import runs
-    from .io.h5md import acquire_lock
-    from .scenes import builtin_text, scene_from_text
+    from .cli import main
+    from .scenes import builtin_text
 
-    text = builtin_text(name)
+    source = name
     if name in SMALLER:
-        text = re.sub(*SMALLER[name], text, count=1)
-    with CompileWatch() as watch:
-        scene = scene_from_text(text, label=name, base_dir=folder, overrides={"steps": STEPS, "record_every": 1})
-        path = folder / f"{scene.name}.h5"
-        sim, writer = runs.start(scene, path, runs.run_parameters(scene), acquire_lock(path))
-        try:
-            for _ in range(STEPS):
-                sim.step()
-                runs.append(writer, sim)
-        finally:
-            writer.close()
+        source = str(folder / f"{name}.toml")
+        Path(source).write_text(re.sub(*SMALLER[name], builtin_text(name), count=1))
+    argv = ["run", source, "--steps", str(STEPS), "--record-every", "1", "--out", str(folder / name), "--quiet",
+            "--no-preview", "--force"]  # fmt: skip
+    with CompileWatch() as watch, contextlib.redirect_stdout(io.StringIO()):
+        code = main(argv)
+    if code:
+        raise RuntimeError(f"potentia {' '.join(argv)} exited with {code}")
     return watch.seconds, watch.compilations
 
 
