@@ -1,4 +1,6 @@
 # potentia: `make demo` and `make test` work on a fresh clone with Python >= 3.11 and make.
+# Installing (the stamp below) also compiles the built-in scenes' kernels into Numba's cache
+# (python -m potentia.warmup), so that a first run loads them instead of compiling.
 PYTHON ?= python3
 VENV   := .venv
 BIN    := $(VENV)/bin
@@ -11,10 +13,13 @@ $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
 	$(BIN)/python -m pip install --quiet -e '.[dev]'
+	$(BIN)/python -m potentia.warmup
 	@touch $(STAMP)
 
+# The suite over every core (pytest-xdist; make test PYTEST_WORKERS=0 runs it in one process).
+PYTEST_WORKERS ?= auto
 test: $(STAMP)
-	$(BIN)/python -m pytest
+	$(BIN)/python -m pytest -n $(PYTEST_WORKERS) --dist loadgroup
 
 demo: $(STAMP)
 	$(BIN)/potentia run hair --out out --force
@@ -23,11 +28,14 @@ demo: $(STAMP)
 fuzz: $(STAMP)
 	POTENTIA_FUZZ=long $(BIN)/python -m pytest tests/fuzz -q
 
-# A long SIGKILL campaign (make test kills 22 times): KILLS=N SEED=S.
+# A long SIGKILL campaign: KILLS=N random kills (SEED=S), then a kill at every run of every line of a
+# periodic frame's write. make test kills 18 times at random, 3 times at chosen lines, and at each line's
+# first and last run in a periodic frame.
 KILLS ?= 200
 SEED ?= 1
 kills: $(STAMP)
 	$(BIN)/python benchmarks/kills.py --kills $(KILLS) --seed $(SEED)
+	POTENTIA_KILL_LINES=all $(BIN)/python -m pytest -q -n $(PYTEST_WORKERS) tests/io/test_h5md_images.py -k killed_in_a_frame
 
 bench: $(STAMP)
 	$(BIN)/python -m pip install --quiet -e '.[bench]'

@@ -17,6 +17,7 @@ import traceback
 import numpy as np
 
 from .. import __version__
+from .._compile import watch_compilation
 from .._text import one_line
 from ..io import TrajectoryFileError
 from ..scenes import SceneError
@@ -81,6 +82,7 @@ def main(argv: list[str] | None = None) -> int:
         # NumPy's floating-point warnings (overflow, invalid value) are known and harmless here: trouble
         # in the user's numbers shows up as the non-finite values that validation and the simulator report
         # in one line, and the warnings would only add lines. Every other warning is shown, once, in one line.
+        watch_compilation(sys.stderr if sys.stderr.isatty() else None)  # says so once when kernels compile
         with np.errstate(all="ignore"), shown_warnings():
             return COMMANDS[args.command](args)
     except (UsageError, SceneError, TrajectoryFileError) as exc:

@@ -36,4 +36,5 @@ def cmd_resume(args) -> int:
     print(f"resuming {args.file} at step {resumed.step} of {scene.steps} (t = {sim.time:.6g} "
           f"{unit(scene.units, 'time')})")  # fmt: skip
     args.out = args.file.parent
-    return record(scene, sim, resumed.writer, args)
+    with sim.stepping():  # the run's threads, set once
+        return record(scene, sim, resumed.writer, args)

@@ -5,7 +5,6 @@ from __future__ import annotations
 import argparse
 import signal
 import sys
-import time
 from pathlib import Path
 
 from .. import runs
@@ -81,7 +80,8 @@ def cmd_run(args) -> int:
         raise UsageError(f"{path} exists; pass --force to overwrite it, or choose another --out") from None
     except OSError as exc:
         raise UsageError(f"cannot write {path}: {exc.strerror or exc}") from None
-    return record(scene, sim, writer, args)
+    with sim.stepping():  # the run's threads, set once
+        return record(scene, sim, writer, args)
 
 
 def check_pause(args) -> None:
@@ -106,7 +106,7 @@ def record(scene: Scene, sim: Simulator, writer: TrajectoryWriter, args) -> int:
     handlers = {sig: signal.signal(sig, request_stop) for sig in (signal.SIGINT, signal.SIGTERM)}
     progress = Progress(total, sim.step_count, scene.dt, enabled=not args.quiet and sys.stderr.isatty(),
                         time_unit=unit(scene.units, "time"))  # fmt: skip
-    start_step, t0 = sim.step_count, time.perf_counter()
+    start_step = sim.step_count
     try:
         while sim.step_count < total and stop["signal"] is None:
             target = min((sim.step_count // every + 1) * every, total)
@@ -131,10 +131,10 @@ def record(scene: Scene, sim: Simulator, writer: TrajectoryWriter, args) -> int:
     progress.close()
     frames = writer.frames
     writer.close()
-    wall = time.perf_counter() - t0
     steps = sim.step_count - start_step
     energy, seconds = unit(scene.units, "energy"), unit(scene.units, "time")
-    speed = f"{steps} steps in {wall:.2f} s wall time ({steps / max(wall, 1e-9):,.0f} steps/s)"
+    timing = progress.timing(steps)  # the stepping and writing, not the preview below; compilation apart
+    speed = f"{steps} steps {timing}"
     if stop["signal"] is not None:
         paused = stop["signal"] == "pause"
         name = "paused" if paused else signal.Signals(stop["signal"]).name
@@ -161,8 +161,8 @@ def record(scene: Scene, sim: Simulator, writer: TrajectoryWriter, args) -> int:
     drift = (E[-1] - E0) / abs(E0) if E0 != 0 else float("nan")
     print(f"{scene.name}: {s.n} particles ({int(s.fixed.sum())} fixed), {len(s.terms)} terms: "
           + ", ".join(t.label for t in s.terms))  # fmt: skip
-    print(f"  {steps} steps of {scene.dt:.4g} {seconds} with {scene.integrator} in {wall:.2f} s wall time "
-          f"({steps / max(wall, 1e-9):,.0f} steps/s), t = {sim.time:.6g} {seconds}")  # fmt: skip
+    print(f"  {steps} steps of {scene.dt:.4g} {seconds} with {scene.integrator} {timing}, "
+          f"t = {sim.time:.6g} {seconds}")  # fmt: skip
     print(f"  energy {E0:.6g} {energy} -> {E[-1]:.6g} {energy} (relative drift {drift:+.3g})")
     print("  wrote " + ", ".join(str(p) for p in written) + f" ({frames} frames)")
     return 0
