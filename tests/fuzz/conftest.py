@@ -17,48 +17,16 @@ inputs and the settings: ``tests/fuzz_inputs.py``.
 
 from __future__ import annotations
 
-import os
-
 import pytest
-
-_seconds = {"total": 0.0}
-#: Each fuzz test's summary line, as its report carries it (under pytest-xdist the tallies live in the
-#: workers, and only the reports reach the process that prints the summary).
-_lines: dict[str, str] = {}
 
 
 @pytest.fixture(autouse=True)
 def _report_the_tally(request):
+    """The test's summary line goes with its report: under pytest-xdist the tallies live in the workers, and
+    only the reports reach the process that prints the summary (``tests/conftest.py``)."""
     from fuzz_inputs import Tally
 
     yield
     tally = Tally.all.get(request.node.name)
     if tally is not None and tally.examples:
         request.node.user_properties.append(("potentia-fuzz", (tally.cases, tally.line())))
-
-
-def pytest_runtest_logreport(report):
-    if "fuzz/" in report.nodeid:  # setup, call and teardown of the fuzz tests
-        _seconds["total"] += report.duration
-    for key, value in report.user_properties:
-        if key == "potentia-fuzz":
-            _lines[report.nodeid] = value
-
-
-def pytest_terminal_summary(terminalreporter, exitstatus, config):
-    from fuzz_inputs import LONG
-
-    if not _lines:
-        return
-    lines = [line for _, line in _lines.values()]
-    total = sum(cases for cases, _ in _lines.values())
-    lines.append(
-        f"fuzz total: {total} cases, the fuzz tests took {_seconds['total']:.1f} s ({'long' if LONG else 'bounded'} mode)"
-    )
-    terminalreporter.section("potentia fuzz")
-    for line in lines:
-        terminalreporter.write_line(line)
-    path = os.environ.get("POTENTIA_FUZZ_LOG")
-    if path:
-        with open(path, "a") as fh:
-            fh.write("\n".join(lines) + "\n")
