@@ -27,6 +27,9 @@ GROUPS = {"tests/sweep/": "sweep"}
 def pytest_configure(config):
     from potentia._compile import serialise_cache_access
 
+    # pytest-xdist registers the mark only when it distributes; a run in one process (-p no:xdist) knows it too
+    config.addinivalue_line("markers", "xdist_group(name): run the tests of one group on one worker")
+
     serialise_cache_access()
 
 

@@ -140,8 +140,10 @@ def test_ctrl_c_stops_the_sweep_with_130_and_the_same_command_continues_it(tmp_p
     stiffness = [500.0, 1000.0]
     args = ["sweep", "rope", "--vary", "rope.stiffness=" + ",".join(map(str, stiffness)), "--steps", str(STEPS),
             "--out", str(out), "--no-preview"]  # fmt: skip
+    # SIGINT as on a terminal: a suite started from a background job inherits it ignored, which a child keeps
     p = subprocess.Popen([sys.executable, "-m", "potentia", *args, "--workers", "1"], stdout=subprocess.PIPE,
-                         stderr=subprocess.PIPE, text=True, start_new_session=True)  # fmt: skip
+                         stderr=subprocess.PIPE, text=True, start_new_session=True,
+                         preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))  # fmt: skip
     try:
         first = out / f"rope.stiffness={stiffness[0]}_seed=0" / "rope.h5"
         end = time.monotonic() + 240
