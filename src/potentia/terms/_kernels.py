@@ -64,7 +64,9 @@ def image_box(box) -> np.ndarray:
     if box is None:
         return OPEN_SPACE
     edges = np.asarray(box, dtype=np.float64)
-    return np.ascontiguousarray(np.stack([edges, 1.0 / edges]))
+    out = np.ascontiguousarray(np.stack([edges, 1.0 / edges]))
+    out.flags.writeable = False  # read-only as OPEN_SPACE is: one compiled specialisation of each kernel, not two
+    return out
 
 
 @njit(cache=True, inline="always")
