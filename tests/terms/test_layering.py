@@ -15,7 +15,20 @@ import potentia
 
 SRC = Path(potentia.__file__).parent
 #: The modules above the terms: the system and everything built on it.
-ABOVE = ("system", "simulator", "integrators", "io", "scenes", "cli", "runs", "sweep", "viz", "diagnostics")
+ABOVE = (
+    "system",
+    "simulator",
+    "integrators",
+    "io",
+    "scenes",
+    "cli",
+    "runs",
+    "sweep",
+    "viz",
+    "diagnostics",
+    "conformance",
+    "warmup",
+)
 LOWER = sorted([*(SRC / "terms").glob("*.py"), SRC / "motion.py", SRC / "assembly.py", SRC / "_validate.py"])
 
 
