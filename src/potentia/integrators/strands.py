@@ -196,9 +196,10 @@ class _Family:
         self.copied = len(lows) > 1 or self.order is not None
         self.indices = [_indices(r) for r in records]  # what the layout was made for
         self.profiles = [getattr(r, "profile", None) for r in records]
-        #: each pair's profile, in strand order (pairs only), laid out once
-        self.kinds = self.arrays([(np.full(len(i[0]), p if p is not None else -1, dtype=np.int64),)
-                                  for i, p in zip(self.indices, self.profiles, strict=True)])[0]  # fmt: skip
+        #: each pair's profile, in strand order, laid out once (None for a family without profiles: bends)
+        self.kinds = None
+        if isinstance(records[0], RadialPairs):
+            self.kinds = self.arrays([(np.full(len(r.k), r.profile, dtype=np.int64),) for r in records])[0]
 
     def same_layout(self, records: list) -> bool:
         """Whether ``records`` hold the elements the family was laid out for (the same or equal index arrays)."""
