@@ -6,7 +6,7 @@ VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed-stamp
 
-.PHONY: test demo bench fuzz kills lint format clean
+.PHONY: test demo bench fuzz kills lint format clean docs
 
 $(STAMP): pyproject.toml
 	@$(PYTHON) -c 'import sys; sys.exit(0 if sys.version_info >= (3, 11) else "potentia needs Python >= 3.11; set PYTHON=python3.11")'
@@ -39,6 +39,16 @@ kills: $(STAMP)
 	$(BIN)/python benchmarks/kills.py --kills $(KILLS) --seed $(SEED) --timeout $(KILL_TIMEOUT)
 	POTENTIA_KILL_LINES=all $(BIN)/python -m pytest -q -n $(PYTEST_WORKERS) tests/io/test_h5md_images.py -k killed_in_a_frame
 
+# The documentation site, into docs/_build/html, with warnings as errors; the gallery's examples run
+# (DOCS_GALLERY=cached reruns only the examples changed since the last build).
+DOCS_GALLERY ?= full
+DOCS_STAMP := $(VENV)/.docs-stamp
+$(DOCS_STAMP): $(STAMP)
+	$(BIN)/python -m pip install --quiet -e '.[docs]'
+	@touch $(DOCS_STAMP)
+docs: $(DOCS_STAMP)
+	POTENTIA_DOCS_GALLERY=$(DOCS_GALLERY) MPLBACKEND=Agg $(BIN)/python -m sphinx -W --keep-going -b html docs docs/_build/html
+
 bench: $(STAMP)
 	$(BIN)/python -m pip install --quiet -e '.[bench]'
 	$(BIN)/python benchmarks/bench.py
@@ -52,4 +62,4 @@ format: $(STAMP)
 	$(BIN)/ruff check --fix src tests
 
 clean:
-	rm -rf $(VENV) out .pytest_cache
+	rm -rf $(VENV) out .pytest_cache docs/_build docs/auto_examples docs/api/generated

@@ -146,6 +146,88 @@ class Term:
         raise NotImplementedError(f"{type(self).__name__} lists rest parameters but does not override "
                                   "set_rest(name, values) (see potentia.Term)")  # fmt: skip
 
+    #: The names of the term's parameters that :func:`potentia.gradients` can differentiate with respect to
+    #: (``stiffness``, ``damping``, ``rest_length``, ``epsilon``, ...). A term that lists one also overrides
+    #: :meth:`parameter_derivatives` and :meth:`set_parameter`; :meth:`get_parameter` reads the attribute of
+    #: the same name.
+    parameters: tuple[str, ...] = ()
+
+    def get_parameter(self, name: str) -> np.ndarray:
+        """A copy of the parameter ``name`` (one of :attr:`parameters`), in its own shape and units.
+
+        Parameters
+        ----------
+        name : str
+            One of :attr:`parameters`.
+
+        Returns
+        -------
+        ndarray
+            The parameter's values, shaped as the term holds them (a scalar gives shape ``()``).
+
+        Raises
+        ------
+        ValueError
+            If the term has no parameter ``name``.
+        """
+        self._check_parameter(name)
+        return np.array(getattr(self, name), dtype=float)
+
+    def parameter_derivatives(self, name: str, x: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The exact derivatives of the term's forces with respect to one parameter, entry by entry.
+
+        Entry e of the flattened parameter (C order, p entries) moves the forces on the particles
+        ``elements[e]`` only; a parameter that moves every particle (a scalar ε) has one row listing them all.
+
+        Parameters
+        ----------
+        name : str
+            One of :attr:`parameters`.
+        x : (n, 3) float64
+            Positions (m).
+        v : (n, 3) float64
+            Velocities (m/s).
+
+        Returns
+        -------
+        elements : (p, q) int64
+            The particles whose forces entry e moves; a negative index means "no particle".
+        D : (p, q, 3) float64
+            D[e, α] = ∂f_{elements[e, α]} / ∂θ_e (N per unit of the parameter).
+
+        Raises
+        ------
+        ValueError
+            If the term has no parameter ``name``.
+        """
+        self._check_parameter(name)
+        raise NotImplementedError(f"{type(self).__name__} lists the parameter {name!r} but does not override "
+                                  "parameter_derivatives(name, x, v) (see potentia.Term)")  # fmt: skip
+
+    def set_parameter(self, name: str, values) -> None:
+        """Set the parameter ``name`` (one of :attr:`parameters`) to ``values``, shaped as :meth:`get_parameter`.
+
+        Parameters
+        ----------
+        name : str
+            One of :attr:`parameters`.
+        values : array_like
+            The new values, in the parameter's units; every solver reads them afresh.
+
+        Raises
+        ------
+        ValueError
+            If the term has no parameter ``name`` or the values are of the wrong shape or not finite.
+        """
+        self._check_parameter(name)
+        raise NotImplementedError(f"{type(self).__name__} lists the parameter {name!r} but does not override "
+                                  "set_parameter(name, values) (see potentia.Term)")  # fmt: skip
+
+    def _check_parameter(self, name: str) -> None:
+        if name not in self.parameters:
+            has = f"it has {', '.join(self.parameters)}" if self.parameters else "it has none"
+            raise ValueError(f"{self.label}: no parameter {name!r} to differentiate; {has}")
+
     def bind(self, system: ParticleSystem) -> None:
         """Validate the term against ``system``; called by ``ParticleSystem.add``."""
 
