@@ -77,13 +77,13 @@ def check_derivatives(
     - ∂f/∂x and ∂f/∂v (exact, ``definite=False``) against central
       differences of the term's forces in x and in v.
 
-    The error is max|analytic − numeric| / max(max|analytic|, max|numeric|,
+    The error is max‖analytic − numeric‖ / max(max‖analytic‖, max‖numeric‖,
     floor) over all entries, and for the position derivatives the smallest of
     the errors at the step h, h / 10 and h / 100 (the smaller steps only when
     h fails): truncation error, which short elements or nearly straight bends
     with a rest angle make large at h, falls 100-fold per refinement, while a
     wrong derivative does not improve. The floor is 1e-3 of the term's own scale
-    (max|∂f/∂x| · extent for forces, max|f| / extent for ∂f/∂x, max|f| /
+    (max‖∂f/∂x‖ · extent for forces, max‖f‖ / extent for ∂f/∂x, max‖f‖ /
     speed for ∂f/∂v), so that a term at rest, whose forces vanish, is not
     failed for the O(h²) differencing noise around zero. Up to ``FULL_CHECK_LIMIT`` degrees
     of freedom every entry is compared; above it, the Jacobians are applied

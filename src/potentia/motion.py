@@ -448,7 +448,7 @@ def _log(q: np.ndarray) -> np.ndarray:
 
 
 def _exp(r: np.ndarray) -> np.ndarray:
-    """Rodrigues' formula: exp([r]×) = I + (sin θ / θ) [r]× + (2 sin²(θ/2) / θ²) [r]×², θ = |r|."""
+    """Rodrigues' formula: exp([r]×) = I + (sin θ / θ) [r]× + (2 sin²(θ/2) / θ²) [r]×², θ = ‖r‖."""
     theta2 = float(r @ r)
     if theta2 < SMALL_ANGLE * SMALL_ANGLE:
         a = 1.0 - theta2 / 6.0 + theta2 * theta2 / 120.0

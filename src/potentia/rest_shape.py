@@ -10,7 +10,7 @@ at the given shape, with zero velocity, balance on every free particle:
 where f_int are the forces of the terms with rest parameters (:attr:`potentia.Term.rest_parameters`:
 ``Spring``, ``BendSpring``, ``ElasticRod``) and f_ext those of every other term (gravity, fields,
 colliders in contact). The solve is a bounded, regularised nonlinear least-squares problem on θ,
-min |F(θ)|² / f² + λ² |θ − θ_groom|² / θ_s², by Levenberg–Marquardt steps with the exact sparse
+min ‖F(θ)‖² / f² + λ² ‖θ − θ_groom‖² / θ_s², by Levenberg–Marquardt steps with the exact sparse
 Jacobian ∂F/∂θ, which each term gives
 element by element (:meth:`potentia.Term.rest_derivatives`). The small λ picks, among the rest
 shapes that balance, the one nearest the groom. This is the approach of Hsu, Wang, Pan, Gao, Yuksel
@@ -47,9 +47,9 @@ class SagFreeReport:
     Attributes
     ----------
     residual : (S,) float64
-        Each strand's largest residual force |F_i| (N) over its free particles.
+        Each strand's largest residual force ‖F_i‖ (N) over its free particles.
     weight : (S,) float64
-        Each strand's largest external force |f_ext,i| (N), the scale of the residual.
+        Each strand's largest external force ‖f_ext,i‖ (N), the scale of the residual.
     parameters : int
         Rest parameters changed.
     evaluations : int
@@ -186,7 +186,7 @@ def _per_strand(values: np.ndarray, offsets: np.ndarray) -> np.ndarray:
 
 
 def _levenberg_marquardt(residual, jacobian, theta, lower, upper, budget: int, done) -> tuple[np.ndarray, int]:
-    """Minimise |r(θ)|² within bounds: Levenberg–Marquardt steps on the column-scaled Jacobian.
+    """Minimise ‖r(θ)‖² within bounds: Levenberg–Marquardt steps on the column-scaled Jacobian.
 
     Each step solves (J̃ᵀJ̃ + μ I) δ̃ = −J̃ᵀ r with J̃ = J S⁻¹ (S the columns' norms, so that a rest length
     against a stiff spring and an angle against a soft bend weigh alike) by a sparse direct solve, over

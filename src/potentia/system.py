@@ -246,7 +246,7 @@ class ParticleSystem:
         return float(sum(t.energy(x, v) for t in self._terms(terms)))
 
     def kinetic_energy(self, x=None, v=None) -> float:
-        """T = ½ Σ m_i |v_i|² (J)."""
+        """T = ½ Σ m_i ‖v_i‖² (J)."""
         _, v = self._state(x, v)
         return float(0.5 * np.dot(self.masses, np.einsum("ij,ij->i", v, v)))
 

@@ -14,7 +14,7 @@ from .base import Integrator, at, axpy
 class ExplicitEuler(Integrator):
     """Forward Euler: x1 = x0 + h v0, v1 = v0 + h a(x0, v0).
 
-    First order; gains energy on an oscillator (|1 + iωh| > 1).
+    First order; gains energy on an oscillator (the modulus of 1 + iωh exceeds 1).
     """
 
     name = "explicit_euler"
@@ -69,10 +69,12 @@ class VelocityVerlet(Integrator):
 
 
 class RK4(Integrator):
-    """The classical fourth-order Runge–Kutta method on (x, v)::
+    """The classical fourth-order Runge–Kutta method.
 
-    k1 = (v, a(x, v)),  k2 = F(y + h/2 k1),  k3 = F(y + h/2 k2),  k4 = F(y + h k3)
-    y1 = y + h/6 (k1 + 2 k2 + 2 k3 + k4)
+    On y = (x, v), with F(y) = (v, a(x, v)), a step of h is::
+
+        k1 = F(y),  k2 = F(y + h/2 k1),  k3 = F(y + h/2 k2),  k4 = F(y + h k3)
+        y1 = y + h/6 (k1 + 2 k2 + 2 k3 + k4)
     """
 
     name = "rk4"

@@ -1,7 +1,7 @@
 """Strands from their material: the same rod at any sampling.
 
 A strand is a polyline sampled at points p_0 … p_{P−1}, with segments of
-length ℓ_i = |p_{i+1} − p_i|. Its physics is that of an elastic rod of circular
+length ℓ_i = ‖p_{i+1} − p_i‖. Its physics is that of an elastic rod of circular
 cross-section (radius r, area A = π r², second moment I = π r⁴/4) made of a
 material of density ρ and Young's modulus E, so that the parameters of the
 elements follow from the sampling:

@@ -93,7 +93,7 @@ class Term:
     >>> s.forces()[0]
     array([1., 0., 0.])
 
-    An anchor spring U = k/2 |p_i − c|², with its exact Jacobian:
+    An anchor spring U = k/2 ‖p_i − c‖², with its exact Jacobian:
 
     >>> class Anchor(pt.Term):
     ...     def __init__(self, i, c, k):

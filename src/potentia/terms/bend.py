@@ -39,12 +39,12 @@ class TripleTerm(Term):
 class BendSpring(TripleTerm):
     """Bend spring U = k/2 (1 − cos(θ − θ0)) on triples, a = p1 − p0, b = p2 − p1 (note §6).
 
-    θ is the angle between the segments, cos θ = â·b̂ and sin θ = |â × b̂|.
+    θ is the angle between the segments, cos θ = â·b̂ and sin θ = ‖â × b̂‖.
     With the default θ0 = 0 this is the note's §6 hair bend spring
     U = k/2 (1 − â·b̂) ≈ k θ²/4 near straight, so the angular stiffness is
     k/2 per radian² there (NOTES.md), and the forces are the note's::
 
-        f0 = −k/(2|a|) (b̂ − (â·b̂) â),   f2 = k/(2|b|) (â − (â·b̂) b̂),   f1 = −f0 − f2
+        f0 = −k/(2‖a‖) (b̂ − (â·b̂) â),   f2 = k/(2‖b‖) (â − (â·b̂) b̂),   f1 = −f0 − f2
 
     A rest angle θ0 > 0 (a curly strand's rest shape, see :meth:`at_rest`)
     writes U = k/2 (1 − cos θ cos θ0 − sin θ sin θ0), a function of c = â·b̂

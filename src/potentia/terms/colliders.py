@@ -162,7 +162,7 @@ class Plane(_Collider):
 
 
 class Sphere(_Collider):
-    """Sphere collider keeping particles outside: C = |p − center| − radius.
+    """Sphere collider keeping particles outside: C = ‖p − center‖ − radius.
 
     The elastic part is the radial potential φ(r) = ks/2 (r − R)² of
     :class:`~potentia.terms.pair.RadialPair`, against the centre, and
@@ -234,7 +234,7 @@ class Sphere(_Collider):
         return x, v, self._all, c, vc, self._zero, kern.OPEN_SPACE, kern.CONTACT, self._p0, self._p1, kd
 
     def distance(self, x: np.ndarray) -> np.ndarray:
-        """r = |p − center| of every particle, shape (n,) (moving: to the centre at the system's time)."""
+        """r = ‖p − center‖ of every particle, shape (n,) (moving: to the centre at the system's time)."""
         self._follow()
         out = np.empty(len(x))
         kern.element_lengths(x, self._all, self._c, self._zero, kern.OPEN_SPACE, out)

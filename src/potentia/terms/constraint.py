@@ -22,7 +22,7 @@ class Constraint(Term):
     For each of m instances, ``function`` maps the positions of its k
     particles to r constraint values. The library forms::
 
-        U = ks/2 |C|²,    f = −Jᵀ (ks C + kd dC/dt),    dC/dt = J v,   J = ∂C/∂p
+        U = ks/2 ‖C‖²,    f = −Jᵀ (ks C + kd dC/dt),    dC/dt = J v,   J = ∂C/∂p
 
     and the Jacobians of NOTES.md ("Witkin constraint")::
 

@@ -49,7 +49,7 @@ class CutoffPair(Term):
 
     ::
 
-        U = Σ_{i<j, l_ij < rc} [φ(l_ij) − φ(rc) if shift else φ(l_ij)],   l_ij = |p_i − p_j|
+        U = Σ_{i<j, l_ij < rc} [φ(l_ij) − φ(rc) if shift else φ(l_ij)],   l_ij = ‖p_i − p_j‖
 
     with p_i − p_j the minimum image, d − L rint(d / L), in a periodic box. Forces and
     both Jacobians are those of U as truncated (∂f/∂v = 0), lifted from φ′ and φ″ as

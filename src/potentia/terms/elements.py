@@ -48,7 +48,7 @@ class Elements:
 class RadialPairs(Elements):
     """Pairs (k, l) with a radial potential φ(l) and damping along the pair (note §4 and §5).
 
-    With d = p_k − p_l, l = |d|, u = d / l and Δv = v_k − v_l, each pair exerts::
+    With d = p_k − p_l, l = ‖d‖, u = d / l and Δv = v_k − v_l, each pair exerts::
 
         f_k = −φ'(l) u − kd (u·Δv) u,   f_l = −f_k
 
@@ -112,7 +112,7 @@ class BendTriples(Elements):
 class SphereContact(Elements):
     """A sphere pushing every particle out: the one-sided spring φ = ks/2 min(r − R, 0)² (note §5).
 
-    r = |p − c| against the centre c moving at velocity v_c; the damping acts on
+    r = ‖p − c‖ against the centre c moving at velocity v_c; the damping acts on
     u·(v − v_c). Profile ``CONTACT`` of ``_kernels.axial_force_at`` and ``axial_blocks_at``.
 
     Attributes
@@ -178,7 +178,7 @@ class ParticleForces(Elements):
 
 @dataclass(frozen=True)
 class TwistQuads(Elements):
-    """Twist quadruples (p0, p1, p2, p3) of U = K/2 r², r = |a||b| sin(ψ − ψ0) (:class:`~potentia.ElasticRod`).
+    """Twist quadruples (p0, p1, p2, p3) of U = K/2 r², r = ‖a‖‖b‖ sin(ψ − ψ0) (:class:`~potentia.ElasticRod`).
 
     a = t0 × t1 and b = t1 × t2 are the curvature binormals at p1 and p2 (t_k the unit
     segments), ψ the dihedral angle from a to b about t1; r = S cos ψ0 − C sin ψ0 with

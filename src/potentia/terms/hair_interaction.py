@@ -196,7 +196,7 @@ class HairInteraction(Term):
     its forces need not sum to zero (they are the exact −∇U, so energy is conserved). Forces
     and Jacobians are piecewise smooth, with kinks where a particle crosses a cell face or a
     node crosses ρ0: :func:`~potentia.check_derivatives` agrees wherever no particle lies
-    within its difference step of a face. Far from the origin (|x| / h beyond about 10⁸) the
+    within its difference step of a face. Far from the origin (‖x‖ / h beyond about 10⁸) the
     fractional coordinates, and so the weights, lose precision.
 
     References

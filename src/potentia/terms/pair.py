@@ -1,4 +1,4 @@
-"""Pair potentials of the note's §4: U = Σ_e k_e φ(|p_k − p_l|).
+"""Pair potentials of the note's §4: U = Σ_e k_e φ(‖p_k − p_l‖).
 
 A pair term is written once, as the scalar profile φ(l) and its first two
 derivatives, and lifted to forces and Jacobian blocks by the shared kernels
@@ -48,14 +48,14 @@ class PairTerm(Term):
         return check.coefficient(value, f"{self.label}: {name}", self.size, **kw)
 
     def lengths(self, x: np.ndarray) -> np.ndarray:
-        """l_e = |p_k − p_l| for every pair, shape (m,)."""
+        """l_e = ‖p_k − p_l‖ for every pair, shape (m,)."""
         out = np.empty(self.size)
         kern.element_lengths(x, self._k, x, self._l, self._box, out)
         return out
 
 
 class RadialPair(PairTerm):
-    """A potential of the pair separation only: U = Σ_e φ_e(l_e), l = |p_k − p_l|.
+    """A potential of the pair separation only: U = Σ_e φ_e(l_e), l = ‖p_k − p_l‖.
 
     Forces and Jacobians follow from the note's §4 (chain rule through
     ∂l/∂p_k = uᵀ, and ∂u/∂p_k = P / l)::
@@ -124,7 +124,7 @@ class RadialPair(PairTerm):
 
 
 class PowerLaw(RadialPair):
-    """Power-law pair potential U = Σ k |p_k − p_l|^α (note §4, "Power law").
+    """Power-law pair potential U = Σ k ‖p_k − p_l‖^α (note §4, "Power law").
 
     ∂U/∂p_i = α k |d|^(α−1) (δ_ki − δ_li) ûᵀ (the note's last line; NOTES.md
     lists the typo in its first). With α = −1 and k = −G m_k m_l this is
@@ -151,7 +151,7 @@ class PowerLaw(RadialPair):
 
 
 class Distance(PowerLaw):
-    """Distance potential U = Σ k |p_k − p_l| (note §4, "Distance").
+    """Distance potential U = Σ k ‖p_k − p_l‖ (note §4, "Distance").
 
     ∂U/∂p_i = k (δ_ki − δ_li) ûᵀ. The power law with α = 1.
     """
@@ -163,7 +163,7 @@ class Distance(PowerLaw):
 class LinearPair(PairTerm):
     """A pair force linear in d = p_k − p_l and Δv = v_k − v_l (note §5, C = p_k − p_l).
 
-    U = Σ ks/2 |d|²,  f_k = −(ks d + kd Δv),  ∂f_k/∂p_k = −ks I,  ∂f_k/∂v_k = −kd I.
+    U = Σ ks/2 ‖d‖²,  f_k = −(ks d + kd Δv),  ∂f_k/∂p_k = −ks I,  ∂f_k/∂v_k = −kd I.
 
     No direction is involved, so it is exact at d = 0 (no degenerate case).
     With ``definite`` a negative ks (a repulsive DistanceSquared) is clamped at 0.
@@ -190,7 +190,7 @@ class LinearPair(PairTerm):
 
 
 class DistanceSquared(LinearPair):
-    """Distance-squared potential U = Σ k |p_k − p_l|² (note §4, "Distance squared").
+    """Distance-squared potential U = Σ k ‖p_k − p_l‖² (note §4, "Distance squared").
 
     ∂U/∂p_i = 2k (δ_ki − δ_li)(p_k − p_l)ᵀ: a zero-length spring of stiffness 2k.
 
@@ -228,7 +228,7 @@ def tournament(blocks: int) -> np.ndarray:
 
 
 class AllPairsPowerLaw(Term):
-    """The power law of note §4 between every two particles: U = Σ_{i<j} k w_i w_j |p_i − p_j|^α.
+    """The power law of note §4 between every two particles: U = Σ_{i<j} k w_i w_j ‖p_i − p_j‖^α.
 
     For n bodies under Newtonian gravity, k = −G and w = the masses; for
     charges, k = 1/(4π ε0) and w = the charges. Each pair is evaluated once, in

@@ -24,7 +24,7 @@ class ElasticRod(Term):
       length of the two segments), which is E I κ² ℓ̄ / 2 for a curvature κ = (θ − θ0)/ℓ̄;
     * **twist** on every interior segment, joining four points (``_twist_kernels``): with a, b
       the curvature binormals at the segment's two ends and ψ the dihedral angle between
-      them (the discrete torsion τ ℓ of the curve), U = K/2 r², r = |a||b| sin(ψ − ψ0), so
+      them (the discrete torsion τ ℓ of the curve), U = K/2 r², r = ‖a‖‖b‖ sin(ψ − ψ0), so
       that U ≈ G J ω (ψ − ψ0)² / (2 ℓ) near rest: the torsional energy G J τ² ℓ / 2 of a
       Kirchhoff rod whose material frame follows the curve's own (Frenet) frame.
 
@@ -41,8 +41,8 @@ class ElasticRod(Term):
     axis, so the twist stiffness fades with the rest curvature: with κ̄1, κ̄2 the rest curvatures
     at the segment's ends (sin θ0 / ℓ̄) and ρ = ``straight_radius``,
     ω = (κ̄1² κ̄2² / (κ̄1² κ̄2² + ρ⁻⁴))², which is 1 for curls of radius well below ρ and falls as
-    (κ̄ ρ)⁸ for straighter strands. K = G J ω / (ℓ1 |ā|² |b̄|²) with ℓ1 the segment's rest
-    length and |ā||b̄| the rest product of the bends' sines. At the short scale of one
+    (κ̄ ρ)⁸ for straighter strands. K = G J ω / (ℓ1 ‖ā‖² ‖b̄‖²) with ℓ1 the segment's rest
+    length and ‖ā‖‖b̄‖ the rest product of the bends' sines. At the short scale of one
     segment the Frenet frame is stiffer than a rod's material frame (which can twist a little
     to let a bend turn); for a uniformly deformed helix the two are the same, and the
     extension of a coil spring under load matches Kirchhoff's closed form

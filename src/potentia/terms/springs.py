@@ -11,7 +11,7 @@ from .pair import LinearPair, RadialPair
 class ZeroLengthSpring(LinearPair):
     """Zero-rest-length damped spring, C = p_k − p_l (note §5).
 
-    U = ks/2 |p_k − p_l|², and the Witkin force f = −Jᵀ(ks C + kd dC/dt)::
+    U = ks/2 ‖p_k − p_l‖², and the Witkin force f = −Jᵀ(ks C + kd dC/dt)::
 
         f_i = −(δ_ki − δ_li)(ks (p_k − p_l) + kd (v_k − v_l))
 
@@ -30,7 +30,7 @@ class ZeroLengthSpring(LinearPair):
 
 
 class Spring(RadialPair):
-    """Damped spring with rest length, C = |p_k − p_l| − L (note §5).
+    """Damped spring with rest length, C = ‖p_k − p_l‖ − L (note §5).
 
     U = ks/2 (l − L)² (profile ``SPRING`` of ``_kernels.radial_profile``), and::
 

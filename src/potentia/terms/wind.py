@@ -54,13 +54,13 @@ class Gust:
       amplitude along a body diagonal (±1, ±1, ±1)/√3 of random signs and its wave
       vector random, perpendicular to it. Either way every mode is transverse
       (a_j ⊥ k_j) and Σ_j â_{j,a}² = modes/3 for each component a.
-    - Spectrum: |k_j| = (2π / length_scale) 2^s_j and ω_j = (2π / time_scale) 2^r_j,
+    - Spectrum: ‖k_j‖ = (2π / length_scale) 2^s_j and ω_j = (2π / time_scale) 2^r_j,
       with s_j, r_j uniform in [−1/2, 1/2] (a band of one octave, :data:`BAND`,
       around each scale); phases φ_j uniform in [0, 2π). Every mode carries the same
-      energy: |a_j| = amplitude √(6 / modes).
+      energy: ‖a_j‖ = amplitude √(6 / modes).
     - Normalisation: averaged over space and time the cross terms of distinct modes
       vanish and cos² averages to 1/2, so the mean square of component a is
-      Σ_j |a_j|² â_{j,a}² / 2 = amplitude² (modes/3) (6/modes) / 2 = amplitude²:
+      Σ_j ‖a_j‖² â_{j,a}² / 2 = amplitude² (modes/3) (6/modes) / 2 = amplitude²:
       each component has RMS ``amplitude`` and mean 0.
 
     Parameters
@@ -182,7 +182,7 @@ class Wind(Term):
     term gives only ∂f/∂v = −c I, symmetric negative semi-definite, and drops ∂f/∂x:
     this is what the wind's x-dependence costs implicit Euler, which then sees the
     change of the gust over a step's displacement only at the next step (explicitly).
-    That is harmless while h² c |∇u| / m ≪ 1, with |∇u| ~ amplitude 2π / length_scale,
+    That is harmless while h² c ‖∇u‖ / m ≪ 1, with ‖∇u‖ ~ amplitude 2π / length_scale,
     and loses accuracy when particles cross a length scale in a few steps. Without a
     gust ∂f/∂x = 0 and nothing is dropped.
 
