@@ -93,23 +93,53 @@ class JacobianAccumulator:
         self._parts: dict[str, list[_Part]] = {"dfdx": [], "dfdv": []}
 
     def add_blocks(self, indices: np.ndarray, dfdx=None, dfdv=None) -> None:
-        """Add element blocks of shape (m, q, q, 3, 3) for elements ``indices`` (m, q)."""
+        """Add the blocks of elements of q particles: block [e, a, b] is ∂f_{indices[e, a]}/∂p_{indices[e, b]}.
+
+        Parameters
+        ----------
+        indices : (m, q) int64
+            The particles of each element; pass the same array on every call (the pattern is cached
+            by its identity).
+        dfdx : (m, q, q, 3, 3) float64, optional
+            Blocks of ∂f/∂x (N/m); None adds none.
+        dfdv : (m, q, q, 3, 3) float64, optional
+            Blocks of ∂f/∂v (N s/m); None adds none.
+        """
         for key, blocks in (("dfdx", dfdx), ("dfdv", dfdv)):
             if blocks is not None:
                 self._parts[key].append(_Part(indices, blocks, pair=False))
 
     def add_pair_blocks(self, pairs: np.ndarray, dfdx=None, dfdv=None) -> None:
-        """Add the blocks B = ∂f_k/∂p_k (m, 3, 3) of pair elements whose forces depend on p_k − p_l.
+        """Add the blocks B = ∂f_k/∂p_k of pair elements whose forces depend on p_k − p_l.
 
         The four blocks of pair (k, l) are B·PAIR_SIGNS: +B on (k, k) and
         (l, l), −B on (k, l) and (l, k).
+
+        Parameters
+        ----------
+        pairs : (m, 2) int64
+            The particles (k, l) of each pair; pass the same array on every call.
+        dfdx : (m, 3, 3) float64, optional
+            Blocks of ∂f/∂x (N/m); None adds none.
+        dfdv : (m, 3, 3) float64, optional
+            Blocks of ∂f/∂v (N s/m); None adds none.
         """
         for key, blocks in (("dfdx", dfdx), ("dfdv", dfdv)):
             if blocks is not None:
                 self._parts[key].append(_Part(pairs, blocks, pair=True))
 
     def add_particle_blocks(self, particles: np.ndarray, dfdx=None, dfdv=None) -> None:
-        """Add single-particle blocks (m, 3, 3) on the diagonal, at ``particles`` (m,)."""
+        """Add single-particle blocks on the diagonal.
+
+        Parameters
+        ----------
+        particles : (m,) int64
+            The particle of each block; pass the same array on every call.
+        dfdx : (m, 3, 3) float64, optional
+            Blocks of ∂f/∂x (N/m); None adds none.
+        dfdv : (m, 3, 3) float64, optional
+            Blocks of ∂f/∂v (N s/m); None adds none.
+        """
         for key, blocks in (("dfdx", dfdx), ("dfdv", dfdv)):
             if blocks is not None:
                 self._parts[key].append(_Part(particles, blocks, pair=False))
@@ -125,12 +155,24 @@ class JacobianAccumulator:
 
     # -- assembly -----------------------------------------------------------
     def assemble(self, cache: dict | None = None) -> tuple[sp.csr_array, sp.csr_array]:
-        """Return (∂f/∂x, ∂f/∂v) as CSR arrays of shape (3n, 3n).
+        """The summed blocks as sparse matrices.
 
         Both matrices share one sparsity pattern, the union of all blocks
         and the diagonal, so that combinations such as M − h D − h² K are
-        plain operations on their ``data`` arrays. ``cache`` is a dict owned by
-        the caller (the system) in which that pattern is kept between calls.
+        plain operations on their ``data`` arrays.
+
+        Parameters
+        ----------
+        cache : dict, optional
+            Owned by the caller (the system): the sparsity pattern is kept in it between calls, and
+            rebuilt when the blocks' index arrays change. None builds it afresh.
+
+        Returns
+        -------
+        dfdx : scipy.sparse.csr_array
+            ∂f/∂x (N/m), shape (3n, 3n).
+        dfdv : scipy.sparse.csr_array
+            ∂f/∂v (N s/m), shape (3n, 3n).
         """
         cache = {} if cache is None else cache
         N = 3 * self.n

@@ -25,10 +25,16 @@ class Trajectory:
 
     Attributes
     ----------
-    times : (F,) float64, simulated time of each frame (s)
-    steps : (F,) int64, step count of each frame
-    positions, velocities : (F, n, 3) float64
-    kinetic_energy, potential_energy : (F,) float64 (J)
+    times : (F,) float64
+        Simulated time of each frame (s).
+    steps : (F,) int64
+        Step count of each frame.
+    positions : (F, n, 3) float64
+        Positions of each frame (m).
+    velocities : (F, n, 3) float64
+        Velocities of each frame (m/s).
+    kinetic_energy, potential_energy : (F,) float64
+        T and U of each frame (J).
     """
 
     times: np.ndarray
@@ -53,6 +59,7 @@ class Simulator:
     Parameters
     ----------
     system : ParticleSystem
+        The system to step; the simulator changes its state in place.
     dt : float
         Time step h > 0 (s).
     integrator : str or Integrator
@@ -68,6 +75,12 @@ class Simulator:
         Simulated time (s).
     step_count : int
         Steps taken.
+
+    Raises
+    ------
+    ValueError
+        If ``system`` is not a ParticleSystem, ``dt`` is not a positive finite number, or the
+        integrator or its options are unknown.
     """
 
     def __init__(
@@ -93,12 +106,19 @@ class Simulator:
     def step(self, n: int = 1) -> None:
         """Take ``n`` steps.
 
+        Parameters
+        ----------
+        n : int, optional
+            The number of steps, >= 0 (default 1).
+
         Raises
         ------
         SimulationError
             If a step produces a non-finite state or its linear solve fails
             (:class:`~potentia.errors.SolverError`); the system keeps the last
             good state, and the error names the step, the time and the cause.
+        ValueError
+            If ``n`` is not an integer >= 0.
         """
         n = _count(n, "n")
         with self.stepping():
@@ -114,6 +134,11 @@ class Simulator:
             with sim.stepping():
                 for _ in range(1000):
                     sim.step()
+
+        Returns
+        -------
+        contextlib.AbstractContextManager
+            A context manager that sets the threads on entry and restores them on exit.
         """
         return _threads.stepping(self.system.n, self.integrator.parallel_min_particles)
 
@@ -160,6 +185,25 @@ class Simulator:
 
         Frames are the current state, the states after record_every,
         2·record_every, … steps, and the final state: F = ⌈steps / record_every⌉ + 1.
+
+        Parameters
+        ----------
+        steps : int
+            The number of steps, >= 0.
+        record_every : int, optional
+            Steps between recorded frames, >= 1 (default 1: every step).
+
+        Returns
+        -------
+        Trajectory
+            The F recorded frames.
+
+        Raises
+        ------
+        SimulationError
+            As :meth:`step`; the frames recorded so far are lost, the system keeps the last good state.
+        ValueError
+            If ``steps`` or ``record_every`` is not an integer in its range.
         """
         steps = _count(steps, "steps")
         record_every = _count(record_every, "record_every", minimum=1)

@@ -22,15 +22,17 @@ class ParticleSystem:
 
     Parameters
     ----------
-    positions : (n, 3) array of float (m)
-    velocities : (n, 3) array or None (zeros) (m/s)
-    masses : float or (n,) array (kg)
-        Must be > 0 for every particle that is not fixed.
-    fixed : None, (n,) bool mask, or array of indices
+    positions : (n, 3) array of float
+        Initial positions (m), n >= 1.
+    velocities : (n, 3) array of float, optional
+        Initial velocities (m/s); None (default): zeros.
+    masses : float or (n,) array of float
+        m_i (kg), default 1.0 for every particle; must be > 0 for every particle that is not fixed.
+    fixed : None, (n,) bool mask, or array of indices, optional
         Fixed particles never move: their velocity is held at zero and the
         integrators leave their positions unchanged. They are the driven
         particles (:meth:`drive`) that stand still.
-    box : None or (3,) array of float
+    box : None or (3,) array of float, optional
         (Lx, Ly, Lz) (m) of an orthorhombic periodic box [0, L) with its corner
         at the origin; None (default): open space. Particles that leave the
         box are wrapped back in after each step, and :attr:`images` counts the
@@ -42,23 +44,33 @@ class ParticleSystem:
 
     Attributes
     ----------
-    x, v : (n, 3) float64 arrays, the state.
+    x, v : (n, 3) float64
+        The state: positions (m) and velocities (m/s).
     masses : (n,) float64
+        m_i (kg), read-only.
     fixed : (n,) bool
         The particles whose motion is prescribed, not integrated: those fixed
         at construction and those given to :meth:`drive`.
     driven : (n,) bool
         The particles given to :meth:`drive` (a subset of ``fixed``).
-    box : None or (3,) float64 (read-only)
+    box : None or (3,) float64
+        The periodic box's edges (m), read-only; None in open space.
     images : (n, 3) int64
         Box lengths each particle has been wrapped by (zeros without a box).
-    terms : list of :class:`~potentia.Term`
+    terms : list of Term
+        The terms, in the order they were added (:meth:`add`).
     time : float
         Simulated time t (s) at which the terms are evaluated, 0 to start
         with. The :class:`~potentia.Simulator` advances it, and an integrator
         sets it to the time of each of its evaluations (t + h/2 for a Runge–Kutta
         stage, t + h for implicit Euler). Time-dependent terms (moving
         colliders, wind gusts) keep the system they are bound to and read it.
+
+    Raises
+    ------
+    ValueError
+        If an argument is of the wrong shape or not finite, there is no particle, a mass of a free
+        particle is not > 0, a fixed index is out of range, or a box edge is not > 0.
     """
 
     def __init__(self, positions, velocities=None, masses=1.0, fixed=None, box=None) -> None:
@@ -97,7 +109,7 @@ class ParticleSystem:
 
     @property
     def x(self) -> np.ndarray:
-        """Positions (n, 3); assigning copies into the same buffer."""
+        """Positions (n, 3) (m); assigning copies into the same buffer."""
         return self._x
 
     @x.setter
@@ -106,7 +118,7 @@ class ParticleSystem:
 
     @property
     def v(self) -> np.ndarray:
-        """Velocities (n, 3); assigning copies into the same buffer (fixed rows stay 0)."""
+        """Velocities (n, 3) (m/s); assigning copies into the same buffer (fixed rows stay 0)."""
         return self._v
 
     @v.setter
@@ -115,11 +127,32 @@ class ParticleSystem:
         self._v[self.fixed & ~self.driven] = 0.0
 
     def get_state(self) -> tuple[np.ndarray, np.ndarray]:
-        """Copies of (x, v)."""
+        """Copies of the state.
+
+        Returns
+        -------
+        x : (n, 3) float64
+            Positions (m).
+        v : (n, 3) float64
+            Velocities (m/s).
+        """
         return self._x.copy(), self._v.copy()
 
     def set_state(self, x, v) -> None:
-        """Set positions and velocities (copied)."""
+        """Set positions and velocities (copied into the system's buffers).
+
+        Parameters
+        ----------
+        x : (n, 3) array of float
+            Positions (m).
+        v : (n, 3) array of float
+            Velocities (m/s); the rows of fixed particles that are not driven are set to 0.
+
+        Raises
+        ------
+        ValueError
+            If either is not an (n, 3) array of finite numbers.
+        """
         self.x, self.v = x, v
 
     def _commit(self, x: np.ndarray, v: np.ndarray) -> None:
@@ -133,7 +166,13 @@ class ParticleSystem:
         kern.wrap_positions(self._x, self.box, self.images)  # x − ⌊x / L⌋ L, never L itself (``_kernels.wrap``)
 
     def unwrapped(self) -> np.ndarray:
-        """x + images · L, (n, 3): the positions as if never wrapped (a copy of x without a box)."""
+        """The positions as if never wrapped: x + images · L.
+
+        Returns
+        -------
+        (n, 3) float64
+            Positions (m); a copy of x without a box.
+        """
         return unwrap(self._x, self.images, self.box) if self.box is not None else self._x.copy()
 
     def restart(self) -> None:
@@ -150,6 +189,12 @@ class ParticleSystem:
     def drive(self, indices, motion) -> None:
         """Make the particles ``indices`` follow a prescribed motion exactly, under every integrator.
 
+        The particles are set to the motion at the system's :attr:`time` at once.
+        Integrators do not integrate them: after each step they are where the
+        motion puts them, and implicit Euler moves their prescribed change of
+        velocity to the right-hand side of its linear system, so that the
+        particles they pull on feel it within the step.
+
         Parameters
         ----------
         indices : (k,) int array
@@ -157,13 +202,14 @@ class ParticleSystem:
         motion : RigidMotion or callable
             A :class:`~potentia.RigidMotion`: each particle's position at time t is
             the motion's transform at t applied to where it was when ``drive`` was
-            called. Or any callable ``motion(t) -> (positions (k, 3), velocities (k, 3))``.
+            called. Or any callable ``motion(t) -> (positions (k, 3), velocities (k, 3))``
+            of the time t (s), in m and m/s.
 
-        The particles are set to the motion at the system's :attr:`time` at once.
-        Integrators do not integrate them: after each step they are where the
-        motion puts them, and implicit Euler moves their prescribed change of
-        velocity to the right-hand side of its linear system, so that the
-        particles they pull on feel it within the step.
+        Raises
+        ------
+        ValueError
+            If ``indices`` is not a non-empty 1-d integer array of particles, lists a particle twice
+            or one already driven, or ``motion`` is neither a RigidMotion nor a callable.
         """
         idx = np.asarray(indices)
         if idx.ndim != 1 or idx.size == 0 or idx.dtype.kind not in "iu":
@@ -201,7 +247,17 @@ class ParticleSystem:
         self._set_inverse_masses()
 
     def prescribe(self, x: np.ndarray, v: np.ndarray, t: float) -> None:
-        """Write the driven particles' positions and velocities at time ``t`` into the (n, 3) arrays x, v."""
+        """Write the driven particles' positions and velocities at time ``t`` into x and v, in place.
+
+        Parameters
+        ----------
+        x : (n, 3) float64
+            Positions (m); the rows of the driven particles are overwritten.
+        v : (n, 3) float64
+            Velocities (m/s); the rows of the driven particles are overwritten.
+        t : float
+            The time (s).
+        """
         for idx, motion in self._drives:
             x[idx], v[idx] = _prescribed(motion, t, len(idx))
 
@@ -218,7 +274,24 @@ class ParticleSystem:
 
     # -- terms -----------------------------------------------------------------------
     def add(self, term: Term) -> Term:
-        """Add a term, validating it against this system, and return it."""
+        """Add a term, validating it against this system (:meth:`Term.bind`).
+
+        Parameters
+        ----------
+        term : Term
+            The term; it acts on the system from the next evaluation on.
+
+        Returns
+        -------
+        Term
+            ``term`` itself, so that ``spring = system.add(Spring(...))`` keeps it.
+
+        Raises
+        ------
+        ValueError
+            If ``term`` is not a :class:`~potentia.Term`, or does not fit the system (its ``bind``
+            refuses it: an index out of range, an array of the wrong length).
+        """
         if not isinstance(term, Term):
             raise ValueError(
                 f"ParticleSystem.add expects a potentia.Term, got {type(term).__name__}; "
@@ -241,20 +314,63 @@ class ParticleSystem:
         return np.ascontiguousarray(a, dtype=np.float64).reshape(self.n, 3)
 
     def potential_energy(self, x=None, v=None, *, terms=None) -> float:
-        """U = Σ over terms of their potentials (J)."""
+        """U = Σ over terms of their potentials.
+
+        Parameters
+        ----------
+        x : (n, 3) array of float, optional
+            Positions (m) to evaluate at; None (default): the system's.
+        v : (n, 3) array of float, optional
+            Velocities (m/s) to evaluate at; None (default): the system's.
+        terms : list of Term, optional
+            Evaluate only these terms; None (default): every term of the system.
+
+        Returns
+        -------
+        float
+            U (J).
+        """
         x, v = self._state(x, v)
         return float(sum(t.energy(x, v) for t in self._terms(terms)))
 
     def kinetic_energy(self, x=None, v=None) -> float:
-        """T = ½ Σ m_i ‖v_i‖² (J)."""
+        """T = ½ Σ m_i ‖v_i‖².
+
+        Parameters
+        ----------
+        x : (n, 3) array of float, optional
+            Positions (m) to evaluate at; None (default): the system's.
+        v : (n, 3) array of float, optional
+            Velocities (m/s) to evaluate at; None (default): the system's.
+
+        Returns
+        -------
+        float
+            T (J).
+        """
         _, v = self._state(x, v)
         return float(0.5 * np.dot(self.masses, np.einsum("ij,ij->i", v, v)))
 
     def forces(self, x=None, v=None, *, terms=None, out: np.ndarray | None = None) -> np.ndarray:
-        """f = −(∂U/∂p)ᵀ plus every dissipative force, shape (n, 3) (N).
+        """f = −(∂U/∂p)ᵀ plus every dissipative force.
 
         Includes the forces on fixed particles (the integrators ignore them).
-        ``out``, an (n, 3) float64 array, receives the result without allocating.
+
+        Parameters
+        ----------
+        x : (n, 3) array of float, optional
+            Positions (m) to evaluate at; None (default): the system's.
+        v : (n, 3) array of float, optional
+            Velocities (m/s) to evaluate at; None (default): the system's.
+        terms : list of Term, optional
+            Evaluate only these terms; None (default): every term of the system.
+        out : (n, 3) float64 array, optional
+            Receives the result, without allocating.
+
+        Returns
+        -------
+        (n, 3) float64
+            The forces (N); ``out`` when it is given.
         """
         x, v = self._state(x, v)
         if out is None:
@@ -267,15 +383,28 @@ class ParticleSystem:
         return f
 
     def jacobians(self, x=None, v=None, *, definite: bool = False, terms=None):
-        """(∂f/∂x, ∂f/∂v) as scipy.sparse CSR arrays of shape (3n, 3n).
+        """The Jacobians of the forces, ∂f/∂x and ∂f/∂v.
 
         Parameters
         ----------
-        definite : bool
+        x : (n, 3) array of float, optional
+            Positions (m) to evaluate at; None (default): the system's.
+        v : (n, 3) array of float, optional
+            Velocities (m/s) to evaluate at; None (default): the system's.
+        definite : bool, optional
             False (default): the exact derivatives. True: the negative
             semi-definite approximations that implicit integrators want
             (compressed springs clamped, non-symmetric damping blocks dropped,
             see each term).
+        terms : list of Term, optional
+            Evaluate only these terms; None (default): every term of the system.
+
+        Returns
+        -------
+        dfdx : scipy.sparse.csr_array
+            ∂f/∂x (N/m), shape (3n, 3n).
+        dfdv : scipy.sparse.csr_array
+            ∂f/∂v (N s/m), shape (3n, 3n).
         """
         x, v = self._state(x, v)
         jac = JacobianAccumulator(self.n)
@@ -287,7 +416,19 @@ class ParticleSystem:
     def accelerations(self, x=None, v=None, *, out: np.ndarray | None = None) -> np.ndarray:
         """a = f / m, zero for fixed particles: the derivative evaluation integrators use.
 
-        ``out``, an (n, 3) float64 array, receives the result without allocating.
+        Parameters
+        ----------
+        x : (n, 3) array of float, optional
+            Positions (m) to evaluate at; None (default): the system's.
+        v : (n, 3) array of float, optional
+            Velocities (m/s) to evaluate at; None (default): the system's.
+        out : (n, 3) float64 array, optional
+            Receives the result, without allocating.
+
+        Returns
+        -------
+        (n, 3) float64
+            The accelerations (m/s²); ``out`` when it is given.
         """
         f = self.forces(x, v, out=out)
         kern.scale_rows(f, self._inverse_masses)
@@ -295,11 +436,17 @@ class ParticleSystem:
 
     @property
     def inverse_masses(self) -> np.ndarray:
-        """1/m per particle, 0 for fixed particles, shape (n,) (read-only)."""
+        """1/m per particle (1/kg), 0 for fixed particles, shape (n,) (read-only)."""
         return self._inverse_masses
 
     def mass_matrix(self) -> sp.dia_array:
-        """M = diag(m_1, m_1, m_1, m_2, ...), shape (3n, 3n)."""
+        """The mass matrix M = diag(m_1, m_1, m_1, m_2, ...).
+
+        Returns
+        -------
+        scipy.sparse.dia_array
+            M (kg), shape (3n, 3n).
+        """
         return sp.diags_array(np.repeat(self.masses, 3))
 
     def _terms(self, terms):

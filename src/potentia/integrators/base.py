@@ -36,16 +36,49 @@ class Integrator:
     parallel_min_particles: int | None = None
 
     def advance(self, system: ParticleSystem, dt: float) -> tuple[np.ndarray, np.ndarray]:
-        """Return (x1, v1), the state one step of ``dt`` after the system's state.
+        """The state one step of ``dt`` after the system's state.
 
-        The arrays may be the integrator's own buffers, overwritten by the next step. The system's
-        ``x`` and ``v`` are not changed; its ``time`` may be, to the time of the last evaluation
-        (the caller, :class:`~potentia.Simulator`, restores it).
+        The system's ``x`` and ``v`` are not changed; its ``time`` may be, to the time of the last
+        evaluation (the caller, :class:`~potentia.Simulator`, restores it).
+
+        Parameters
+        ----------
+        system : ParticleSystem
+            The system, at the step's start (its ``time``).
+        dt : float
+            The step h > 0 (s).
+
+        Returns
+        -------
+        x1 : (n, 3) float64
+            Positions at the step's end (m).
+        v1 : (n, 3) float64
+            Velocities at the step's end (m/s). Both may be the integrator's own buffers,
+            overwritten by the next step.
+
+        Raises
+        ------
+        potentia.errors.SolverError
+            If the step cannot be taken (a linear solve that fails or does not converge); the
+            simulator reports it as a :class:`~potentia.SimulationError` naming the step.
         """
         raise NotImplementedError(f"{type(self).__name__} must override advance(system, dt)")
 
     def buffer(self, name: str, n: int) -> np.ndarray:
-        """An (n, 3) float64 work array kept between steps under ``name``."""
+        """An (n, 3) float64 work array kept between steps under ``name``.
+
+        Parameters
+        ----------
+        name : str
+            The buffer's name, one per use within a step.
+        n : int
+            The number of particles; a buffer of another length is replaced by a new one (of zeros).
+
+        Returns
+        -------
+        (n, 3) float64
+            The buffer, holding what the last step left in it.
+        """
         store = self.__dict__.setdefault("_buffers", {})
         buf = store.get(name)
         if buf is None or buf.shape[0] != n:

@@ -142,7 +142,21 @@ class Term:
                                   "rest_derivatives(name, x) (see potentia.Term)")  # fmt: skip
 
     def set_rest(self, name: str, values: np.ndarray) -> None:
-        """Set the rest parameter ``name`` (one of :attr:`rest_parameters`) to ``values`` (m,)."""
+        """Set the rest parameter ``name`` (one of :attr:`rest_parameters`) to ``values``.
+
+        Parameters
+        ----------
+        name : str
+            One of :attr:`rest_parameters`.
+        values : (m,) array of float
+            One value per element, in the parameter's units (rest lengths in m, angles and twists in
+            rad); every solver reads them afresh.
+
+        Raises
+        ------
+        ValueError
+            If ``name`` is not a rest parameter of the term or ``values`` is of the wrong shape.
+        """
         raise NotImplementedError(f"{type(self).__name__} lists rest parameters but does not override "
                                   "set_rest(name, values) (see potentia.Term)")  # fmt: skip
 
@@ -229,21 +243,73 @@ class Term:
             raise ValueError(f"{self.label}: no parameter {name!r} to differentiate; {has}")
 
     def bind(self, system: ParticleSystem) -> None:
-        """Validate the term against ``system``; called by ``ParticleSystem.add``."""
+        """Validate the term against ``system`` and keep what it needs of it; called by ``ParticleSystem.add``.
+
+        A subclass that overrides it calls ``super().bind(system)``.
+
+        Parameters
+        ----------
+        system : ParticleSystem
+            The system the term is added to.
+
+        Raises
+        ------
+        ValueError
+            If the term does not fit the system (an index out of range, arrays of the wrong length).
+        """
 
     def restart(self) -> None:
         """Forget the state carried from earlier evaluations (none here); see the class docstring."""
 
     def energy(self, x: np.ndarray, v: np.ndarray) -> float:
-        """Potential energy of the term at state (x, v)."""
+        """Potential energy of the term at the state (x, v).
+
+        Parameters
+        ----------
+        x : (n, 3) float64
+            Positions (m).
+        v : (n, 3) float64
+            Velocities (m/s); a potential ignores them.
+
+        Returns
+        -------
+        float
+            U (J); 0.0 for a term without a potential (``has_potential = False``).
+        """
         raise NotImplementedError(f"{type(self).__name__} must override energy(x, v) -> float (see potentia.Term)")
 
     def add_forces(self, x: np.ndarray, v: np.ndarray, f: np.ndarray) -> None:
-        """Add the term's forces at (x, v) into ``f`` (n, 3), in place."""
+        """Add the term's forces at the state (x, v) into ``f``, in place.
+
+        Parameters
+        ----------
+        x : (n, 3) float64
+            Positions (m).
+        v : (n, 3) float64
+            Velocities (m/s).
+        f : (n, 3) float64
+            The forces (N) summed so far, to which the term adds f = −(∂U/∂p)ᵀ plus its dissipative forces.
+        """
         raise NotImplementedError(f"{type(self).__name__} must override add_forces(x, v, f) (see potentia.Term)")
 
     def add_jacobians(self, x: np.ndarray, v: np.ndarray, jac: JacobianAccumulator, definite: bool) -> None:
-        """Add the term's blocks of ∂f/∂x and ∂f/∂v at (x, v) through ``jac``."""
+        """Add the term's 3x3 blocks of ∂f/∂x and ∂f/∂v at the state (x, v) through ``jac``.
+
+        The default adds nothing, which is right only for forces that depend on neither x nor v (gravity).
+
+        Parameters
+        ----------
+        x : (n, 3) float64
+            Positions (m).
+        v : (n, 3) float64
+            Velocities (m/s).
+        jac : JacobianAccumulator
+            Takes the blocks (∂f/∂x in N/m, ∂f/∂v in N s/m) through its ``add_blocks``,
+            ``add_pair_blocks`` and ``add_particle_blocks``; pass the same index arrays on every call.
+        definite : bool
+            True: the term may give a negative semi-definite approximation of ∂f/∂x (implicit
+            integrators ask for it); False: the exact blocks.
+        """
 
     def elements(self, x: np.ndarray) -> tuple[Elements, ...] | None:
         """The term's elements for solvers with a compiled pass of their own, or None (use the methods).

@@ -64,8 +64,16 @@ class BendSpring(TripleTerm):
     ----------
     triples : (m, 3) int array
         (p0, p1, p2) of each bend element; p1 is the middle point.
-    stiffness : float or (m,) array, k >= 0 (J)
-    rest_angles : float or (m,) array, θ0 in [0, π] (rad), default 0 (straight)
+    stiffness : float or (m,) array
+        k >= 0 (J); the angular stiffness near straight is k/2 per rad².
+    rest_angles : float or (m,) array, optional
+        θ0 in [0, π] (rad), default 0 (straight).
+
+    Raises
+    ------
+    ValueError
+        If ``triples`` is not an (m, 3) array of indices, ``stiffness`` is negative or not finite, or a
+        rest angle is outside [0, π].
 
     Examples
     --------
@@ -100,7 +108,27 @@ class BendSpring(TripleTerm):
 
     @classmethod
     def at_rest(cls, triples, stiffness, positions) -> BendSpring:
-        """A bend spring whose rest angles are those of ``positions`` (n, 3): its rest shape."""
+        """A bend spring whose rest angles are those of ``positions``: its rest shape.
+
+        Parameters
+        ----------
+        triples : (m, 3) int array
+            (p0, p1, p2) of each bend element; p1 is the middle point.
+        stiffness : float or (m,) array
+            k >= 0 (J).
+        positions : (n, 3) array of float
+            The rest shape (m); the rest angle of each triple is its angle there.
+
+        Returns
+        -------
+        BendSpring
+            The spring, at rest in ``positions``.
+
+        Raises
+        ------
+        ValueError
+            If an argument is of the wrong shape, an index is out of range, or ``stiffness`` is negative.
+        """
         triples = check.index_tuples(triples, "BendSpring: triples", 3)
         x = check.vectors(positions, "BendSpring: positions")
         check.indices_in_range(triples, "BendSpring: triples", len(x))
@@ -109,7 +137,27 @@ class BendSpring(TripleTerm):
         return cls(triples, stiffness, np.arctan2(s, c))
 
     def rest_derivatives(self, name: str, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """∂f/∂θ0 of every triple (``_bend_kernels.bend_rest_derivatives``; see :meth:`Term.rest_derivatives`)."""
+        """∂f/∂θ0 of every triple (``_bend_kernels.bend_rest_derivatives``; see :meth:`Term.rest_derivatives`).
+
+        Parameters
+        ----------
+        name : str
+            ``"rest_angles"``.
+        x : (n, 3) float64
+            Positions (m), at rest.
+
+        Returns
+        -------
+        elements : (m, 3) int64
+            The triples.
+        D : (m, 3, 3) float64
+            ∂f_α/∂θ0_e on each particle α of triple e (N/rad).
+
+        Raises
+        ------
+        ValueError
+            If ``name`` is not ``"rest_angles"``.
+        """
         if name != "rest_angles":
             raise ValueError(f"{self.label}: no rest parameter {name!r}; it has rest_angles")
         D = np.empty((self.size, 3, 3))
@@ -117,13 +165,37 @@ class BendSpring(TripleTerm):
         return self.triples, D
 
     def set_rest(self, name: str, values) -> None:
-        """Set the rest angles θ0 (m,) in [0, π] (rad)."""
+        """Set the rest angles θ0; every solver reads them afresh.
+
+        Parameters
+        ----------
+        name : str
+            ``"rest_angles"``.
+        values : float or (m,) array
+            θ0 in [0, π] (rad).
+
+        Raises
+        ------
+        ValueError
+            If ``name`` is not ``"rest_angles"`` or a value is outside [0, π].
+        """
         if name != "rest_angles":
             raise ValueError(f"{self.label}: no rest parameter {name!r}; it has rest_angles")
         self._set_angles(values)
 
     def angles(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """(cos θ, sin θ) of every triple, each of shape (m,)."""
+        """The cosine and sine of every triple's bend angle θ.
+
+        Parameters
+        ----------
+        x : (n, 3) float64
+            Positions (m).
+
+        Returns
+        -------
+        cos, sin : (m,) float64
+            cos θ = â·b̂ and sin θ = ‖â × b̂‖ (dimensionless).
+        """
         c, s = np.empty(self.size), np.empty(self.size)
         bk.bend_angles(x, *self._i, self._box, c, s)
         return c, s
@@ -143,7 +215,18 @@ class BendSpring(TripleTerm):
         jac.add_blocks(self.triples, dfdx=K)
 
     def elements(self, x) -> tuple[BendTriples]:
-        """The triples as :class:`~potentia.terms.elements.BendTriples`."""
+        """The triples as :class:`~potentia.terms.elements.BendTriples`.
+
+        Parameters
+        ----------
+        x : (n, 3) float64
+            Positions (m).
+
+        Returns
+        -------
+        tuple of BendTriples
+            One record holding every triple.
+        """
         return (BendTriples(*self._i, self.stiffness, self._cos0, self._sin0),)
 
 
@@ -173,7 +256,13 @@ class BendDamper(TripleTerm):
     ----------
     triples : (m, 3) int array
         (p0, p1, p2) of each element; p1 is the middle point.
-    damping : float or (m,) array, kd >= 0 (N m s: J s per rad²)
+    damping : float or (m,) array
+        kd >= 0 (J s), per rad² of θ̇² (R = kd/2 θ̇² in W).
+
+    Raises
+    ------
+    ValueError
+        If ``triples`` is not an (m, 3) array of indices, or ``damping`` is negative or not finite.
     """
 
     has_potential = False

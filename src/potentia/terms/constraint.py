@@ -52,10 +52,20 @@ class Constraint(Term):
     function : callable
         ``function(p)`` with p of shape (m, k, 3) returns C of shape (m, r)
         (or (m,) for r = 1).
-    stiffness : float or (m,) array, ks >= 0
-    damping : float or (m,) array, kd >= 0
+    stiffness : float or (m,) array
+        ks >= 0, in J per unit of C² (N/m for a C in metres).
+    damping : float or (m,) array, optional
+        kd >= 0, in J s per unit of C² (N s/m for a C in metres), default 0.
     jacobian : callable, optional
-        ``jacobian(p)`` returns J of shape (m, r, k, 3).
+        ``jacobian(p)`` returns J of shape (m, r, k, 3); None (default): J from ``function``
+        by automatic differentiation.
+
+    Raises
+    ------
+    ValueError
+        If ``indices`` is not an (m, k) array of indices, ``function`` or ``jacobian`` is not callable,
+        or a coefficient is negative or not finite. When the term is added to a system: if
+        ``function`` cannot be differentiated, or ``jacobian`` disagrees with it.
 
     Examples
     --------
@@ -67,6 +77,25 @@ class Constraint(Term):
     >>> _ = s.add(pt.Constraint([[0]], on_sphere, stiffness=100.0))
     >>> s.forces().round(6)
     array([[  0.,   0., -50.]])
+
+    A worked example: a pendulum whose rod is a constraint of your own, C = ‖p1 − p0‖ − L with
+    L = 1 m. The function receives the (m, 2, 3) positions of every instance and returns C (m, 1);
+    its J and ∇²C come by automatic differentiation, so :func:`~potentia.check_term` finds them
+    exact. Released level, the bob's tension at the bottom is 3 m g (energy conservation), so the
+    rod, a spring of ks along C, stretches there by about 3 m g / ks:
+
+    >>> def rod(p):
+    ...     return np.linalg.norm(p[:, 1] - p[:, 0], axis=-1)[:, None] - 1.0
+    >>> s = pt.ParticleSystem([[0.0, 0.0, 0.0], [1.0, 0.0, 0.0]], masses=[1.0, 0.1], fixed=[0])
+    >>> c = s.add(pt.Constraint([[0, 1]], rod, stiffness=1e4, damping=1.0))
+    >>> _ = s.add(pt.Gravity())
+    >>> pt.check_term(c, s).ok
+    True
+    >>> traj = pt.Simulator(s, dt=1e-3).run(1000, record_every=100)
+    >>> length = np.linalg.norm(traj.positions[:, 1] - traj.positions[:, 0], axis=-1)
+    >>> stretch = length.max() - 1.0
+    >>> round(float(stretch / (3 * 0.1 * 9.81 / 1e4)), 1)
+    1.0
     """
 
     _box = kern.OPEN_SPACE

@@ -94,15 +94,22 @@ class CutoffPair(Term):
     Parameters
     ----------
     cutoff : float
-        rc (length), > 0.
+        rc > 0 (m), in the positions' unit (σ in reduced units).
     phi, dphi, d2phi : callable (m,) -> (m,), optional
-        φ(l), φ′(l), φ″(l); or override the methods of the same names.
-    shift : bool
+        φ(l) (J), φ′(l) (N), φ″(l) (N/m) of the (m,) lengths l (m); or override the methods of the
+        same names.
+    shift : bool, optional
         Subtract φ(rc) from every pair's energy (default False).
-    exclude : None or (m, 2) int array
+    exclude : None or (m, 2) int array, optional
         Pairs that never interact (the springs of a strand, say): removed from the lists.
-    skin : float
-        Verlet skin (length), >= 0 (default 0.3). A box needs every edge >= 2 (rc + skin).
+    skin : float, optional
+        Verlet skin >= 0 (m), default 0.3. A box needs every edge >= 2 (rc + skin).
+
+    Raises
+    ------
+    ValueError
+        If ``cutoff`` is not > 0, ``skin`` is negative, a profile is not callable, none is given to a
+        CutoffPair that does not override them, or ``exclude`` is not an (m, 2) array of indices.
 
     Notes
     -----
@@ -163,25 +170,58 @@ class CutoffPair(Term):
         self._energy_shift: float | None = None
 
     # Fixed at construction (the lists and the cached forces depend on them): read-only.
-    cutoff = property(lambda self: self._cutoff, doc="rc (length).")
-    skin = property(lambda self: self._skin, doc="The Verlet skin (length).")
+    cutoff = property(lambda self: self._cutoff, doc="rc (m), read-only.")
+    skin = property(lambda self: self._skin, doc="The Verlet skin (m), read-only.")
     shift = property(lambda self: self._shift, doc="Whether φ(rc) is subtracted from each pair's energy.")
 
     # -- the profile ---------------------------------------------------------------------
     def phi(self, l: np.ndarray) -> np.ndarray:
-        """φ(l), shape (m,)."""
+        """φ(l), shape (m,): the function given as ``phi``.
+
+        Parameters
+        ----------
+        l : (m,) float64
+            The lengths (m) of the listed pairs closer than rc.
+
+        Returns
+        -------
+        (m,) float64
+            φ(l) of each pair (J).
+        """
         if self._phi is None:
             raise NotImplementedError(f"{self.label}: give phi or override phi(l) (see potentia.CutoffPair)")
         return np.asarray(self._phi(l), dtype=np.float64)
 
     def dphi(self, l: np.ndarray) -> np.ndarray:
-        """φ′(l), shape (m,)."""
+        """φ′(l), shape (m,): the function given as ``dphi``.
+
+        Parameters
+        ----------
+        l : (m,) float64
+            The lengths (m) of the listed pairs closer than rc.
+
+        Returns
+        -------
+        (m,) float64
+            φ′(l) of each pair (N).
+        """
         if self._dphi is None:
             raise NotImplementedError(f"{self.label}: give dphi or override dphi(l) (see potentia.CutoffPair)")
         return np.asarray(self._dphi(l), dtype=np.float64)
 
     def d2phi(self, l: np.ndarray) -> np.ndarray:
-        """φ″(l), shape (m,)."""
+        """φ″(l), shape (m,): the function given as ``d2phi``.
+
+        Parameters
+        ----------
+        l : (m,) float64
+            The lengths (m) of the listed pairs closer than rc.
+
+        Returns
+        -------
+        (m,) float64
+            φ″(l) of each pair (N/m).
+        """
         if self._d2phi is None:
             raise NotImplementedError(f"{self.label}: give d2phi or override d2phi(l) (see potentia.CutoffPair)")
         return np.asarray(self._d2phi(l), dtype=np.float64)
@@ -342,10 +382,23 @@ class LennardJones(CutoffPair):
 
     Parameters
     ----------
-    epsilon : float, ε > 0 (energy): the depth of the well, at l = 2^(1/6) σ
-    sigma : float, σ > 0 (length): where φ = 0
-    cutoff : float, rc > 0 (length; default 2.5)
-    shift, exclude, skin : as for :class:`CutoffPair`
+    epsilon : float, optional
+        ε > 0 (J), default 1 (reduced units): the depth of the well, at l = 2^(1/6) σ.
+    sigma : float, optional
+        σ > 0 (m), default 1 (reduced units): where φ = 0.
+    cutoff : float, optional
+        rc > 0 (m), in the unit of σ and the positions; default 2.5.
+    shift : bool, optional
+        Subtract φ(rc) from every pair's energy (default False).
+    exclude : None or (m, 2) int array, optional
+        Pairs that never interact: removed from the lists.
+    skin : float, optional
+        Verlet skin >= 0 (m), default 0.3.
+
+    Raises
+    ------
+    ValueError
+        If ``epsilon``, ``sigma`` or ``cutoff`` is not > 0, or as :class:`CutoffPair`.
 
     References
     ----------
@@ -364,8 +417,8 @@ class LennardJones(CutoffPair):
     """
 
     kind = pk.LENNARD_JONES
-    epsilon = property(lambda self: self._epsilon, doc="ε (energy), read-only.")
-    sigma = property(lambda self: self._sigma, doc="σ (length), read-only.")
+    epsilon = property(lambda self: self._epsilon, doc="ε (J), or in reduced units; read-only.")
+    sigma = property(lambda self: self._sigma, doc="σ (m), or in reduced units; read-only.")
 
     def __init__(self, epsilon: float = 1.0, sigma: float = 1.0, cutoff: float = 2.5, shift: bool = False,
                  exclude=None, skin: float = 0.3) -> None:  # fmt: skip
@@ -381,15 +434,48 @@ class LennardJones(CutoffPair):
         return pk.lj_profiles(np.ascontiguousarray(l.reshape(-1)), self._eps4, self._sigma2)[k].reshape(l.shape)
 
     def phi(self, l: np.ndarray) -> np.ndarray:
-        """φ(l) = 4ε[(σ/l)¹² − (σ/l)⁶], shape (m,)."""
+        """φ(l) = 4ε[(σ/l)¹² − (σ/l)⁶], shape (m,).
+
+        Parameters
+        ----------
+        l : (m,) float64
+            The lengths (m) of the listed pairs closer than rc.
+
+        Returns
+        -------
+        (m,) float64
+            φ(l) of each pair (J).
+        """
         return self._profiles(l, 0)
 
     def dphi(self, l: np.ndarray) -> np.ndarray:
-        """φ′(l) = −(24ε/l)[2(σ/l)¹² − (σ/l)⁶], shape (m,)."""
+        """φ′(l) = −(24ε/l)[2(σ/l)¹² − (σ/l)⁶], shape (m,).
+
+        Parameters
+        ----------
+        l : (m,) float64
+            The lengths (m) of the listed pairs closer than rc.
+
+        Returns
+        -------
+        (m,) float64
+            φ′(l) of each pair (N).
+        """
         return self._profiles(l, 1)
 
     def d2phi(self, l: np.ndarray) -> np.ndarray:
-        """φ″(l) = (24ε/l²)[26(σ/l)¹² − 7(σ/l)⁶], shape (m,)."""
+        """φ″(l) = (24ε/l²)[26(σ/l)¹² − 7(σ/l)⁶], shape (m,).
+
+        Parameters
+        ----------
+        l : (m,) float64
+            The lengths (m) of the listed pairs closer than rc.
+
+        Returns
+        -------
+        (m,) float64
+            φ″(l) of each pair (N/m).
+        """
         return self._profiles(l, 2)
 
     def __repr__(self) -> str:

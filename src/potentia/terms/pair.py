@@ -48,7 +48,18 @@ class PairTerm(Term):
         return check.coefficient(value, f"{self.label}: {name}", self.size, **kw)
 
     def lengths(self, x: np.ndarray) -> np.ndarray:
-        """l_e = ‖p_k − p_l‖ for every pair, shape (m,)."""
+        """l_e = ‖p_k − p_l‖ for every pair (by minimum image in a periodic box).
+
+        Parameters
+        ----------
+        x : (n, 3) float64
+            Positions (m).
+
+        Returns
+        -------
+        (m,) float64
+            The pairs' lengths (m).
+        """
         out = np.empty(self.size)
         kern.element_lengths(x, self._k, x, self._l, self._box, out)
         return out
@@ -78,15 +89,48 @@ class RadialPair(PairTerm):
     damping: np.ndarray
 
     def phi(self, l: np.ndarray) -> np.ndarray:
-        """φ(l), shape (m,)."""
+        """φ(l), shape (m,).
+
+        Parameters
+        ----------
+        l : (m,) float64
+            The pairs' lengths (m), one per pair, > ``COINCIDENT``.
+
+        Returns
+        -------
+        (m,) float64
+            φ(l) of each pair (J).
+        """
         raise NotImplementedError(f"{type(self).__name__} must override phi(l) (see potentia.RadialPair)")
 
     def dphi(self, l: np.ndarray) -> np.ndarray:
-        """φ'(l), shape (m,)."""
+        """φ'(l), shape (m,).
+
+        Parameters
+        ----------
+        l : (m,) float64
+            The pairs' lengths (m), one per pair, > ``COINCIDENT``.
+
+        Returns
+        -------
+        (m,) float64
+            φ'(l) of each pair (N).
+        """
         raise NotImplementedError(f"{type(self).__name__} must override dphi(l) (see potentia.RadialPair)")
 
     def d2phi(self, l: np.ndarray) -> np.ndarray:
-        """φ''(l), shape (m,)."""
+        """φ''(l), shape (m,).
+
+        Parameters
+        ----------
+        l : (m,) float64
+            The pairs' lengths (m), one per pair, > ``COINCIDENT``.
+
+        Returns
+        -------
+        (m,) float64
+            φ''(l) of each pair (N/m).
+        """
         raise NotImplementedError(f"{type(self).__name__} must override d2phi(l) (see potentia.RadialPair)")
 
     def _profile(self, x) -> tuple[np.ndarray, np.ndarray]:
@@ -118,7 +162,18 @@ class RadialPair(PairTerm):
         jac.add_pair_blocks(self.pairs, dfdx=K, dfdv=D if self.damping.any() else None)
 
     def elements(self, x) -> tuple[RadialPairs]:
-        """The pairs as :class:`~potentia.terms.elements.RadialPairs` (a NumPy profile: φ', φ'' at x)."""
+        """The pairs as :class:`~potentia.terms.elements.RadialPairs` (a NumPy profile: φ', φ'' at x).
+
+        Parameters
+        ----------
+        x : (n, 3) float64
+            Positions (m), at which a NumPy profile's φ' and φ'' are evaluated.
+
+        Returns
+        -------
+        tuple of RadialPairs
+            One record holding every pair.
+        """
         p0, p1 = self._profile(x)
         return (RadialPairs(self._k, self._l, self.kind, p0, p1, self.damping),)
 
@@ -133,11 +188,17 @@ class PowerLaw(RadialPair):
     Parameters
     ----------
     pairs : (m, 2) int array
+        The particles (k, l) of each pair.
     exponent : float or (m,) array
-        α, any real number. For α < 1 the force is singular at contact; a
+        α, any real number (dimensionless). For α < 1 the force is singular at contact; a
         coincident pair exerts no force (documented safe limit).
-    k : float or (m,) array
-        Coefficient; negative for attraction when α < 0.
+    k : float or (m,) array, optional
+        Coefficient (J/m^α), default 1.0; negative for attraction when α < 0.
+
+    Raises
+    ------
+    ValueError
+        If ``pairs`` is not an (m, 2) array of indices, or a coefficient is not finite or of the wrong length.
     """
 
     kind = kern.POWER
@@ -154,6 +215,13 @@ class Distance(PowerLaw):
     """Distance potential U = Σ k ‖p_k − p_l‖ (note §4, "Distance").
 
     ∂U/∂p_i = k (δ_ki − δ_li) ûᵀ. The power law with α = 1.
+
+    Parameters
+    ----------
+    pairs : (m, 2) int array
+        The particles (k, l) of each pair.
+    k : float or (m,) array, optional
+        Coefficient (N), default 1.0.
     """
 
     def __init__(self, pairs, k=1.0) -> None:
@@ -197,8 +265,9 @@ class DistanceSquared(LinearPair):
     Parameters
     ----------
     pairs : (m, 2) int array
-    k : float or (m,) array
-        Coefficient (may be negative: a repulsive quadratic potential).
+        The particles (k, l) of each pair.
+    k : float or (m,) array, optional
+        Coefficient (N/m), default 1.0 (may be negative: a repulsive quadratic potential).
     """
 
     def __init__(self, pairs, k=1.0) -> None:
@@ -244,9 +313,13 @@ class AllPairsPowerLaw(Term):
 
     Parameters
     ----------
-    exponent : float, α
-    k : float, the coefficient
-    weights : None (ones) or (n,) array, w_i
+    exponent : float
+        α, any real number (dimensionless).
+    k : float, optional
+        The coefficient, default 1.0; U is in J with k w_i w_j in J/m^α (gravity: k = −G in
+        m³/(kg s²), w = the masses in kg).
+    weights : (n,) array of float, optional
+        w_i of each particle; None (default): ones.
     """
 
     rigid_invariant = True

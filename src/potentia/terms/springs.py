@@ -18,8 +18,17 @@ class ZeroLengthSpring(LinearPair):
     Parameters
     ----------
     pairs : (m, 2) int array
-    stiffness : float or (m,) array, ks >= 0 (N/m)
-    damping : float or (m,) array, kd >= 0 (N s/m)
+        The particles (k, l) of each spring.
+    stiffness : float or (m,) array
+        ks >= 0 (N/m).
+    damping : float or (m,) array, optional
+        kd >= 0 (N s/m), default 0.
+
+    Raises
+    ------
+    ValueError
+        If ``pairs`` is not an (m, 2) array of indices, or a coefficient is negative, not finite or of
+        the wrong length.
     """
 
     def __init__(self, pairs, stiffness, damping=0.0) -> None:
@@ -44,10 +53,19 @@ class Spring(RadialPair):
     Parameters
     ----------
     pairs : (m, 2) int array
-    stiffness : float or (m,) array, ks >= 0 (N/m)
-    damping : float or (m,) array, kd >= 0 (N s/m)
-    rest_length : None, float or (m,) array, L >= 0 (m)
-        None: the lengths of the pairs when the spring is added to a system.
+        The particles (k, l) of each spring.
+    stiffness : float or (m,) array
+        ks >= 0 (N/m).
+    damping : float or (m,) array, optional
+        kd >= 0 (N s/m), default 0.
+    rest_length : None, float or (m,) array, optional
+        L >= 0 (m). None (default): the lengths of the pairs when the spring is added to a system.
+
+    Raises
+    ------
+    ValueError
+        If ``pairs`` is not an (m, 2) array of indices, or a coefficient is negative, not finite or of
+        the wrong length.
     """
 
     kind = kern.SPRING
@@ -66,7 +84,27 @@ class Spring(RadialPair):
         self._p0, self._p1 = self.stiffness, self.rest_length
 
     def rest_derivatives(self, name: str, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """∂f/∂L of every spring (see :meth:`Term.rest_derivatives`): +ks u on p_k, −ks u on p_l."""
+        """∂f/∂L of every spring (see :meth:`Term.rest_derivatives`): +ks u on p_k, −ks u on p_l.
+
+        Parameters
+        ----------
+        name : str
+            ``"rest_length"``.
+        x : (n, 3) float64
+            Positions (m), at rest.
+
+        Returns
+        -------
+        elements : (m, 2) int64
+            The pairs (k, l).
+        D : (m, 2, 3) float64
+            ∂f_k/∂L_e and ∂f_l/∂L_e (N/m).
+
+        Raises
+        ------
+        ValueError
+            If ``name`` is not ``"rest_length"``.
+        """
         _rest_name(self, name)
         d = np.empty((self.size, 3))
         kern.separations(x, self._k, self._l, self._box, d)
@@ -75,12 +113,36 @@ class Spring(RadialPair):
         return np.stack([self._k, self._l], axis=1), D
 
     def set_rest(self, name: str, values) -> None:
-        """Set the rest lengths L (m,) (m); every solver reads them afresh."""
+        """Set the rest lengths L; every solver reads them afresh.
+
+        Parameters
+        ----------
+        name : str
+            ``"rest_length"``.
+        values : float or (m,) array
+            L >= 0 (m).
+
+        Raises
+        ------
+        ValueError
+            If ``name`` is not ``"rest_length"`` or ``values`` is negative, not finite or of the wrong length.
+        """
         _rest_name(self, name)
         self.rest_length = self._p1 = self._coefficient(values, "rest_length")
 
     def tension(self, x: np.ndarray) -> np.ndarray:
-        """Elastic tension ks (l − L) of every spring, shape (m,); positive when stretched."""
+        """Elastic tension ks (l − L) of every spring; positive when stretched.
+
+        Parameters
+        ----------
+        x : (n, 3) float64
+            Positions (m).
+
+        Returns
+        -------
+        (m,) float64
+            The tensions (N).
+        """
         return self.stiffness * (self.lengths(x) - self.rest_length)
 
 
