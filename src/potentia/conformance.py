@@ -58,7 +58,16 @@ class Check:
 
 @dataclass
 class TermReport:
-    """Result of :func:`check_term`; ``print`` it for one line per check."""
+    """Result of :func:`check_term`; ``print`` it for one line per check.
+
+    Attributes
+    ----------
+    term : str
+        The term's label.
+    checks : list of Check
+        One per check, each with its ``name``, ``ok`` (True, False, or None where it does not
+        apply) and ``detail``; ``report["derivatives"]`` is the check of that name.
+    """
 
     term: str
     checks: list[Check] = field(default_factory=list)

@@ -32,7 +32,16 @@ class DerivativeRow:
 
 @dataclass
 class DerivativeReport:
-    """Result of :func:`check_derivatives`; ``print`` it for a table."""
+    """Result of :func:`check_derivatives`; ``print`` it for a table.
+
+    Attributes
+    ----------
+    rows : list of DerivativeRow
+        One per term: its ``term`` label, the max relative errors ``force`` (f vs −∇U), ``dfdx`` and
+        ``dfdv`` (NaN where not applicable), ``ok`` and a ``note``.
+    tolerance : float
+        The relative tolerance of the check (dimensionless).
+    """
 
     rows: list[DerivativeRow] = field(default_factory=list)
     tolerance: float = 1e-6
@@ -91,10 +100,18 @@ def check_derivatives(
 
     Parameters
     ----------
+    system : ParticleSystem
+        The system whose terms are checked.
+    x : (n, 3) array of float, optional
+        Positions (m) to check at; None (default): the system's.
+    v : (n, 3) array of float, optional
+        Velocities (m/s) to check at; None (default): the system's.
+    tolerance : float, optional
+        The largest relative error that passes (dimensionless), default 1e-6.
     step : float, optional
-        Position step; default 1e-6 times the extent of the positions.
+        Position step (m); default 1e-6 times the extent of the positions.
     velocity_step : float, optional
-        Velocity step; default 1e-4 times max(1, the largest speed component).
+        Velocity step (m/s); default 1e-4 times max(1, the largest speed component).
         Forces are usually linear in v, where a larger step loses nothing to
         truncation and much less to rounding.
     seed : int

@@ -9,12 +9,23 @@ class SimulationError(RuntimeError):
     The system is left at the last good state, so nothing computed before
     the failing step is lost.
 
+    Parameters
+    ----------
+    message : str
+        The one-line message, naming the step, the time and the cause.
+    step : int
+        The step that failed.
+    time : float
+        Simulated time at the start of that step (s).
+    cause : str, optional
+        What went wrong; default the message.
+
     Attributes
     ----------
     step : int
         The step (counted from the simulator's start, 1-based) that failed.
     time : float
-        Simulated time at the start of that step, in seconds.
+        Simulated time at the start of that step (s).
     cause : str
         What went wrong, in words (e.g. "the state became non-finite").
     """

@@ -75,19 +75,28 @@ class RigidMotion:
     ----------
     times : (K,) array of float
         Keyframe times (s), finite and strictly increasing, K >= 1.
-    translations : (K, 3) array of float or None
-        T at each key (m); None: zeros.
-    rotations : (K, 3) array of float or None
+    translations : (K, 3) array of float, optional
+        T at each key (m); None (default): zeros.
+    rotations : (K, 3) array of float, optional
         R at each key as a rotation vector, axis times angle (rad), turning
-        about ``center``; None: the identity.
-    center : (3,) array of float
-        The point c the rotations turn about (m), in the reference frame.
+        about ``center``; None (default): the identity.
+    center : (3,) array of float, optional
+        The point c the rotations turn about (m), in the reference frame; default the origin.
 
     Attributes
     ----------
     times : (K,) float64
+        The keyframe times (s).
     translations, rotations : (K, 3) float64
+        T (m) and the rotation vectors (rad) at each key.
     center : (3,) float64
+        c (m).
+
+    Raises
+    ------
+    ValueError
+        If the times are not finite and strictly increasing, or an array is of the wrong shape or not
+        finite.
 
     Examples
     --------
@@ -133,10 +142,14 @@ class RigidMotion:
 
         Returns
         -------
-        R : (3, 3) float64, the rotation matrix R(t).
-        T : (3,) float64, the translation T(t) (m).
-        omega : (3,) float64, the world-frame angular velocity ω(t), [ω]× = (dR/dt) Rᵀ (rad/s).
-        V : (3,) float64, dT/dt (m/s).
+        R : (3, 3) float64
+            The rotation matrix R(t) (dimensionless).
+        T : (3,) float64
+            The translation T(t) (m).
+        omega : (3,) float64
+            The world-frame angular velocity ω(t), [ω]× = (dR/dt) Rᵀ (rad/s).
+        V : (3,) float64
+            dT/dt (m/s).
         """
         t = check.scalar(t, "RigidMotion.at: t")
         ts = self.times
@@ -157,13 +170,17 @@ class RigidMotion:
 
         Parameters
         ----------
-        points : (k, 3) array of float, reference positions p0 (m).
-        t : float, time (s).
+        points : (k, 3) array of float
+            Reference positions p0 (m).
+        t : float
+            Time (s).
 
         Returns
         -------
-        positions : (k, 3) float64 (m)
-        velocities : (k, 3) float64 (m/s)
+        positions : (k, 3) float64
+            The points carried to time t (m).
+        velocities : (k, 3) float64
+            Their velocities (m/s).
         """
         p0 = check.vectors(points, "RigidMotion.apply: points")
         return carry_points(p0, self.at(t), self.center)  # the identity pose returns the points bit for bit
@@ -173,12 +190,15 @@ class RigidMotion:
 
         Parameters
         ----------
-        x : (k, 3) array of float, world positions at time t (m).
-        t : float, time (s).
+        x : (k, 3) array of float
+            World positions at time t (m).
+        t : float
+            Time (s).
 
         Returns
         -------
-        (k, 3) float64, the reference positions p0 (m).
+        (k, 3) float64
+            The reference positions p0 (m).
         """
         x = check.vectors(x, "RigidMotion.to_body: x")
         R, T, _, _ = self.at(t)

@@ -57,6 +57,7 @@ class SagFreeReport:
     converged : bool
         Whether every strand balances to ``tolerance`` of its weight.
     tolerance : float
+        The relative tolerance asked for (dimensionless): residual over weight.
     """
 
     residual: np.ndarray

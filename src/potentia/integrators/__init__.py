@@ -13,7 +13,26 @@ INTEGRATORS: dict[str, type[Integrator]] = {
 
 
 def make_integrator(spec: str | Integrator, **options) -> Integrator:
-    """An integrator from its name (with constructor ``options``) or an instance."""
+    """An integrator from its name (with constructor ``options``) or an instance.
+
+    Parameters
+    ----------
+    spec : str or Integrator
+        A name of :data:`INTEGRATORS`, or an instance (returned as it is).
+    **options
+        Keyword arguments of the named integrator's constructor (``definite``, ``solver``, ...).
+
+    Returns
+    -------
+    Integrator
+        The integrator.
+
+    Raises
+    ------
+    ValueError
+        If the name is unknown, options are given with an instance, or the integrator does not
+        accept the options.
+    """
     if isinstance(spec, Integrator):
         if options:
             raise ValueError("integrator options apply only when the integrator is given by name")

@@ -112,6 +112,27 @@ class ImplicitEuler(Integrator):
 
         The forces are evaluated at the step's end, so ``system.time`` is moved there first and left
         there (the :class:`~potentia.Simulator` sets it back); ``x`` and ``v`` are not changed.
+
+        Parameters
+        ----------
+        system : ParticleSystem
+            The system, at the step's start.
+        dt : float
+            The step h > 0 (s).
+
+        Returns
+        -------
+        x1 : (n, 3) float64
+            Positions at the step's end (m).
+        v1 : (n, 3) float64
+            Velocities at the step's end (m/s).
+
+        Raises
+        ------
+        potentia.errors.SolverError
+            If no solver completes the step's linear solve (see the class docstring).
+        ValueError
+            With ``solver="strands"``, if the system is not strand-shaped (naming the term and element).
         """
         system.time += dt  # backward Euler evaluates at the step's end, f(x1, v1, t1), linearised at (x0, v0)
         dvp = self._prescribed_change(system, dt)
@@ -236,8 +257,26 @@ class ImplicitEuler(Integrator):
     def solve(self, A: sp.csr_array, b: np.ndarray, *, diagonal=None, half_bandwidth: int | None = None) -> np.ndarray:
         """Solve A y = b with the configured solver (see the class docstring).
 
-        ``diagonal`` (A's diagonal) and ``half_bandwidth`` (an upper bound) save
-        recomputing them when the caller knows them.
+        Parameters
+        ----------
+        A : scipy.sparse.csr_array
+            The (N, N) matrix (kg, for the step's M − h D − h² K).
+        b : (N,) float64
+            The right-hand side (kg m/s, a change of momentum).
+        diagonal : (N,) float64, optional
+            A's diagonal, when the caller knows it (saves recomputing it).
+        half_bandwidth : int, optional
+            An upper bound on A's half-bandwidth, when the caller knows it.
+
+        Returns
+        -------
+        (N,) float64
+            y (m/s, the change of velocity Δv).
+
+        Raises
+        ------
+        potentia.errors.SolverError
+            If the solve fails after the fallbacks of the class docstring.
         """
         if A.shape[0] == 0:
             return np.zeros(0)

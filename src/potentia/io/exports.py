@@ -90,25 +90,42 @@ def export(
 
     Parameters
     ----------
-    path : trajectory file written by ``potentia run`` or :class:`~potentia.io.TrajectoryWriter`
-    format : "usd" (one ``.usd``/``.usda``/``.usdc`` stage with time samples),
-        "vtk" (a ``.pvd`` collection and one ``.vtp`` per frame in a folder named after it)
-        or "hair" (a folder with one ``.hair`` file per frame)
-    out : output path; default beside the trajectory: NAME.usdc, NAME.pvd or NAME_hair/
-    frames : "A:B:STEP" or one index (Python slice rules), or a slice; default all frames
-    width : drawn width of strands and points (m); default 0.2 % of the first frame's extent
-    fps : USD only: the stage's time codes (and frames) per second, default the trajectory's
+    path : str or path-like
+        A trajectory file written by ``potentia run`` or :class:`~potentia.io.TrajectoryWriter`.
+    format : {"usd", "vtk", "hair"}
+        "usd": one ``.usd``/``.usda``/``.usdc`` stage with time samples; "vtk": a ``.pvd``
+        collection and one ``.vtp`` per frame in a folder named after it; "hair": a folder with one
+        ``.hair`` file per frame.
+    out : str or path-like, optional
+        The output path; None (default): beside the trajectory, NAME.usdc, NAME.pvd or NAME_hair/.
+    frames : str, int or slice, optional
+        "A:B:STEP" or one index (Python slice rules), or a slice; None (default): every frame.
+    width : float, optional
+        Drawn width of strands and points (m); None (default): 0.2 % of the first frame's extent.
+    fps : float, optional
+        USD only: the stage's time codes (and frames) per second (1/s), default the trajectory's
         frame rate, so that frame i is time code i. An application that maps time codes to its
         frames one to one (Blender's importer does) plays the stage at the simulated speed when its
         frame rate is this; ``fps=24`` suits such an application at its default rate, the points
         between two recorded frames then interpolated linearly by USD.
-    force : replace an existing output
-    unwrap : a periodic file's positions as if never wrapped into the box (x + images · L), so that a
-        strand across a face of the box is drawn whole; default the positions as stored, in the box
+    force : bool, optional
+        Replace an existing output (default False).
+    unwrap : bool, optional
+        A periodic file's positions as if never wrapped into the box (x + images · L), so that a
+        strand across a face of the box is drawn whole; False (default): the positions as stored, in
+        the box.
 
     Returns
     -------
-    Path of what was written (the stage, the ``.pvd`` file, or the folder of ``.hair`` files).
+    pathlib.Path
+        What was written: the stage, the ``.pvd`` file, or the folder of ``.hair`` files.
+
+    Raises
+    ------
+    potentia.io.exports.ExportError
+        A ValueError naming what is wrong: an unknown format, a file without frames, frames out of
+        range, a width or fps out of range, ``unwrap`` without a box, or an output that exists
+        without ``force``.
     """
     if format not in FORMATS:
         raise ExportError(f"unknown export format {format!r}; choose one of {', '.join(FORMATS)}")

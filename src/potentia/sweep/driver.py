@@ -159,8 +159,11 @@ def sweep(scene, vary: dict | None = None, seeds: int = 1, out: str | os.PathLik
         A client of your own, used as it is. Without it, ``scheduler`` or a LocalCluster of ``workers``.
     zip : bool, default False
         Pair the values of the keys element by element instead of forming their grid.
-    steps, duration : optional
-        The length of every member's run (replacing the scene's).
+    steps : int, optional
+        The number of steps of every member's run (replacing the scene's length).
+    duration : float, optional
+        The simulated time of every member's run (s), replacing the scene's length; give ``steps``
+        or ``duration``, not both.
     workers : int, optional
         Worker processes of the LocalCluster started when no client or scheduler is given (default: one per core).
     scheduler : str, optional

@@ -85,18 +85,30 @@ class Plane(_Collider):
 
     Parameters
     ----------
-    point : (3,) array, a point on the plane (m), at rest (in the motion's reference frame)
-    normal : (3,) array, its normal (normalised here; must be non-zero)
-    stiffness : float, ks >= 0 (N/m)
-    damping : float, kd >= 0 (N s/m)
-    motion : RigidMotion or None
-        The plane's prescribed motion, read at the system's ``time``; None: static.
+    point : (3,) array of float
+        A point on the plane (m), at rest (in the motion's reference frame).
+    normal : (3,) array of float
+        Its normal (dimensionless; normalised here, must be non-zero).
+    stiffness : float
+        ks >= 0 (N/m).
+    damping : float, optional
+        kd >= 0 (N s/m), default 0.
+    motion : RigidMotion, optional
+        The plane's prescribed motion, read at the system's ``time``; None (default): static.
+
+    Raises
+    ------
+    ValueError
+        If an argument is of the wrong shape or not finite, the normal is zero, or a coefficient is negative.
 
     Attributes
     ----------
-    point, normal : (3,) float64, the rest geometry (the geometry itself when static)
+    point, normal : (3,) float64
+        The rest geometry (the geometry itself when static): a point (m) and the unit normal.
     stiffness, damping : float
+        ks (N/m) and kd (N s/m).
     motion : RigidMotion or None
+        The prescribed motion.
     """
 
     def __init__(self, point, normal, stiffness, damping=0.0, motion=None) -> None:
@@ -118,7 +130,18 @@ class Plane(_Collider):
         return q[0], rotate_vectors(pose[0], self.normal[None])[0]
 
     def gap(self, x: np.ndarray) -> np.ndarray:
-        """C = n·(p − point) of every particle, shape (n,); negative inside (moving: at the system's time)."""
+        """C = n·(p − point) of every particle; negative inside (moving: at the system's time).
+
+        Parameters
+        ----------
+        x : (n, 3) float64
+            Positions (m).
+
+        Returns
+        -------
+        (n,) float64
+            The signed gaps C (m).
+        """
         if self.motion is None:
             return (x - self.point) @ self.normal
         q, nrm = self._placed(self.motion.at(self._now()))
@@ -155,6 +178,16 @@ class Plane(_Collider):
 
         A moving plane's surface velocity varies over the plane (ω × r), which the record does not carry:
         solvers then use its ``add_forces`` and ``add_jacobians``.
+
+        Parameters
+        ----------
+        x : (n, 3) float64
+            Positions (m).
+
+        Returns
+        -------
+        tuple of PlaneContact, or None
+            One record of the plane; None for a moving plane.
         """
         if self.motion is not None:
             return None
@@ -184,18 +217,30 @@ class Sphere(_Collider):
 
     Parameters
     ----------
-    center : (3,) array (m), at rest (in the motion's reference frame)
-    radius : float, R > 0 (m)
-    stiffness : float, ks >= 0 (N/m)
-    damping : float, kd >= 0 (N s/m)
-    motion : RigidMotion or None
-        The sphere's prescribed motion, read at the system's ``time``; None: static.
+    center : (3,) array of float
+        The centre (m), at rest (in the motion's reference frame).
+    radius : float
+        R > 0 (m).
+    stiffness : float
+        ks >= 0 (N/m).
+    damping : float, optional
+        kd >= 0 (N s/m), default 0.
+    motion : RigidMotion, optional
+        The sphere's prescribed motion, read at the system's ``time``; None (default): static.
+
+    Raises
+    ------
+    ValueError
+        If an argument is of the wrong shape or not finite, the radius is not > 0, or a coefficient is negative.
 
     Attributes
     ----------
-    center : (3,) float64, the rest centre (the centre itself when static)
+    center : (3,) float64
+        The rest centre (m) (the centre itself when static).
     radius, stiffness, damping : float
+        R (m), ks (N/m) and kd (N s/m).
     motion : RigidMotion or None
+        The prescribed motion.
     """
 
     def __init__(self, center, radius, stiffness, damping=0.0, motion=None) -> None:
@@ -225,7 +270,15 @@ class Sphere(_Collider):
             self._vc[...] = vc
 
     def anchor(self) -> tuple[np.ndarray, np.ndarray]:
-        """(centre, its velocity), each (3,), at the system's time: the sphere is the static one about them."""
+        """The centre and its velocity at the system's time: the sphere is the static one about them.
+
+        Returns
+        -------
+        center : (3,) float64
+            The centre (m).
+        velocity : (3,) float64
+            Its velocity (m/s); zero when static.
+        """
         self._follow()
         return self._c[0], self._vc[0]
 
@@ -234,7 +287,18 @@ class Sphere(_Collider):
         return x, v, self._all, c, vc, self._zero, kern.OPEN_SPACE, kern.CONTACT, self._p0, self._p1, kd
 
     def distance(self, x: np.ndarray) -> np.ndarray:
-        """r = ‖p − center‖ of every particle, shape (n,) (moving: to the centre at the system's time)."""
+        """r = ‖p − center‖ of every particle (moving: to the centre at the system's time).
+
+        Parameters
+        ----------
+        x : (n, 3) float64
+            Positions (m).
+
+        Returns
+        -------
+        (n,) float64
+            The distances r (m).
+        """
         self._follow()
         out = np.empty(len(x))
         kern.element_lengths(x, self._all, self._c, self._zero, kern.OPEN_SPACE, out)
@@ -257,6 +321,17 @@ class Sphere(_Collider):
         jac.add_particle_blocks(self._all, dfdx=K, dfdv=D if self.damping else None)
 
     def elements(self, x) -> tuple[SphereContact]:
-        """The sphere as :class:`~potentia.terms.elements.SphereContact`, about its centre at the system's time."""
+        """The sphere as :class:`~potentia.terms.elements.SphereContact`, about its centre at the system's time.
+
+        Parameters
+        ----------
+        x : (n, 3) float64
+            Positions (m).
+
+        Returns
+        -------
+        tuple of SphereContact
+            One record of the sphere.
+        """
         c, vc = self.anchor()
         return (SphereContact(c, vc, float(self.radius), float(self.stiffness), float(self.damping)),)

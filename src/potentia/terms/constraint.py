@@ -53,9 +53,9 @@ class Constraint(Term):
         ``function(p)`` with p of shape (m, k, 3) returns C of shape (m, r)
         (or (m,) for r = 1).
     stiffness : float or (m,) array
-        ks >= 0, in J per unit of C² (N/m for a C in metres).
+        ks >= 0 (N/m) for a C in metres; in general, J per unit of C².
     damping : float or (m,) array, optional
-        kd >= 0, in J s per unit of C² (N s/m for a C in metres), default 0.
+        kd >= 0 (N s/m) for a C in metres, default 0; in general, J s per unit of C².
     jacobian : callable, optional
         ``jacobian(p)`` returns J of shape (m, r, k, 3); None (default): J from ``function``
         by automatic differentiation.

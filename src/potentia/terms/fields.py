@@ -15,7 +15,13 @@ class Gravity(Term):
 
     Parameters
     ----------
-    acceleration : (3,) array, g in m/s² (default (0, 0, −9.81): z is up).
+    acceleration : (3,) array of float, optional
+        g (m/s²), default (0, 0, −9.81): z is up.
+
+    Raises
+    ------
+    ValueError
+        If ``acceleration`` is not three finite numbers.
     """
 
     def __init__(self, acceleration=(0.0, 0.0, -9.81)) -> None:
@@ -32,7 +38,18 @@ class Gravity(Term):
         f += self._weights
 
     def elements(self, x) -> tuple[ParticleForces]:
-        """The weights m_i g as :class:`~potentia.terms.elements.ParticleForces`."""
+        """The weights m_i g as :class:`~potentia.terms.elements.ParticleForces`.
+
+        Parameters
+        ----------
+        x : (n, 3) float64
+            Positions (m).
+
+        Returns
+        -------
+        tuple of ParticleForces
+            One record of the (n, 3) weights (N).
+        """
         return (ParticleForces(self._weights),)
 
 
@@ -43,7 +60,8 @@ class Drag(Term):
 
     Parameters
     ----------
-    coefficient : float or (n,) array, c >= 0 (kg/s)
+    coefficient : float or (n,) array
+        c >= 0 (kg/s), one for every particle or one per particle (checked when the term is added).
     """
 
     has_potential = False
@@ -67,5 +85,16 @@ class Drag(Term):
         jac.add_particle_blocks(self._all, dfdv=self._D)
 
     def elements(self, x) -> tuple[ParticleDrag]:
-        """The coefficients c_i as :class:`~potentia.terms.elements.ParticleDrag`."""
+        """The coefficients c_i as :class:`~potentia.terms.elements.ParticleDrag`.
+
+        Parameters
+        ----------
+        x : (n, 3) float64
+            Positions (m).
+
+        Returns
+        -------
+        tuple of ParticleDrag
+            One record of the (n,) coefficients (kg/s).
+        """
         return (ParticleDrag(self.coefficient),)

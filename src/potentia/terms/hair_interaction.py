@@ -174,7 +174,7 @@ class HairInteraction(Term):
         μ >= 0 (1/s).
     repulsion : float
         k >= 0 (J m⁶/kg²: U in J for ρ in kg/m³).
-    rest_density : float or None
+    rest_density : float, optional
         ρ0 > 0 (kg/m³), the density above which repulsion acts. None (default): the
         mass-weighted mean node density of the system's positions when the term is added,
         ρ̄ = Σ_c M_c ρ_c / Σ_c M_c = Σ_c M_c² / (h³ Σ_c M_c), the density at which the average
@@ -238,9 +238,24 @@ class HairInteraction(Term):
             self.rest_density = self.mean_density(system.x) if system.n else 0.0
 
     def mean_density(self, x: np.ndarray) -> float:
-        """ρ̄ = Σ_c M_c² / (h³ Σ_c M_c) (kg/m³), the mass-weighted mean node density at positions x (n, 3).
+        """ρ̄ = Σ_c M_c² / (h³ Σ_c M_c), the mass-weighted mean node density at positions x.
 
-        The default ``rest_density``; 0 when no particle has mass.
+        The default ``rest_density``.
+
+        Parameters
+        ----------
+        x : (n, 3) array of float
+            Positions (m) of the system's particles.
+
+        Returns
+        -------
+        float
+            ρ̄ (kg/m³); 0 when no particle has mass.
+
+        Raises
+        ------
+        ValueError
+            If a position is not finite.
         """
         x = np.ascontiguousarray(x, dtype=np.float64).reshape(-1, 3)
         if not self._grid.update(x, np.zeros_like(x), self._masses):
@@ -250,7 +265,20 @@ class HairInteraction(Term):
 
     # -- the term -------------------------------------------------------------------
     def energy(self, x: np.ndarray, v: np.ndarray) -> float:
-        """U = k/2 Σ_c max(ρ_c − ρ0, 0)² (J), the repulsion's potential (friction has none)."""
+        """U = k/2 Σ_c max(ρ_c − ρ0, 0)², the repulsion's potential (friction has none).
+
+        Parameters
+        ----------
+        x : (n, 3) float64
+            Positions (m).
+        v : (n, 3) float64
+            Velocities (m/s).
+
+        Returns
+        -------
+        float
+            U (J); NaN if a position is not finite.
+        """
         if self.repulsion == 0.0 or x.shape[0] == 0:
             return 0.0
         if not self._grid.update(x, v, self._masses, reuse=True):
@@ -262,6 +290,15 @@ class HairInteraction(Term):
 
         Once definite blocks have been asked for, they are made here too, for the next
         ``add_jacobians(definite=True)`` at these positions.
+
+        Parameters
+        ----------
+        x : (n, 3) float64
+            Positions (m).
+        v : (n, 3) float64
+            Velocities (m/s).
+        f : (n, 3) float64
+            The forces (N) summed so far, added to in place.
         """
         if (self.friction == 0.0 and self.repulsion == 0.0) or x.shape[0] == 0:
             return
@@ -280,7 +317,19 @@ class HairInteraction(Term):
         self._blocks_of = g.generation if with_blocks else -1  # the grid whose blocks _K and _D hold
 
     def add_jacobians(self, x: np.ndarray, v: np.ndarray, jac: JacobianAccumulator, definite: bool) -> None:
-        """Add the exact blocks (pairs that share a node), or with ``definite`` per-particle ones (see the class)."""
+        """Add the exact blocks (pairs that share a node), or with ``definite`` per-particle ones (see the class).
+
+        Parameters
+        ----------
+        x : (n, 3) float64
+            Positions (m).
+        v : (n, 3) float64
+            Velocities (m/s).
+        jac : JacobianAccumulator
+            Takes the blocks of ∂f/∂x (N/m) and ∂f/∂v (N s/m).
+        definite : bool
+            True: per-particle negative semi-definite blocks; False: the exact ones.
+        """
         mu, k = self.friction, self.repulsion
         if (mu == 0.0 and k == 0.0) or x.shape[0] == 0:
             return

@@ -71,10 +71,10 @@ class MeshCollider(Term):
         its arrays (m). Files are loaded with their duplicate vertices merged.
     stiffness : float
         ks > 0 (N/m).
-    damping : float
-        kd >= 0 (N s/m).
-    thickness : float
-        th >= 0 (m): particles are pushed out to the level set φ = th.
+    damping : float, optional
+        kd >= 0 (N s/m), default 0.
+    thickness : float, optional
+        th >= 0 (m), default 0: particles are pushed out to the level set φ = th.
     cell_size : float, optional
         Spacing h of the grid (m); default the diagonal of the mesh's bounding box / 64
         (:data:`DEFAULT_RESOLUTION`). The grid covers that box grown on every side by
@@ -185,7 +185,26 @@ class MeshCollider(Term):
         return 0.0 if self._system is None else float(self._system.time)
 
     def pose(self, t: float | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """(R (3, 3), T (3,), ω (3,), V (3,), center (3,)) of the mesh at time t (default: the system's)."""
+        """The mesh's pose at time t: p0 of the mesh is at center + T + R (p0 − center).
+
+        Parameters
+        ----------
+        t : float, optional
+            Time (s); None (default): the system's time.
+
+        Returns
+        -------
+        R : (3, 3) float64
+            Rotation (dimensionless).
+        T : (3,) float64
+            Translation (m).
+        omega : (3,) float64
+            Angular velocity ω (rad/s).
+        V : (3,) float64
+            Velocity of the centre (m/s).
+        center : (3,) float64
+            The centre of rotation (m), in the mesh as given.
+        """
         if self.motion is None:
             return self._identity
         t = self.time if t is None else float(t)
@@ -204,11 +223,37 @@ class MeshCollider(Term):
         return phi, grad
 
     def signed_distance(self, points, t: float | None = None) -> np.ndarray:
-        """φ at world points (k, 3) at time t (default: the system's), shape (k,); +inf outside the grid."""
+        """The signed distance φ to the mesh at world points, at time t; negative inside.
+
+        Parameters
+        ----------
+        points : (k, 3) array of float
+            World positions (m).
+        t : float, optional
+            Time (s); None (default): the system's time.
+
+        Returns
+        -------
+        (k,) float64
+            φ (m); +inf outside the grid.
+        """
         return self._sample(points, t, "signed_distance")[0]
 
     def gradient(self, points, t: float | None = None) -> np.ndarray:
-        """∇φ (world) at world points (k, 3) at time t (default: the system's), shape (k, 3); 0 outside the grid."""
+        """The gradient ∇φ of the signed distance (in world axes) at world points, at time t.
+
+        Parameters
+        ----------
+        points : (k, 3) array of float
+            World positions (m).
+        t : float, optional
+            Time (s); None (default): the system's time.
+
+        Returns
+        -------
+        (k, 3) float64
+            ∇φ (dimensionless, unit length near the surface); 0 outside the grid.
+        """
         return self._sample(points, t, "gradient")[1]
 
     def energy(self, x, v) -> float:

@@ -83,6 +83,40 @@ class RadialPair(PairTerm):
     parallel kernel.
 
     Coincident particles (l ≤ ``COINCIDENT`` = 1e-30) exert no force on each other.
+
+    Parameters
+    ----------
+    pairs : (m, 2) int array
+        The particles (k, l) of each pair.
+
+    Raises
+    ------
+    ValueError
+        If ``pairs`` is not an (m, 2) array of indices (or, when the term is added, one is out of range).
+
+    Examples
+    --------
+    A Morse bond φ(l) = D (1 − e^(−a (l − r0)))², its derivatives written once for the (m,) lengths:
+
+    >>> import numpy as np
+    >>> import potentia as pt
+    >>> class Morse(pt.RadialPair):
+    ...     def __init__(self, pairs, D, a, r0):
+    ...         super().__init__(pairs)
+    ...         self.D, self.a, self.r0 = D, a, r0
+    ...         self.damping = np.zeros(len(self.pairs))
+    ...     def phi(self, l):
+    ...         return self.D * (1 - np.exp(-self.a * (l - self.r0))) ** 2
+    ...     def dphi(self, l):
+    ...         e = np.exp(-self.a * (l - self.r0))
+    ...         return 2 * self.D * self.a * e * (1 - e)
+    ...     def d2phi(self, l):
+    ...         e = np.exp(-self.a * (l - self.r0))
+    ...         return 2 * self.D * self.a**2 * e * (2 * e - 1)
+    >>> s = pt.ParticleSystem([[0.0, 0.0, 0.0], [1.5, 0.2, 0.0]])
+    >>> bond = s.add(Morse([[0, 1]], D=1.0, a=2.0, r0=1.2))
+    >>> pt.check_term(bond, s).ok
+    True
     """
 
     kind: int = kern.TABLE

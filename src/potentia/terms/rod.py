@@ -65,10 +65,10 @@ class ElasticRod(Term):
         The particles of each strand in order from root to tip; at least 3 per strand.
     material : StrandMaterial
         Or any object with ``bending_rigidity`` E I (N m²) and ``torsional_rigidity`` G J (N m²), both > 0.
-    rest : None or (n, 3) array of float (m)
-        The rest shape; None (default): the positions when the rod is added to a system.
-    straight_radius : float
-        ρ (m) > 0, default 0.03: bends of rest radius of curvature well above ρ count as straight
+    rest : None or (n, 3) array of float, optional
+        The rest shape (m); None (default): the positions when the rod is added to a system.
+    straight_radius : float, optional
+        ρ > 0 (m), default 0.03: bends of rest radius of curvature well above ρ count as straight
         and carry no twist stiffness.
 
     Attributes
@@ -153,10 +153,12 @@ class ElasticRod(Term):
 
     @property
     def bend_stiffness(self) -> np.ndarray:
+        """k = 2 E I / ℓ̄ (J) of every bend, shape (m,), read-only."""
         return self._rest_bend().stiffness
 
     @property
     def rest_angles(self) -> np.ndarray:
+        """θ0 (rad) of every bend, shape (m,); assignable (values in [0, π]), as :func:`potentia.sag_free` does."""
         return self._rest_bend().rest_angles
 
     @rest_angles.setter
@@ -165,6 +167,7 @@ class ElasticRod(Term):
 
     @property
     def rest_twists(self) -> np.ndarray:
+        """ψ0 (rad), the rest dihedral angle of every twist quadruple, shape (q,); assignable."""
         return self._psi0
 
     @rest_twists.setter
@@ -205,11 +208,42 @@ class ElasticRod(Term):
         jac.add_blocks(self.quads, dfdx=T)
 
     def elements(self, x):
-        """The bends as :class:`~potentia.terms.elements.BendTriples` and the twists as ``TwistQuads``."""
+        """The bends as :class:`~potentia.terms.elements.BendTriples` and the twists as ``TwistQuads``.
+
+        Parameters
+        ----------
+        x : (n, 3) float64
+            Positions (m).
+
+        Returns
+        -------
+        tuple of BendTriples and TwistQuads
+            The two records.
+        """
         return (*self._bend.elements(x), TwistQuads(*self._q, self.twist_stiffness, self._cos0, self._sin0))
 
     def rest_derivatives(self, name: str, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """∂f/∂θ0 of the bends or ∂f/∂ψ0 of the twists (see :meth:`Term.rest_derivatives`)."""
+        """∂f/∂θ0 of the bends or ∂f/∂ψ0 of the twists (see :meth:`Term.rest_derivatives`).
+
+        Parameters
+        ----------
+        name : str
+            ``"rest_angles"`` or ``"rest_twists"``.
+        x : (n, 3) float64
+            Positions (m), at rest.
+
+        Returns
+        -------
+        elements : (m, 3) or (q, 4) int64
+            The triples or the quadruples.
+        D : (m, 3, 3) or (q, 4, 3) float64
+            The derivative of the force on each particle of each element (N/rad).
+
+        Raises
+        ------
+        ValueError
+            If ``name`` is not a rest parameter of the rod, or its rest shape is not known yet.
+        """
         if name == "rest_angles":
             return self._rest_bend().rest_derivatives(name, x)
         if name != "rest_twists":
@@ -219,18 +253,53 @@ class ElasticRod(Term):
         return self.quads, D
 
     def set_rest(self, name: str, values) -> None:
-        """Set ``rest_angles`` θ0 (m,) in [0, π] or ``rest_twists`` ψ0 (q,) (rad)."""
+        """Set ``rest_angles`` θ0 or ``rest_twists`` ψ0; every solver reads them afresh.
+
+        Parameters
+        ----------
+        name : str
+            ``"rest_angles"`` or ``"rest_twists"``.
+        values : (m,) or (q,) array of float
+            θ0 in [0, π] (rad) of every bend, or ψ0 (rad) of every twist.
+
+        Raises
+        ------
+        ValueError
+            If ``name`` is not a rest parameter of the rod, or ``values`` is of the wrong length or range.
+        """
         if name not in self.rest_parameters:
             raise ValueError(f"ElasticRod: no rest parameter {name!r}; it has rest_angles, rest_twists")
         setattr(self, name, values)
 
     def angles(self, x: np.ndarray) -> np.ndarray:
-        """θ (rad) of every bend at x (n, 3): the turning angles between neighbouring segments, shape (m,)."""
+        """The turning angle θ between neighbouring segments, at every bend.
+
+        Parameters
+        ----------
+        x : (n, 3) float64
+            Positions (m).
+
+        Returns
+        -------
+        (m,) float64
+            θ (rad).
+        """
         c, s = self._rest_bend().angles(x)
         return np.arctan2(s, c)
 
     def twists(self, x: np.ndarray) -> np.ndarray:
-        """ψ (rad) of every twist quadruple at x (n, 3): the dihedral angles, 0 where a bend is straight."""
+        """The dihedral angle ψ of every twist quadruple, 0 where a bend is straight.
+
+        Parameters
+        ----------
+        x : (n, 3) float64
+            Positions (m).
+
+        Returns
+        -------
+        (q,) float64
+            ψ (rad).
+        """
         C, S = np.empty(len(self.quads)), np.empty(len(self.quads))
         tk.twist_angles(x, *self._q, self._box, C, S)
         return np.arctan2(S, C)

@@ -71,17 +71,27 @@ class Gust:
         Wavelength around which the wave numbers lie, > 0 (m).
     time_scale : float
         Period around which the angular frequencies lie, > 0 (s).
-    seed : int
-        Seed of the random modes, >= 0.
-    modes : int
-        Number of Fourier modes, >= 1.
+    seed : int, optional
+        Seed of the random modes, >= 0 (default 0).
+    modes : int, optional
+        Number of Fourier modes, >= 1 (default 32).
 
     Attributes
     ----------
-    wave_vectors : (modes, 3) float64, k_j (rad/m), read-only.
-    frequencies : (modes,) float64, ω_j (rad/s), read-only.
-    phases : (modes,) float64, φ_j (rad), read-only.
-    amplitudes : (modes, 3) float64, a_j (m/s), read-only.
+    wave_vectors : (modes, 3) float64
+        k_j (rad/m), read-only.
+    frequencies : (modes,) float64
+        ω_j (rad/s), read-only.
+    phases : (modes,) float64
+        φ_j (rad), read-only.
+    amplitudes : (modes, 3) float64
+        a_j (m/s), read-only.
+
+    Raises
+    ------
+    ValueError
+        If ``amplitude`` is negative, a scale is not > 0, or ``seed`` or ``modes`` is not an integer in
+        its range.
 
     Examples
     --------
@@ -127,12 +137,20 @@ class Gust:
 
         Parameters
         ----------
-        x : (k, 3) array, positions (m); a single point (3,) gives a (3,) result.
-        t : float, time (s).
+        x : (k, 3) array of float
+            Positions (m); a single point (3,) gives a (3,) result.
+        t : float
+            Time (s).
 
         Returns
         -------
-        (k, 3) float64, u (m/s).
+        (k, 3) float64
+            u (m/s).
+
+        Raises
+        ------
+        ValueError
+            If ``x`` is not (k, 3) or (3,) finite numbers or ``t`` is not finite.
         """
         pts, single = _points(x, "Gust.velocity: x")
         t = check.scalar(t, "Gust.velocity: t")
@@ -148,12 +166,20 @@ class Gust:
 
         Parameters
         ----------
-        x : (k, 3) array, positions (m); a single point (3,) gives a (3, 3) result.
-        t : float, time (s).
+        x : (k, 3) array of float
+            Positions (m); a single point (3,) gives a (3, 3) result.
+        t : float
+            Time (s).
 
         Returns
         -------
-        (k, 3, 3) float64 (1/s).
+        (k, 3, 3) float64
+            ∂u_a/∂x_b (1/s).
+
+        Raises
+        ------
+        ValueError
+            If ``x`` is not (k, 3) or (3,) finite numbers or ``t`` is not finite.
         """
         pts, single = _points(x, "Gust.gradient: x")
         t = check.scalar(t, "Gust.gradient: t")
@@ -195,8 +221,14 @@ class Wind(Term):
         Mean wind w0 (m/s).
     coefficient : float or (n,) array
         Drag coefficient c >= 0 (kg/s), one for all particles or one each.
-    gust : Gust or None
-        Turbulence added to w0 (default: none, a uniform wind).
+    gust : Gust, optional
+        Turbulence added to w0; None (default): a uniform wind.
+
+    Raises
+    ------
+    ValueError
+        If ``velocity`` is not three finite numbers, ``coefficient`` is negative or not finite, or
+        ``gust`` is not a Gust.
 
     Examples
     --------
@@ -242,9 +274,26 @@ class Wind(Term):
         return float(self._system.time)
 
     def air_velocity(self, x, t: float | None = None) -> np.ndarray:
-        """w(x, t) = w0 + u(x, t), the velocity of the air at points ``x`` (k, 3), shape (k, 3) (m/s).
+        """w(x, t) = w0 + u(x, t), the velocity of the air at points ``x``.
 
-        ``t`` defaults to the system's time; without a gust, w = w0 everywhere.
+        Without a gust, w = w0 everywhere.
+
+        Parameters
+        ----------
+        x : (k, 3) array of float
+            Positions (m); a single point (3,) gives a (3,) result.
+        t : float, optional
+            Time (s); None (default): the system's time.
+
+        Returns
+        -------
+        (k, 3) float64
+            w (m/s).
+
+        Raises
+        ------
+        ValueError
+            If ``x`` is not (k, 3) or (3,) finite numbers, or ``t`` is None and the term is in no system.
         """
         pts, single = _points(x, "Wind.air_velocity: x")
         if self.gust is None:

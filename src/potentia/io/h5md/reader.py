@@ -269,6 +269,22 @@ def load(path) -> Trajectory:
     """Read a trajectory file written by ``potentia run`` into a :class:`~potentia.Trajectory`.
 
     For files too large for memory, use :class:`TrajectoryFile` and read frame by frame.
+
+    Parameters
+    ----------
+    path : str or path-like
+        The trajectory file (H5MD).
+
+    Returns
+    -------
+    Trajectory
+        Every intact frame of the file.
+
+    Raises
+    ------
+    potentia.io.TrajectoryFileError
+        A ValueError naming what is wrong: the file is missing, not HDF5, truncated beyond its
+        frames, or not potentia's.
     """
     with TrajectoryFile(path) as f:
         return f.to_trajectory()
