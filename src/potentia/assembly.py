@@ -150,6 +150,11 @@ class JacobianAccumulator:
         ``key`` is "dfdx" or "dfdv"; ``elements`` (m, q) the particles of each
         element (q = 1 for single-particle blocks); ``blocks`` as passed (see
         the ``add_*`` methods); ``pair`` True for the B of :meth:`add_pair_blocks`.
+
+        Returns
+        -------
+        list of (str, ndarray, ndarray, bool)
+            (key, elements, blocks, pair) of every call that added blocks.
         """
         return [(key, p.elements, p.blocks, p.pair) for key in ("dfdx", "dfdv") for p in self._parts[key]]
 

@@ -101,6 +101,7 @@ def sag_free(system: ParticleSystem, *, gravity=None, tolerance: float = 1e-6, m
     Returns
     -------
     SagFreeReport
+        The residual and weight of every strand, and whether each balances.
 
     Raises
     ------

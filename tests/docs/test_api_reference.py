@@ -21,15 +21,23 @@ the objects that ``potentia`` exports too, which are listed once, as ``potentia.
    autodoc shows it), and one that takes arguments (other than ``self``/``cls``) has a ``Parameters`` section that
    names every argument of its signature (``*args`` and ``**kwargs`` by those names, with or without their stars,
    ``a, b : type`` naming both).
-3. **Descriptions.** Every Parameters entry has a description, indented below its ``name : type`` line. An entry
-   written on one line, ``name : type, description``, has none (numpydoc reads all of it as a long type), and
-   fails.
+3. **Descriptions.** Every entry of the Parameters, Other Parameters, Returns, Yields and Attributes sections
+   has a description, indented below its ``name : type`` line. An entry written on one line,
+   ``name : type, description``, has none (numpydoc reads all of it as a long type), and fails.
 4. **Units.** Every Parameters entry whose name is a physical quantity (:data:`PHYSICAL`: a time step, stiffness,
    damping, mass, radius, length, time, position, velocity, acceleration, ...) states its unit: somewhere in its
    type or description there is a group in parentheses or brackets made only of SI unit symbols (:data:`UNITS`),
    separators (``/ · * ^ -``, spaces), digits and superscripts, such as ``(m)``, ``(N s/m)``, ``[kg/m³]``, ``(m s^-2)``,
    or the word "dimensionless". A property whose name is a physical quantity states its unit in its docstring the
    same way.
+5. **Returns.** A function or method that returns a value has a Returns (or Yields) section. It returns a value
+   when its return annotation is neither absent nor None, or, unannotated, when its own body (nested functions
+   aside) has a ``return`` with a value other than ``None`` or a ``yield``. An override that inherits its
+   docstring is judged by that docstring.
+6. **Raises** (a heuristic). A function, method or constructor whose own source raises an exception by name,
+   ``raise SomeError(...)``, has a Raises section; ``NotImplementedError`` (the protocol's "override me") is
+   exempt. Exceptions raised by the helpers it calls (the validators of ``potentia._validate``) are not seen,
+   so the rule finds a missing section, not every one.
 
 Exempt: private names (a leading underscore) and dunder methods (the constructor is checked through the class
 docstring instead); members inherited from outside potentia (``object``, ``Exception``, ``tuple``); class
@@ -40,10 +48,12 @@ docstring and rule 4 its unit).
 
 from __future__ import annotations
 
+import ast
 import dataclasses
 import importlib
 import inspect
 import re
+import textwrap
 from pathlib import Path
 
 import pytest
@@ -297,6 +307,56 @@ def _documentation(name: str, obj: object, kind: str) -> tuple[str, NumpyDocStri
         raise AssertionError(f"{name}: numpydoc cannot parse the docstring: {exc}") from None
 
 
+def _own_source(obj: object) -> ast.AST | None:
+    """The syntax tree of a function's own source (None where there is none to read)."""
+    try:
+        tree = ast.parse(textwrap.dedent(inspect.getsource(obj)))
+    except (OSError, TypeError, SyntaxError):
+        return None
+    return tree.body[0] if tree.body else None
+
+
+def _own_nodes(node: ast.AST):
+    """The nodes of a function's body, not descending into nested functions, lambdas or classes."""
+    for child in ast.iter_child_nodes(node):
+        if isinstance(child, (ast.FunctionDef, ast.AsyncFunctionDef, ast.Lambda, ast.ClassDef)):
+            continue
+        yield child
+        yield from _own_nodes(child)
+
+
+def returns_value(obj: object) -> bool:
+    """Rule 5: whether a function returns a value (its annotation, or else its own ``return``/``yield``)."""
+    annotation = inspect.signature(obj).return_annotation
+    if annotation is not inspect.Signature.empty:
+        return annotation not in (None, "None")
+    tree = _own_source(obj)
+    if tree is None:
+        return False
+    for node in _own_nodes(tree):
+        if isinstance(node, (ast.Yield, ast.YieldFrom)):
+            return True
+        if isinstance(node, ast.Return) and node.value is not None:
+            if not (isinstance(node.value, ast.Constant) and node.value.value is None):
+                return True
+    return False
+
+
+def raised_by_name(obj: object) -> list[str]:
+    """Rule 6: the exceptions a function's own source raises by name (``raise Name(...)``), sorted."""
+    tree = _own_source(obj)
+    if tree is None:
+        return []
+    names = set()
+    for node in _own_nodes(tree):
+        if isinstance(node, ast.Raise) and isinstance(node.exc, ast.Call):
+            func = node.exc.func
+            name = func.id if isinstance(func, ast.Name) else func.attr if isinstance(func, ast.Attribute) else ""
+            if name and name != "NotImplementedError":
+                names.add(name)
+    return sorted(names)
+
+
 def _entry_names(entry_name: str) -> list[str]:
     return [part.strip().lstrip("*") for part in entry_name.split(",") if part.strip()]
 
@@ -331,14 +391,25 @@ def documentation_problems(callables: dict[str, tuple[object, str]] | None = Non
                 problems.append(f"{name}: Parameters does not name {', '.join(undocumented)}")
         for entry in entries:
             description = " ".join(entry.desc).strip()
-            if not description:
-                problems.append(
-                    f"{name}: Parameters entry {entry.name!r} has no description indented below it "
-                    f"(one-line form? type read as {entry.type!r})"
-                )
             for part in _entry_names(entry.name):
                 if part in PHYSICAL and not mentions_unit(f"{entry.type} {description}"):
                     problems.append(f"{name}: Parameters entry {part!r} is a physical quantity with no unit")
+        for section in ("Parameters", "Other Parameters", "Returns", "Yields", "Attributes"):
+            for entry in parsed[section]:
+                if not " ".join(entry.desc).strip():
+                    problems.append(
+                        f"{name}: {section} entry {entry.name or entry.type!r} has no description indented below "
+                        f"it (one-line form? type read as {entry.type!r})"
+                    )
+        if kind in ("function", "method") and returns_value(obj) and not (parsed["Returns"] or parsed["Yields"]):
+            problems.append(f"{name}: returns a value but has no Returns section")
+        code = obj.__init__ if kind == "class" else obj
+        if kind in ("function", "method", "class") and inspect.isfunction(
+            inspect.unwrap(getattr(code, "__func__", code))
+        ):
+            raised = raised_by_name(code)
+            if raised and not parsed["Raises"]:
+                problems.append(f"{name}: raises {', '.join(raised)} but has no Raises section")
     return problems
 
 
@@ -404,11 +475,50 @@ def test_the_rules_catch_what_they_describe():
 
     assert documentation_problems({"bad": (bad, "function"), "good": (good, "function")}) == [
         "bad: Parameters does not name cell_size",
+        "bad: Parameters entry 'stiffness' is a physical quantity with no unit",
         "bad: Parameters entry 'dt' has no description indented below it (one-line form? type read as "
         "'float, the step (s)')",
-        "bad: Parameters entry 'stiffness' is a physical quantity with no unit",
     ]
     assert documentation_problems({"silent": (silent, "function"), "Thing": (Thing, "class")}) == [
         "silent: no docstring",
         "Thing: no Parameters section (arguments: radius)",
+    ]
+
+    def length(x):
+        """The length.
+
+        Parameters
+        ----------
+        x : float
+            Positions (m).
+        """
+        if x < 0:
+            raise ValueError("x < 0")
+        return abs(x)
+
+    def documented(x):
+        """The length.
+
+        Parameters
+        ----------
+        x : float
+            Positions (m).
+
+        Returns
+        -------
+        float
+            ‖x‖ (m).
+
+        Raises
+        ------
+        ValueError
+            If x < 0.
+        """
+        if x < 0:
+            raise ValueError("x < 0")
+        return abs(x)
+
+    assert documentation_problems({"length": (length, "function"), "documented": (documented, "function")}) == [
+        "length: returns a value but has no Returns section",
+        "length: raises ValueError but has no Raises section",
     ]

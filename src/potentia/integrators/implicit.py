@@ -86,6 +86,11 @@ class ImplicitEuler(Integrator):
     rtol : float
         Relative residual ‖b − A Δv‖ / ‖b‖ at which CG stops (default 1e-6:
         the step's own error is O(h), and Baraff & Witkin also stop early).
+
+    Raises
+    ------
+    ValueError
+        If ``solver`` is not one of the solvers above.
     """
 
     name = "implicit_euler"

@@ -40,7 +40,14 @@ class Elements:
     """
 
     def particles(self) -> np.ndarray | None:
-        """The (m, q) particle indices of the elements, or None for a record acting on every particle."""
+        """The (m, q) particle indices of the elements, or None for a record acting on every particle.
+
+        Returns
+        -------
+        (m, q) int64 or None
+            Row e lists the particles of element e; None (this base's answer) for a record acting on
+            every particle alone.
+        """
         return None
 
 
@@ -77,6 +84,13 @@ class RadialPairs(Elements):
     damping: np.ndarray
 
     def particles(self) -> np.ndarray:
+        """The (m, 2) particle indices of the elements.
+
+        Returns
+        -------
+        (m, 2) int64
+            Row e lists the particles of element e.
+        """
         return np.stack([self.k, self.l], axis=1)
 
 
@@ -105,6 +119,13 @@ class BendTriples(Elements):
     sin0: np.ndarray
 
     def particles(self) -> np.ndarray:
+        """The (m, 3) particle indices of the elements.
+
+        Returns
+        -------
+        (m, 3) int64
+            Row e lists the particles of element e.
+        """
         return np.stack([self.i0, self.i1, self.i2], axis=1)
 
 
@@ -205,4 +226,11 @@ class TwistQuads(Elements):
     sin0: np.ndarray
 
     def particles(self) -> np.ndarray:
+        """The (m, 4) particle indices of the elements.
+
+        Returns
+        -------
+        (m, 4) int64
+            Row e lists the particles of element e.
+        """
         return np.stack([self.i0, self.i1, self.i2, self.i3], axis=1)

@@ -84,6 +84,13 @@ class MeshCollider(Term):
         system's ``time``: ``motion.at(t) = (R, T, ω, V)`` carries a point p0 of the mesh as
         given to center + T + R (p0 − center). None: the mesh stands still.
 
+    Raises
+    ------
+    ValueError
+        If a coefficient is out of range, ``motion`` is not a RigidMotion, the mesh cannot be read,
+        has no triangles or no extent, or its grid would exceed :data:`MAX_SAMPLES` nodes (the
+        message suggests a cell size).
+
     Notes
     -----
     - **Interpolation.** With u = (y − origin)/h, cell i = ⌊u⌋ and t = u − i ∈ [0, 1]³,
