@@ -27,6 +27,39 @@ class Integrator:
 
     The explicit integrators work in buffers kept between steps
     (:meth:`buffer`), so a step allocates nothing proportional to the system.
+
+    Examples
+    --------
+    A complete worked example: the explicit midpoint method (second-order Runge–Kutta) as an
+    integrator of your own. It evaluates the accelerations at the step's start and at its
+    midpoint, setting the system's time to each evaluation's (the simulator sets it back), and
+    returns the new state without changing the system's:
+
+    >>> import numpy as np
+    >>> import potentia as pt
+    >>> class Midpoint(pt.Integrator):
+    ...     name = "midpoint"
+    ...
+    ...     def advance(self, system, dt):
+    ...         x, v, t = system.x, system.v, system.time
+    ...         a0 = system.accelerations(x, v)
+    ...         xm, vm = x + 0.5 * dt * v, v + 0.5 * dt * a0
+    ...         system.time = t + 0.5 * dt
+    ...         am = system.accelerations(xm, vm)
+    ...         return x + dt * vm, v + dt * am
+
+    The simulator takes an instance where it takes a name. On a harmonic oscillator of
+    ω = √(k/m) = 2 rad/s (a zero-length spring of k = 2 N/m to a fixed particle, m = 0.5 kg),
+    released at rest 1 m away, x(t) = cos(ω t); the method is second order, so halving the
+    step divides the error at t = 1 s by about 4:
+
+    >>> def error(steps):
+    ...     s = pt.ParticleSystem([[0.0, 0.0, 0.0], [1.0, 0.0, 0.0]], masses=[1.0, 0.5], fixed=[0])
+    ...     _ = s.add(pt.ZeroLengthSpring([[1, 0]], stiffness=2.0))
+    ...     pt.Simulator(s, dt=1.0 / steps, integrator=Midpoint()).run(steps, record_every=steps)
+    ...     return abs(s.x[1, 0] - np.cos(2.0))
+    >>> round(float(error(100) / error(200)), 1)
+    4.0
     """
 
     #: The name by which ``Simulator(..., integrator=name)`` finds the class.

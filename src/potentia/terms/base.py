@@ -93,20 +93,59 @@ class Term:
     >>> s.forces()[0]
     array([1., 0., 0.])
 
-    An anchor spring U = k/2 ‖p_i − c‖², with its exact Jacobian:
+    A complete worked example: anchor springs U = k/2 Σ_i ‖p_i − c‖² pulling particles to a fixed
+    point c. The force is f_i = −k (p_i − c), and its only Jacobian block, ∂f_i/∂p_i = −k I, is the
+    same at every state, so ``bind`` (which also validates the indices against the system) builds
+    the blocks once and ``add_jacobians`` passes the same arrays on every call:
 
     >>> class Anchor(pt.Term):
-    ...     def __init__(self, i, c, k):
-    ...         self.i, self.c, self.k = np.array([i]), np.asarray(c, float), k
+    ...     # U = k/2 Σ_i ‖p_i − c‖² over the particles ``indices`` (k in N/m, c in m)
+    ...     def __init__(self, indices, center, k):
+    ...         self.indices = np.asarray(indices, dtype=np.int64)
+    ...         self.center = np.asarray(center, dtype=float)
+    ...         self.k = float(k)
+    ...
+    ...     def bind(self, system):
+    ...         super().bind(system)
+    ...         if self.indices.max() >= system.n:
+    ...             raise ValueError(f"Anchor: particle {self.indices.max()} is not in the system")
+    ...         self._K = np.broadcast_to(-self.k * np.eye(3), (len(self.indices), 3, 3))
+    ...
     ...     def energy(self, x, v):
-    ...         return 0.5 * self.k * np.sum((x[self.i] - self.c) ** 2)
+    ...         return 0.5 * self.k * float(np.sum((x[self.indices] - self.center) ** 2))
+    ...
     ...     def add_forces(self, x, v, f):
-    ...         f[self.i] -= self.k * (x[self.i] - self.c)
+    ...         f[self.indices] -= self.k * (x[self.indices] - self.center)
+    ...
     ...     def add_jacobians(self, x, v, jac, definite):
-    ...         jac.add_particle_blocks(self.i, dfdx=-self.k * np.eye(3)[None])
-    >>> _ = s.add(Anchor(1, [0.0, 0.0, 1.0], 10.0))
-    >>> pt.check_derivatives(s).ok
+    ...         jac.add_particle_blocks(self.indices, dfdx=self._K)
+
+    :func:`~potentia.check_term` compares the forces with −∇U and the blocks with central
+    differences, checks that the definite blocks are negative semi-definite, and takes a step on
+    every solver path:
+
+    >>> s = pt.ParticleSystem([[1.0, 0.0, 0.0]], velocities=[[0.0, 0.5, 0.0]], masses=0.5)
+    >>> trap = s.add(Anchor([0], [0.0, 0.0, 0.0], k=2.0))
+    >>> pt.check_term(trap, s).ok
     True
+
+    The particle, of mass m = 0.5 kg on a spring of k = 2 N/m, moves on an ellipse of angular
+    frequency ω = √(k/m) = 2 rad/s: after one period, π s, it is back where it started, and velocity
+    Verlet keeps its energy to O(h²):
+
+    >>> sim = pt.Simulator(s, dt=np.pi / 1000, integrator="verlet")
+    >>> traj = sim.run(1000, record_every=10)
+    >>> bool(np.allclose(s.x, [[1.0, 0.0, 0.0]], atol=1e-5))
+    True
+    >>> bool(np.ptp(traj.total_energy) < 1e-5 * traj.total_energy[0])
+    True
+
+    A term that refuses a system says so when it is added:
+
+    >>> pt.ParticleSystem(np.zeros((1, 3))).add(Anchor([3], [0.0, 0.0, 0.0], k=2.0))
+    Traceback (most recent call last):
+    ...
+    ValueError: Anchor: particle 3 is not in the system
     """
 
     #: False for terms with forces that are not −∇U (drag, wind): the

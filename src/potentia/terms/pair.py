@@ -134,6 +134,13 @@ class RadialPair(PairTerm):
         -------
         (m,) float64
             φ(l) of each pair (J).
+
+        Raises
+        ------
+        NotImplementedError
+            Unless a subclass overrides it: the built-in terms with a compiled profile (``kind``
+            other than ``TABLE``: :class:`PowerLaw`, :class:`Distance`, :class:`~potentia.Spring`)
+            do not evaluate their profile in NumPy.
         """
         raise NotImplementedError(f"{type(self).__name__} must override phi(l) (see potentia.RadialPair)")
 
@@ -149,6 +156,11 @@ class RadialPair(PairTerm):
         -------
         (m,) float64
             φ'(l) of each pair (N).
+
+        Raises
+        ------
+        NotImplementedError
+            Unless a subclass overrides it, as :meth:`phi`.
         """
         raise NotImplementedError(f"{type(self).__name__} must override dphi(l) (see potentia.RadialPair)")
 
@@ -164,6 +176,11 @@ class RadialPair(PairTerm):
         -------
         (m,) float64
             φ''(l) of each pair (N/m).
+
+        Raises
+        ------
+        NotImplementedError
+            Unless a subclass overrides it, as :meth:`phi`.
         """
         raise NotImplementedError(f"{type(self).__name__} must override d2phi(l) (see potentia.RadialPair)")
 
