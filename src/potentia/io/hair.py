@@ -54,13 +54,19 @@ class HairModel:
     Attributes
     ----------
     points : (P, 3) float32 array
-        Every strand's points, strand after strand.
+        Every strand's points, strand after strand, in the file's length unit (m when potentia
+        writes them).
     segments : (H,) int64 array
         Segments per strand; strand i has ``segments[i] + 1`` points.
-    thickness, transparency : (P,) float32 arrays, or None (then the defaults apply)
+    thickness, transparency : (P,) float32 arrays, or None
+        Per point: the strand's thickness, in the unit of the points (m), and its transparency in
+        [0, 1] (dimensionless); None: the defaults apply.
     colors : (P, 3) float32 array, or None
+        Per point RGB colour in [0, 1]; None: the default applies.
     default_thickness, default_transparency : float
+        What applies where no per-point value is stored (same units).
     default_color : (3,) tuple of float
+        The RGB colour that applies where no per-point colour is stored.
     info : str
         The header's information text (at most 88 bytes).
     """
@@ -86,13 +92,36 @@ class HairModel:
         return np.concatenate([[0], np.cumsum(self.segments + 1)])
 
     def strands(self) -> list[np.ndarray]:
-        """The strands as a list of (s + 1, 3) arrays (views of ``points``)."""
+        """The strands, each the points from root to tip.
+
+        Returns
+        -------
+        list of (s + 1, 3) float32 arrays
+            Views of ``points``, one per strand.
+        """
         o = self.offsets
         return [self.points[o[i] : o[i + 1]] for i in range(self.n_strands)]
 
 
 def read_hair(path: str | os.PathLike) -> HairModel:
-    """Read a ``.hair`` file, refusing a truncated or inconsistent one with :class:`HairFileError`."""
+    """Read a ``.hair`` file, refusing a truncated or inconsistent one.
+
+    Parameters
+    ----------
+    path : str or path-like
+        The file.
+
+    Returns
+    -------
+    HairModel
+        Its strands and per-point arrays.
+
+    Raises
+    ------
+    HairFileError
+        A ValueError naming what is wrong: the file cannot be read, is truncated, has unknown
+        flags, inconsistent counts or non-finite points.
+    """
     path = Path(path)
 
     def fail(message: str) -> HairFileError:
@@ -172,18 +201,42 @@ def write_hair(
 ) -> Path:
     """Write strands to a ``.hair`` file, atomically (a partly written file never replaces one).
 
-    Parameters
-    ----------
-    strands : list of (s_i + 1, 3) arrays, or a :class:`HairModel`
-        Each strand needs at least one point. Stored as float32.
-    thickness, transparency : (P,) arrays, optional
-        Per point, P the total point count; otherwise the defaults are stored.
-    colors : (P, 3) array, optional
-    info : str
-        At most 88 bytes of UTF-8.
-
     When every strand has the same number of points the segments array is
     left out and the header's default segment count says it, as the format allows.
+
+    Parameters
+    ----------
+    path : str or path-like
+        The file to write (replaced whole if it exists).
+    strands : list of (s_i + 1, 3) arrays, or a :class:`HairModel`
+        The points of each strand (m, or the unit of your own), each strand at least one. Stored
+        as float32. A HairModel brings its per-point arrays and defaults, which replace the
+        other arguments.
+    thickness, transparency : (P,) arrays, optional
+        Per point, P the total point count: thickness in the unit of the points (m) and
+        transparency in [0, 1] (dimensionless); otherwise the defaults are stored.
+    colors : (P, 3) array, optional
+        Per point RGB colour in [0, 1].
+    default_thickness : float, optional
+        The thickness (m) where none is stored per point, default 1.0.
+    default_transparency : float, optional
+        The transparency (dimensionless) where none is stored per point, default 0.
+    default_color : (3,) sequence of float, optional
+        The RGB colour where none is stored per point, default white.
+    info : str, optional
+        At most 88 bytes of UTF-8.
+
+    Returns
+    -------
+    pathlib.Path
+        ``path``.
+
+    Raises
+    ------
+    ValueError
+        If a strand is not (points, 3) with at least one point or has more segments than the
+        format stores, a point is not finite, a per-point array is of the wrong shape, or
+        ``info`` is too long.
     """
     path = Path(path)
     if isinstance(strands, HairModel):

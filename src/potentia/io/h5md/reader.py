@@ -38,6 +38,11 @@ class TrajectoryFile:
     Frames are read on demand (:meth:`frame`, :meth:`frames`), so a file larger
     than memory can be processed. Use as a context manager, or call :meth:`close`.
 
+    Parameters
+    ----------
+    path : str or path-like
+        The trajectory file, opened for reading (in HDF5's SWMR mode when a writer holds it).
+
     Raises
     ------
     TrajectoryFileError
@@ -121,6 +126,11 @@ class TrajectoryFile:
         A file that a writer holds open is read in HDF5's SWMR mode, where new
         frames appear only after this call. ``steps``, ``times`` and the
         energies are re-read when the count has grown.
+
+        Returns
+        -------
+        int
+            The number of intact frames, :attr:`n_frames`.
         """
         f = self._f
         with damage(self.path):
@@ -137,10 +147,31 @@ class TrajectoryFile:
         return i % self.n_frames
 
     def frame(self, i: int, unwrapped: bool = False) -> tuple[np.ndarray, np.ndarray]:
-        """(positions, velocities) of frame ``i``, each (n, 3); negative i counts from the end.
+        """The positions and velocities of frame ``i``.
 
         In a periodic box the positions are wrapped into it; with ``unwrapped`` they are
         positions + images · edges instead, as if never wrapped (raises as :meth:`images` does).
+
+        Parameters
+        ----------
+        i : int
+            The frame; negative counts from the end.
+        unwrapped : bool, optional
+            Rebuild the positions as if never wrapped into the box (default False).
+
+        Returns
+        -------
+        positions : (n, 3) float64
+            Positions (m).
+        velocities : (n, 3) float64
+            Velocities (m/s).
+
+        Raises
+        ------
+        IndexError
+            If ``i`` is out of range.
+        TrajectoryFileError
+            If the frame cannot be read, or, with ``unwrapped``, as :meth:`images`.
         """
         i = self._index(i)
         x, v = (self._read(f"particles/all/{name}/value", i) for name in ("position", "velocity"))
@@ -157,10 +188,23 @@ class TrajectoryFile:
         """The image counts of frame ``i``, (n, 3) int64: the box lengths each particle has been wrapped by.
 
         As :attr:`~potentia.ParticleSystem.images` was when the frame was recorded;
-        zeros for a file in open space (no periodic box). Negative i counts from the end.
+        zeros for a file in open space (no periodic box).
+
+        Parameters
+        ----------
+        i : int
+            The frame; negative counts from the end.
+
+        Returns
+        -------
+        (n, 3) int64
+            The image counts.
 
         Raises
         ------
+        IndexError
+            If ``i`` is out of range.
+        TrajectoryFileError
         TrajectoryFileError
             When the file has a periodic box but no image counts (written before
             potentia kept them), or they cannot be read.
@@ -179,8 +223,20 @@ class TrajectoryFile:
 
         The positions themselves (:meth:`frame`) for a file in open space.
 
+        Parameters
+        ----------
+        i : int
+            The frame; negative counts from the end.
+
+        Returns
+        -------
+        (n, 3) float64
+            The unwrapped positions (m).
+
         Raises
         ------
+        IndexError
+            If ``i`` is out of range.
         TrajectoryFileError
             As :meth:`images` does.
         """
@@ -192,6 +248,15 @@ class TrajectoryFile:
         What ``resume`` continues from: the last frame itself in a float64 file;
         in a float32 file, its float64 copy in the checkpoint (see the module
         docstring), checked against the frame.
+
+        Returns
+        -------
+        step : int
+            The step count of the last frame.
+        x : (n, 3) float64
+            Its positions (m).
+        v : (n, 3) float64
+            Its velocities (m/s).
 
         Raises
         ------
@@ -226,13 +291,43 @@ class TrajectoryFile:
         return step, *exact
 
     def frames(self, start: int = 0, stop: int | None = None, step: int = 1) -> Iterator[tuple]:
-        """Yield (time, positions, velocities) for frames start:stop:step, one at a time."""
+        """The frames start:stop:step (Python slice rules), read one at a time.
+
+        Parameters
+        ----------
+        start : int, optional
+            The first frame (default 0).
+        stop : int, optional
+            The frame to stop before; None (default): after the last.
+        step : int, optional
+            The stride (default 1).
+
+        Yields
+        ------
+        time : float
+            Simulated time of the frame (s).
+        positions : (n, 3) float64
+            Positions (m).
+        velocities : (n, 3) float64
+            Velocities (m/s).
+        """
         for i in range(*slice(start, stop, step).indices(self.n_frames)):
             x, v = self.frame(i)
             yield self.times[i], x, v
 
     def to_trajectory(self) -> Trajectory:
-        """Load every frame into a :class:`~potentia.Trajectory`."""
+        """Load every frame into a :class:`~potentia.Trajectory`.
+
+        Returns
+        -------
+        Trajectory
+            Every intact frame.
+
+        Raises
+        ------
+        TrajectoryFileError
+            If a frame cannot be read (naming it).
+        """
         F = self.n_frames
         values = {}
         for name in ("position", "velocity"):
@@ -255,6 +350,7 @@ class TrajectoryFile:
             )
 
     def close(self) -> None:
+        """Close the file (again: nothing); the context manager calls it."""
         if self._f.id.valid:
             self._f.close()
 

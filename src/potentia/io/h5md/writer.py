@@ -68,12 +68,18 @@ class TrajectoryWriter:
     Parameters
     ----------
     path : str or Path
-    masses, fixed : (n,) arrays
+        The file to write (created beside under a hidden name, then renamed).
+    masses : (n,) array of float
+        m_i (kg).
+    fixed : (n,) array of bool
+        The fixed (and driven) particles.
     parameters : dict of str, int or float
         Stored as attributes of ``/parameters/potentia`` (``scene`` is stored
         as a dataset: the scene's TOML text).
-    connectivity : dict of name -> (m, k) int array
-    geometry : dict of name -> float array, e.g. ``spheres`` (k, 4): centre and radius, and
+    connectivity : dict of name -> (m, k) int array, optional
+        The elements of each term (``/connectivity/NAME``), for viewers and exports.
+    geometry : dict of name -> float array, optional
+        Geometry drawn beside the particles, e.g. ``spheres`` (k, 4): centre and radius, and
         ``sphere_motions`` (m, 11): the keyframes of the moving ones (:mod:`potentia.io.geometry`)
     precision : {"float64", "float32"}, default "float64"
         How positions and velocities are stored. float32 halves their size; the
@@ -82,8 +88,8 @@ class TrajectoryWriter:
     lock : WriterLock, optional
         The file's lock, if the caller took it already (:func:`acquire_lock`);
         the writer releases it on closing.
-    box : None or (3,) array of float
-        The edges of a periodic box (:class:`~potentia.ParticleSystem`'s ``box``):
+    box : None or (3,) array of float, optional
+        The edges (m) of a periodic box (:class:`~potentia.ParticleSystem`'s ``box``):
         stored as ``/particles/all/box/edges``, and every frame then also stores
         the particles' image counts (``/particles/all/image``). None: open space.
     si_units : bool, default True
@@ -172,8 +178,29 @@ class TrajectoryWriter:
         frame, to a new file beside it, which replaces it atomically: the
         original is never modified in place, and never lost. The file is
         opened straight into SWMR mode, so that it is consistent on disk at
-        every moment from then on. ``lock``: the file's lock, if the caller
-        took it already (:func:`acquire_lock`); the writer releases it on closing.
+        every moment from then on.
+
+        Parameters
+        ----------
+        path : str or Path
+            The trajectory file.
+        lock : WriterLock, optional
+            The file's lock, if the caller took it already (:func:`acquire_lock`); the writer
+            releases it on closing.
+
+        Returns
+        -------
+        TrajectoryWriter
+            A writer that appends after the file's last intact frame.
+
+        Raises
+        ------
+        PermissionError
+            If the file cannot be written.
+        TrajectoryFileError
+            If another process is writing it, or it is not a potentia file that can be appended to.
+        DiskFullError
+            If there is no room to open it for appending.
         """
         self = cls.__new__(cls)
         self.path = Path(path)
@@ -247,10 +274,15 @@ class TrajectoryWriter:
         Parameters
         ----------
         step : int
+            The step count of the frame.
         time : float
-        x, v : (n, 3) arrays
-            Positions (wrapped into a periodic box) and velocities.
+            Simulated time of the frame (s).
+        x : (n, 3) array of float
+            Positions (m), wrapped into a periodic box.
+        v : (n, 3) array of float
+            Velocities (m/s).
         kinetic, potential : float
+            T and U of the frame (J).
         images : (n, 3) int array, optional
             The image counts of a periodic box (:attr:`~potentia.ParticleSystem.images`),
             written with the frame when the file keeps them (:attr:`keeps_images`),
