@@ -64,9 +64,15 @@ import potentia
 ROOT = Path(__file__).resolve().parents[2]
 API = ROOT / "docs" / "api"
 
-#: Modules whose public names users extend potentia with or read its files through, documented beside
-#: ``potentia.__all__``.
-EXTENSION_MODULES = ("potentia.terms.elements", "potentia.integrators", "potentia.io")
+#: Modules whose public names users extend potentia with, read its files or build its scenes through, documented
+#: beside ``potentia.__all__``.
+EXTENSION_MODULES = (
+    "potentia.terms.elements",
+    "potentia.integrators",
+    "potentia.io",
+    "potentia.scenes",
+    "potentia.sweep",
+)
 
 #: Parameter (and property) names that are physical quantities and so need a unit.
 PHYSICAL = frozenset(

@@ -79,6 +79,60 @@ def hair(
     ``stretch_damping`` and ``bend_stiffness`` are not used. Given ``head_motion``
     (:class:`~potentia.RigidMotion`), the head collider moves with it and the
     fixed root points are driven by it: a head that turns and nods.
+
+    Parameters
+    ----------
+    strands : int, optional
+        Number of strands, default 300.
+    points : int, optional
+        Points per strand, default 16.
+    length : float, optional
+        Length of each strand (m), default 0.25.
+    head_radius : float, optional
+        Radius of the head (m), default 0.1.
+    curl : float, optional
+        Radius of the initial helix (m), default 0: straight.
+    curl_turns : float, optional
+        Turns of the helix along a strand (dimensionless), default 3.
+    mass : float, optional
+        Mass of each particle (kg), default 1e-4.
+    stretch_stiffness : float, optional
+        ks of the stretch springs (N/m), default 50.
+    stretch_damping : float, optional
+        kd of the stretch springs (N s/m), default 0.01.
+    bend_stiffness : float, optional
+        k of the bend springs (J), default 2e-4; 0: none.
+    head_stiffness : float, optional
+        ks of the head collider (N/m), default 200.
+    head_damping : float, optional
+        kd of the head collider (N s/m), default 0.02.
+    seed : int, optional
+        Seed of the roots' jitter and the helices' phases, default 0.
+    material : StrandMaterial, optional
+        Make the strands :func:`~potentia.strands` of this material instead (the mass and spring
+        arguments are then not used).
+    head_motion : RigidMotion, optional
+        Move the head with this motion and drive the fixed root points by it.
+    curl_start : float, optional
+        The fraction of a strand over which the curl grows in, in [0, 1] (dimensionless), default 0.2.
+    fixed_points : int, optional
+        Fixed points at the root of each strand, in [2, points], default 2.
+    strand_model : str, optional
+        The model of :func:`~potentia.strands` with a ``material`` (default "elastic-rod").
+    grow : {"out", "down"}, optional
+        Along the head's normal (default) or straight down from the root.
+    root_latitudes : (2,) sequence of float, optional
+        The band of latitudes of the roots (degrees), increasing in [−90, 90]; default (20, 90).
+
+    Returns
+    -------
+    Structure
+        The particles, terms and connectivity; ``.system()`` makes the ParticleSystem.
+
+    Raises
+    ------
+    ValueError
+        If ``grow``, ``root_latitudes``, ``curl_start`` or ``fixed_points`` is out of range.
     """
     if grow not in GROWTH:
         raise ValueError(f"grow must be one of {', '.join(GROWTH)}, got {grow!r}")
@@ -182,6 +236,57 @@ def hair_from_model(
     is the same hair, and ``mass``, ``stretch_stiffness``, ``stretch_damping``
     and ``bend_stiffness`` are not used. ``head_motion`` moves the head and
     drives the roots, as in :func:`hair`.
+
+    Parameters
+    ----------
+    model : HairModel
+        The strands, as :func:`potentia.io.read_hair` reads them.
+    subsample : int, optional
+        Keep every ``subsample``-th point of each strand (and its tip), >= 1; default 1.
+    max_strands : int, optional
+        Keep at most this many strands, evenly spread; None (default): all.
+    scale : float, optional
+        Factor from the model's length unit to metres (m per model unit), default 1.
+    translate : (3,) sequence of float, optional
+        Added after scaling (m), default zeros.
+    up : {"z", "y"}, optional
+        The model's up axis, default "z".
+    mass : float, optional
+        Mass of each particle (kg), default 1e-4.
+    stretch_stiffness : float, optional
+        ks of the stretch springs (N/m), default 50.
+    stretch_damping : float, optional
+        kd of the stretch springs (N s/m), default 0.01.
+    bend_stiffness : float, optional
+        k of the bend springs (J), default 2e-4; 0: none.
+    fixed_points : int, optional
+        Fixed points at the root of each strand, >= 0; default 2.
+    head_radius : float, optional
+        Radius of a spherical head collider (m); None (default): no head.
+    head_center : (3,) sequence of float, optional
+        Centre of the head (m), default the origin.
+    head_stiffness : float, optional
+        ks of the head collider (N/m), default 200.
+    head_damping : float, optional
+        kd of the head collider (N s/m), default 0.02.
+    material : StrandMaterial, optional
+        Make the strands :func:`~potentia.strands` of this material instead (the mass and spring
+        arguments are then not used).
+    head_motion : RigidMotion, optional
+        Move the head with this motion and drive the fixed root points by it.
+    strand_model : str, optional
+        The model of :func:`~potentia.strands` with a ``material`` (default "elastic-rod").
+
+    Returns
+    -------
+    Structure
+        The particles, terms and connectivity; ``.system()`` makes the ParticleSystem.
+
+    Raises
+    ------
+    ValueError
+        If ``up``, ``subsample``, ``max_strands`` or ``fixed_points`` is out of range, or no strand
+        keeps 3 distinct points.
     """
     if up not in HAIR_UP:
         raise ValueError(f"up = {up!r} must be one of {', '.join(HAIR_UP)}")
@@ -245,6 +350,40 @@ def rope(
     :func:`~potentia.strands` of the straight segment, at rest as built (no
     ``length``), and ``mass``, ``stiffness``, ``damping`` and ``bend_stiffness``
     are not used.
+
+    Parameters
+    ----------
+    start : (3,) sequence of float, optional
+        The first particle's position (m), default the origin.
+    end : (3,) sequence of float, optional
+        The last particle's position (m), default (1, 0, 0).
+    points : int, optional
+        Number of particles, default 40.
+    length : float, optional
+        Rest length of the whole rope (m); None (default): the distance between the ends.
+    mass : float, optional
+        Mass of each particle (kg), default 0.005.
+    stiffness : float, optional
+        ks of each segment's spring (N/m), default 2000.
+    damping : float, optional
+        kd of each segment's spring (N s/m), default 0.05.
+    bend_stiffness : float, optional
+        k of the bend springs (J), default 0: none.
+    fixed : {"both", "start", "end", "none"}, optional
+        Which ends are fixed, default "both".
+    material : StrandMaterial, optional
+        Make the strands :func:`~potentia.strands` of this material instead (the mass and spring
+        arguments are then not used).
+
+    Returns
+    -------
+    Structure
+        The particles, terms and connectivity; ``.system()`` makes the ParticleSystem.
+
+    Raises
+    ------
+    ValueError
+        If ``length`` is given with a ``material``.
     """
     start, end = np.asarray(start, float), np.asarray(end, float)
     t = np.linspace(0.0, 1.0, points)[:, None]
@@ -286,6 +425,34 @@ def cloth(
     neighbours), all at their initial lengths, with ``damping`` (N s/m).
     ``fixed``: "top-corners", "top-edge", "left-edge", "corners" or "none".
     ``mass`` is per particle (kg).
+
+    Parameters
+    ----------
+    width : float, optional
+        Extent along x (m), default 1.
+    height : float, optional
+        Extent along −z (m), default 1.
+    nx, ny : int, optional
+        Particles along x and along z, default 30 each.
+    origin : (3,) sequence of float, optional
+        Position of the top-left particle (m), default the origin.
+    mass : float, optional
+        Mass of each particle (kg), default 0.001.
+    stiffness : float, optional
+        ks of the structural springs (N/m), default 60.
+    shear_stiffness : float, optional
+        ks of the diagonal springs (N/m), default 10.
+    bend_stiffness : float, optional
+        ks of the skip-one springs (N/m), default 0.5; 0: none.
+    damping : float, optional
+        kd of every spring (N s/m), default 0.02.
+    fixed : str, optional
+        One of :data:`CLOTH_FIXED`, default "top-corners".
+
+    Returns
+    -------
+    Structure
+        The particles, terms and connectivity; ``.system()`` makes the ParticleSystem.
     """
     i, j = np.meshgrid(np.arange(ny), np.arange(nx), indexing="ij")
     dx, dz = width / (nx - 1), height / (ny - 1)
@@ -321,7 +488,17 @@ def orbit(bodies: list[dict], G: float = 6.674e-11) -> Structure:
     """Bodies under mutual Newtonian gravity: the power law α = −1, k = −G m_i m_j, on all pairs
     (:class:`~potentia.AllPairsPowerLaw` with weights m).
 
-    Each body is a dict with ``mass`` (kg), ``position`` (m), ``velocity`` (m/s).
+    Parameters
+    ----------
+    bodies : list of dict
+        Each body's ``mass`` (kg), ``position`` (m) and optional ``velocity`` (m/s, default zeros).
+    G : float, optional
+        The gravitational constant (m³/(kg s²)), default 6.674e-11; 1 in units of your own.
+
+    Returns
+    -------
+    Structure
+        The particles, terms and connectivity; ``.system()`` makes the ParticleSystem.
     """
     m = np.array([b["mass"] for b in bodies], dtype=float)
     x = np.array([b["position"] for b in bodies], dtype=float)

@@ -62,7 +62,41 @@ class SceneError(ValueError):
 
 @dataclass
 class Scene:
-    """A validated scene, ready to simulate."""
+    """A validated scene, ready to simulate.
+
+    Attributes
+    ----------
+    name : str
+        The scene's name.
+    description : str
+        Its one-line description.
+    system : ParticleSystem
+        The particles and terms, built.
+    dt : float
+        The time step (s).
+    steps : int
+        The number of steps of a run.
+    integrator : str
+        The integrator's name (:data:`potentia.INTEGRATORS`).
+    record_every : int
+        Steps between recorded frames.
+    seed : int
+        The seed of the scene's random choices.
+    precision : str
+        How the trajectory stores positions and velocities: "float64" or "float32".
+    units : str
+        The units of the scene's numbers: "SI", or "reduced" (its own).
+    drawing : dict of str -> int array
+        The connectivity a viewer draws (``strands``, ``grid``).
+    text : str
+        The TOML source.
+    base_dir : pathlib.Path
+        Where relative array files are found.
+    label : str
+        The file, or "built-in scene NAME", for messages.
+    sag_free : SagFreeReport or None
+        What ``[hair] sag_free = true`` balanced, or None.
+    """
 
     name: str
     description: str
@@ -81,7 +115,13 @@ class Scene:
     sag_free: SagFreeReport | None = None  # what [hair] sag_free = true balanced
 
     def connectivity(self) -> dict[str, np.ndarray]:
-        """Index arrays to store with a trajectory: springs, bends, and the drawing."""
+        """Index arrays to store with a trajectory: springs, bends, and the drawing.
+
+        Returns
+        -------
+        dict of str -> int64 array
+            ``springs`` (m, 2), ``bends`` (m, 3) and the drawing's arrays.
+        """
         out = dict(self.drawing)
         springs = [t.pairs for t in self.system.terms if isinstance(t, Spring | ZeroLengthSpring)]
         bent = term_classes.BendSpring | term_classes.ElasticRod
@@ -97,19 +137,47 @@ class Scene:
 
         The keyframes of the spheres that move (a head that turns) are recorded with them, so that a
         frame draws each sphere where it is at the frame's time (:mod:`potentia.io.geometry`).
+
+        Returns
+        -------
+        dict of str -> float64 array
+            ``spheres`` (k, 4): centre (m) and radius (m) of each sphere collider, and the
+            keyframes ``sphere_motions`` of the moving ones.
         """
         return sphere_geometry((t.center, t.radius, t.motion) for t in self.system.terms if isinstance(t, Sphere))
 
 
 # -- built-in scenes -------------------------------------------------------------------
 def builtin_names() -> list[str]:
-    """Names of the scenes that ship with potentia."""
+    """Names of the scenes that ship with potentia.
+
+    Returns
+    -------
+    list of str
+        The names, sorted (``hair``, ``rope``, ...).
+    """
     files = resources.files("potentia.scenes") / "builtin"
     return sorted(p.name[:-5] for p in files.iterdir() if p.name.endswith(".toml"))
 
 
 def builtin_text(name: str) -> str:
-    """The TOML text of a built-in scene."""
+    """The TOML text of a built-in scene.
+
+    Parameters
+    ----------
+    name : str
+        One of :func:`builtin_names`.
+
+    Returns
+    -------
+    str
+        The scene's TOML text.
+
+    Raises
+    ------
+    SceneError
+        If there is no built-in scene of that name.
+    """
     if name not in builtin_names():
         raise SceneError(f"no built-in scene {name!r}; built-in scenes: {', '.join(builtin_names())}")
     return (resources.files("potentia.scenes") / "builtin" / f"{name}.toml").read_text()
@@ -123,6 +191,24 @@ def load_scene(source: str | Path, overrides: dict | None = None) -> Scene:
     the command line's options do. Without ``record_every`` (in the scene or the
     overrides) a frame is recorded :data:`FRAME_RATE` times per simulated
     second (:func:`record_interval`).
+
+    Parameters
+    ----------
+    source : str or pathlib.Path
+        A scene file (TOML), or the name of a built-in scene (:func:`builtin_names`).
+    overrides : dict, optional
+        Values replacing keys of ``[simulation]`` (``dt``, ``steps``, ``duration``, ``integrator``,
+        ``record_every``, ``seed``, ``precision``), as the command line's options do.
+
+    Returns
+    -------
+    Scene
+        The validated scene, its system built.
+
+    Raises
+    ------
+    SceneError
+        A ValueError naming the table and key that is wrong (or the file that cannot be read).
     """
     path = Path(source)
     if not path.is_file():  # a built-in name is a built-in unless a *file* of that name exists
@@ -143,7 +229,30 @@ def load_scene(source: str | Path, overrides: dict | None = None) -> Scene:
 
 
 def scene_from_text(text: str, label: str, base_dir: Path, overrides: dict | None = None) -> Scene:
-    """Parse, validate and build a scene from TOML text (see :func:`load_scene`)."""
+    """Parse, validate and build a scene from TOML text (see :func:`load_scene`).
+
+    Parameters
+    ----------
+    text : str
+        The scene's TOML text.
+    label : str
+        What messages call the scene (its file, say).
+    base_dir : pathlib.Path
+        Where relative array files of the scene are found.
+    overrides : dict, optional
+        Values replacing keys of ``[simulation]`` (``dt``, ``steps``, ``duration``, ``integrator``,
+        ``record_every``, ``seed``, ``precision``), as the command line's options do.
+
+    Returns
+    -------
+    Scene
+        The validated scene, its system built.
+
+    Raises
+    ------
+    SceneError
+        A ValueError naming the table and key that is wrong (or the file that cannot be read).
+    """
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:

@@ -269,7 +269,13 @@ MAX_STEPS = 2**53
 
 
 def reference() -> str:
-    """Every table and key of the scene format, with default and unit."""
+    """Every table and key of the scene format, with default and unit.
+
+    Returns
+    -------
+    str
+        The reference as text, one line per key (what ``potentia scene --reference`` prints).
+    """
     lines = ["Units are SI, as listed, unless [simulation] units = \"reduced\": then the numbers are in units of the "
              "scene's own.", ""]  # fmt: skip
     tables = [(f"[{name}]", fields) for name, fields in SCHEMA.items()]

@@ -16,17 +16,23 @@ class Structure:
 
     Attributes
     ----------
-    positions, velocities : (n, 3) arrays
+    positions : (n, 3) array
+        Positions (m).
+    velocities : (n, 3) array
+        Velocities (m/s).
     masses : (n,) array
+        m_i (kg).
     fixed : (n,) bool array
+        The fixed particles.
     terms : list of Term
-    drawing : dict of name -> int array, the connectivity to draw: ``strands``
-        (S, P) polylines (a shorter strand padded with −1), ``grid`` (rows, cols)
-        of a sheet, ``springs`` (m, 2).
+        The terms acting on them.
+    drawing : dict of name -> int array
+        The connectivity to draw: ``strands`` (S, P) polylines (a shorter strand padded with −1),
+        ``grid`` (rows, cols) of a sheet, ``springs`` (m, 2).
     drives : list of (indices, motion)
         Particles to drive (:meth:`ParticleSystem.drive`) once the terms are added.
     box : None or (3,) array
-        A periodic box (:class:`ParticleSystem`'s ``box``), or None for open space.
+        The edges (m) of a periodic box (:class:`ParticleSystem`'s ``box``), or None for open space.
     sag_free_report : None or SagFreeReport
         What :func:`potentia.sag_free` balanced, for strands made with ``sag_free=True``.
     """
@@ -42,7 +48,13 @@ class Structure:
     sag_free_report: object | None = None
 
     def system(self) -> ParticleSystem:
-        """A ParticleSystem with these particles, terms and drives."""
+        """A ParticleSystem with these particles, terms and drives.
+
+        Returns
+        -------
+        ParticleSystem
+            A new system; the terms are added to it (and bound), the drives set.
+        """
         s = ParticleSystem(self.positions, self.velocities, self.masses, self.fixed, box=self.box)
         for term in self.terms:
             s.add(term)
