@@ -240,8 +240,7 @@ def scene_from_text(text: str, label: str, base_dir: Path, overrides: dict | Non
     base_dir : pathlib.Path
         Where relative array files of the scene are found.
     overrides : dict, optional
-        Values replacing keys of ``[simulation]`` (``dt``, ``steps``, ``duration``, ``integrator``,
-        ``record_every``, ``seed``, ``precision``), as the command line's options do.
+        As for :func:`load_scene`.
 
     Returns
     -------
@@ -251,7 +250,7 @@ def scene_from_text(text: str, label: str, base_dir: Path, overrides: dict | Non
     Raises
     ------
     SceneError
-        A ValueError naming the table and key that is wrong (or the file that cannot be read).
+        A ValueError naming the table and key that is wrong, or the TOML that does not parse.
     """
     try:
         data = tomllib.loads(text)
