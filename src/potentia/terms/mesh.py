@@ -259,7 +259,7 @@ class MeshCollider(Term):
         Returns
         -------
         (k, 3) float64
-            ∇φ (dimensionless, unit length near the surface); 0 outside the grid.
+            ∇φ (dimensionless, of about unit length near the surface); 0 outside the grid.
         """
         return self._sample(points, t, "gradient")[1]
 
