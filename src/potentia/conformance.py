@@ -22,7 +22,14 @@ through the same checks of its protocol; :func:`check_term` does that for a
 ``rigid motion``
     where the term declares ``rigid_invariant = True``: its energy is unchanged
     and its forces turn with the state under a rotation and a translation of
-    every particle (a translation alone in a periodic box).
+    every particle (a translation alone in a periodic box);
+``parameters``
+    for each of :attr:`Term.parameters`, its :meth:`Term.parameter_derivatives`
+    against central differences of the forces in the parameter's entries (set by
+    :meth:`Term.set_parameter`; one-sided where a step would leave the values the
+    term accepts, a damping of 0 say), up to ``PARAMETER_ENTRIES`` entries of each
+    drawn at random, and that setting the values it had gives its forces back to
+    the bit (not applicable for a term without parameters).
 
 The state is the system's, and nothing of the system is changed.
 """
@@ -38,6 +45,7 @@ from .integrators.implicit import ImplicitEuler
 from .integrators.strands import NotStrandShaped, StrandPlan
 from .system import ParticleSystem
 from .terms.base import Term
+from .terms.parameters import parameter_jacobian
 
 #: Relative tolerance of the symmetry of definite blocks and of the comparisons between paths.
 PATH_TOLERANCE = 1e-9
@@ -45,6 +53,10 @@ PATH_TOLERANCE = 1e-9
 DEFINITE_TOLERANCE = 1e-10
 #: Up to this many degrees of freedom the definite matrices' eigenvalues are computed densely.
 DENSE_LIMIT = 1500
+#: The most entries of each parameter compared with differences (drawn at random beyond it).
+PARAMETER_ENTRIES = 12
+#: The step of the parameter differences, relative to the entry's magnitude (or the parameter's mean magnitude at 0).
+PARAMETER_STEP = 1e-6
 
 
 @dataclass
@@ -117,6 +129,7 @@ def check_term(
     report.checks.append(_elements(term, system))
     report.checks.append(_paths(system, dt))
     report.checks.append(_rigid_motion(term, system, rng))
+    report.checks.append(_parameters(term, system, tolerance, rng))
     return report
 
 
@@ -226,3 +239,60 @@ def _rotation(rng) -> np.ndarray:
 def _extent(x: np.ndarray) -> float:
     """The largest extent of the positions (m), 1 for a single particle."""
     return float(np.ptp(x, axis=0).max()) if len(x) > 1 and np.ptp(x, axis=0).max() > 0 else 1.0
+
+
+def _parameters(term: Term, system: ParticleSystem, tolerance: float, rng) -> Check:
+    """Each parameter's ∂f/∂θ against differences of the forces in θ, and set_parameter's round trip."""
+    if not term.parameters:
+        return Check("parameters", None, "none listed")
+    x, v = system.x.copy(), system.v.copy()
+    only = [term]
+    f0 = system.forces(x, v, terms=only)
+    floor = 1e-3 * float(np.abs(f0).max(initial=0.0))
+    seen, ok = [], True
+    for name in term.parameters:
+        theta = term.get_parameter(name)
+        flat = theta.reshape(-1)
+        J = parameter_jacobian(term, name, x, v).toarray()
+        picked = np.arange(flat.size) if flat.size <= PARAMETER_ENTRIES else np.sort(
+            rng.choice(flat.size, PARAMETER_ENTRIES, replace=False))  # fmt: skip
+        typical = float(np.abs(flat).mean()) if flat.size and np.abs(flat).any() else 1.0
+        analytic, numeric = [], []
+        try:
+            for j in picked:
+                s = abs(float(flat[j])) or typical  # the entry's own scale: the columns compare as δf for δθ ~ θ
+                h = PARAMETER_STEP * s
+                analytic.append(J[:, j] * s)
+                numeric.append(_difference(term, name, system, theta, j, h, f0) * s)
+        finally:
+            term.set_parameter(name, theta)
+        back = system.forces(x, v, terms=only)
+        if not np.array_equal(back, f0):
+            return Check("parameters", False, f"{name}: setting its values back does not give the same forces")
+        a, b = np.array(analytic), np.array(numeric)
+        scale = max(float(np.abs(a).max(initial=0.0)), float(np.abs(b).max(initial=0.0)), floor)
+        err = float(np.abs(a - b).max(initial=0.0)) / scale if scale > 0 else 0.0
+        ok = ok and err <= tolerance
+        seen.append(f"{name} {err:.1e}" + (f" ({len(picked)} of {flat.size})" if len(picked) < flat.size else ""))
+    return Check("parameters", ok, "∂f/∂θ vs differences, max relative error: " + ", ".join(seen))
+
+
+def _difference(term: Term, name: str, system: ParticleSystem, theta: np.ndarray, j: int, h: float,
+                f0: np.ndarray) -> np.ndarray:  # fmt: skip
+    """∂f/∂θ_j by differences (3n,): central, or second-order one-sided where θ_j ∓ h is refused."""
+
+    def forces(delta: float) -> np.ndarray | None:
+        shifted = theta.copy().reshape(-1)
+        shifted[j] += delta
+        try:
+            term.set_parameter(name, shifted.reshape(theta.shape))
+        except ValueError:
+            return None
+        return system.forces(terms=[term]).ravel()
+
+    up, down = forces(h), forces(-h)
+    if up is not None and down is not None:
+        return (up - down) / (2.0 * h)
+    if up is not None:
+        return (-3.0 * f0.ravel() + 4.0 * up - forces(2.0 * h)) / (2.0 * h)
+    return (3.0 * f0.ravel() - 4.0 * down + forces(-2.0 * h)) / (2.0 * h)

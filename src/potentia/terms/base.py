@@ -168,10 +168,13 @@ class Term:
         Raises
         ------
         ValueError
-            If the term has no parameter ``name``.
+            If the term has no parameter ``name``, or it is not known before the term is added to a system.
         """
         self._check_parameter(name)
-        return np.array(getattr(self, name), dtype=float)
+        value = getattr(self, name)
+        if value is None:
+            raise ValueError(f"{self.label}: {name} is not known until the term is added to a system")
+        return np.array(value, dtype=float)
 
     def parameter_derivatives(self, name: str, x: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """The exact derivatives of the term's forces with respect to one parameter, entry by entry.
@@ -222,6 +225,44 @@ class Term:
         self._check_parameter(name)
         raise NotImplementedError(f"{type(self).__name__} lists the parameter {name!r} but does not override "
                                   "set_parameter(name, values) (see potentia.Term)")  # fmt: skip
+
+    #: True for terms whose forces depend on the system's masses (:class:`~potentia.Gravity`'s m g, the grid of
+    #: :class:`~potentia.HairInteraction`): a gradient with respect to ``"masses"`` adds their
+    #: :meth:`mass_derivatives` to the masses' part in the equations of motion. A term of your own that reads
+    #: ``system.masses`` sets it and overrides :meth:`mass_derivatives`.
+    uses_masses: bool = False
+
+    def mass_derivatives(self, x: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The exact derivatives of the term's forces with respect to the particles' masses, particle by particle.
+
+        Entry j is the mass m_j of particle j (the system's ``masses``), laid out as
+        :meth:`parameter_derivatives` lays out a parameter's entries. A term that does not read the masses
+        (``uses_masses`` False) gives no particles: elements of shape (n, 0).
+
+        Parameters
+        ----------
+        x : (n, 3) float64
+            Positions (m).
+        v : (n, 3) float64
+            Velocities (m/s).
+
+        Returns
+        -------
+        elements : (n, q) int64
+            The particles whose forces m_j moves; a negative index means "no particle".
+        D : (n, q, 3) float64
+            D[j, α] = ∂f_{elements[j, α]} / ∂m_j (N/kg).
+
+        Raises
+        ------
+        NotImplementedError
+            For a term that declares ``uses_masses`` and does not override this method.
+        """
+        if self.uses_masses:
+            raise NotImplementedError(f"{type(self).__name__} declares uses_masses but does not override "
+                                      "mass_derivatives(x, v) (see potentia.Term)")  # fmt: skip
+        n = x.shape[0]
+        return np.zeros((n, 0), dtype=np.int64), np.zeros((n, 0, 3))
 
     def _check_parameter(self, name: str) -> None:
         if name not in self.parameters:

@@ -16,6 +16,7 @@ from .. import _validate as check
 from . import _kernels as kern
 from .base import ElementPartition, Term
 from .elements import RadialPairs
+from .parameters import derivatives_doc, element_forces, setter_doc, validated
 
 
 class PairTerm(Term):
@@ -122,6 +123,18 @@ class RadialPair(PairTerm):
         p0, p1 = self._profile(x)
         return (RadialPairs(self._k, self._l, self.kind, p0, p1, self.damping),)
 
+    def _pair_forces(self, x, v, kind, p0, p1, kd) -> tuple[np.ndarray, np.ndarray]:
+        """(pairs, F): the force F[e, 0] on p_k and F[e, 1] on p_l of every pair alone, of the profile ``kind``.
+
+        The forces of ``_kernels.axial_forces`` (the term's own) with the parameters (p0, p1, kd) given
+        here, so that ∂f/∂c of a coefficient c in which the force is linear is this with c = 1 and the rest 0.
+        """
+
+        def add(xg, vg, cols, order, starts, f):
+            kern.axial_forces(xg, vg, cols[0], xg, vg, cols[1], self._box, kind, p0, p1, kd, order, starts, f, f, True)
+
+        return self.pairs, element_forces(self.pairs, x, v, add)
+
 
 class PowerLaw(RadialPair):
     """Power-law pair potential U = Σ k |p_k − p_l|^α (note §4, "Power law").
@@ -141,6 +154,7 @@ class PowerLaw(RadialPair):
     """
 
     kind = kern.POWER
+    parameters = ("k", "exponent")
 
     def __init__(self, pairs, exponent, k=1.0) -> None:
         super().__init__(pairs)
@@ -149,12 +163,47 @@ class PowerLaw(RadialPair):
         self.damping = np.zeros(self.size)
         self._p0, self._p1 = self.k, self.exponent
 
+    @derivatives_doc(
+        """∂f/∂k or ∂f/∂α of every pair (note §4, "Power law").
+
+        The force f_k = −k α l^(α−1) u is linear in k: ∂f/∂k is the pair's force at k = 1. In the
+        exponent, ∂φ'/∂α = k l^(α−1) (1 + α ln l), lifted to f_k = −(∂φ'/∂α) u by the same kernel
+        (profile ``TABLE``). A coincident pair exerts no force and has no derivatives.""",
+        ('name : {"k", "exponent"}', "The coefficient k (J m^−α) or the exponent α (1)."),
+        ("(m, 2) int64", "The pairs (k, l)."),
+        ("(m, 2, 3) float64", "∂f_k/∂θ_e and ∂f_l/∂θ_e = −∂f_k/∂θ_e."),
+    )
+    def parameter_derivatives(self, name: str, x: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        self._check_parameter(name)
+        zero = np.zeros(self.size)
+        if name == "k":
+            return self._pair_forces(x, v, kern.POWER, np.ones(self.size), self.exponent, zero)
+        l = self.lengths(x)
+        with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+            dalpha = np.where(
+                l > kern.COINCIDENT, self.k * l ** (self.exponent - 1.0) * (1.0 + self.exponent * np.log(l)), 0.0
+            )
+        return self._pair_forces(x, v, kern.TABLE, dalpha, zero, zero)
+
+    @setter_doc(
+        "Set ``k`` (J m^−α) or ``exponent`` α, any real numbers.",
+        '{"k", "exponent"}',
+        ("(m,) array_like", "The new values."),
+        "not finite",
+    )
+    def set_parameter(self, name: str, values) -> None:
+        self._check_parameter(name)
+        setattr(self, name, validated(self, name, values, signed=True))
+        self._p0, self._p1 = self.k, self.exponent
+
 
 class Distance(PowerLaw):
     """Distance potential U = Σ k |p_k − p_l| (note §4, "Distance").
 
-    ∂U/∂p_i = k (δ_ki − δ_li) ûᵀ. The power law with α = 1.
+    ∂U/∂p_i = k (δ_ki − δ_li) ûᵀ. The power law with α = 1; its parameter is k alone.
     """
+
+    parameters = ("k",)
 
     def __init__(self, pairs, k=1.0) -> None:
         super().__init__(pairs, 1.0, k)
@@ -188,6 +237,18 @@ class LinearPair(PairTerm):
     def add_jacobians(self, x, v, jac, definite) -> None:
         jac.add_pair_blocks(self.pairs, dfdx=self._K_definite if definite else self._K, dfdv=self._D)
 
+    def _linear_forces(self, x, v, ks, kd) -> tuple[np.ndarray, np.ndarray]:
+        """(pairs, F): the forces F[e, 0] on p_k and F[e, 1] on p_l of every pair alone, with coefficients ks, kd.
+
+        ``_kernels.linear_pair_forces`` (the term's own kernel): ∂f/∂ks is this at (ks, kd) = (1, 0),
+        ∂f/∂kd at (0, 1).
+        """
+
+        def add(xg, vg, cols, order, starts, f):
+            kern.linear_pair_forces(xg, vg, cols[0], cols[1], self._box, ks, kd, order, starts, f)
+
+        return self.pairs, element_forces(self.pairs, x, v, add)
+
 
 class DistanceSquared(LinearPair):
     """Distance-squared potential U = Σ k |p_k − p_l|² (note §4, "Distance squared").
@@ -201,9 +262,27 @@ class DistanceSquared(LinearPair):
         Coefficient (may be negative: a repulsive quadratic potential).
     """
 
+    parameters = ("k",)
+
     def __init__(self, pairs, k=1.0) -> None:
         super().__init__(pairs)
         self.k = self._coefficient(k, "k", signed=True)
+        self._setup(2.0 * self.k, np.zeros(self.size))
+
+    @derivatives_doc(
+        """∂f/∂k of every pair: the force f_k = −2k d at k = 1 (note §4, "Distance squared").""",
+        ('name : {"k"}', "The coefficient k (N/m)."),
+        ("(m, 2) int64", "The pairs (k, l)."),
+        ("(m, 2, 3) float64", "∂f_k/∂k_e = −2 d and ∂f_l/∂k_e = 2 d (m)."),
+    )
+    def parameter_derivatives(self, name: str, x: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        self._check_parameter(name)
+        return self._linear_forces(x, v, np.full(self.size, 2.0), np.zeros(self.size))
+
+    @setter_doc("Set ``k`` (N/m), any real numbers.", '{"k"}', ("(m,) array_like", "The new values."), "not finite")
+    def set_parameter(self, name: str, values) -> None:
+        self._check_parameter(name)
+        self.k = validated(self, name, values, signed=True)
         self._setup(2.0 * self.k, np.zeros(self.size))
 
 

@@ -1,0 +1,229 @@
+"""∂f/∂θ of every built-in term's parameters against central differences, and the protocol's set/get and errors."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import potentia as pt
+from potentia.terms.parameters import contract, parameter_jacobian
+
+S, P = 3, 7  # strands x points
+ROOTS = np.arange(0, S * P, P)
+
+
+def _strands(seed: int):
+    """Three wavy strands hanging in z, moving at random: (x, v, pairs, triples, strands)."""
+    rng = np.random.default_rng(seed)
+    x, pairs, triples = [], [], []
+    for s in range(S):
+        z = -0.02 * np.arange(P)
+        pts = np.stack([0.03 * s + 0.004 * np.sin(7 * z + s + seed), 0.003 * np.cos(5 * z + seed), 0.6 + z], 1)
+        x.append(pts + rng.normal(scale=1e-4, size=pts.shape))
+        a = s * P
+        pairs += [[a + i, a + i + 1] for i in range(P - 1)]
+        triples += [[a + i, a + i + 1, a + i + 2] for i in range(P - 2)]
+    x = np.concatenate(x)
+    strands = [np.arange(s * P, (s + 1) * P) for s in range(S)]
+    return x, rng.normal(scale=0.05, size=x.shape), np.array(pairs), np.array(triples), strands
+
+
+def _lengths(x, pairs):
+    return np.linalg.norm(x[pairs[:, 0]] - x[pairs[:, 1]], axis=1)
+
+
+#: Every built-in term with parameters, made for the strands (x, pairs, triples, strands); the coefficients vary
+#: from element to element so that a derivative given to the wrong entry is seen.
+TERMS = {
+    "Spring": lambda x, p, t, s: pt.Spring(
+        p,
+        np.linspace(10, 30, len(p)),
+        np.linspace(0.01, 0.03, len(p)),
+        rest_length=np.linspace(0.8, 1.1, len(p)) * _lengths(x, p),
+    ),
+    "ZeroLengthSpring": lambda x, p, t, s: pt.ZeroLengthSpring(p, np.linspace(1, 3, len(p)), 0.01),
+    "DistanceSquared": lambda x, p, t, s: pt.DistanceSquared(p, np.linspace(-1, 2, len(p))),
+    "Distance": lambda x, p, t, s: pt.Distance(p, np.linspace(0.2, 0.5, len(p))),
+    "PowerLaw": lambda x, p, t, s: pt.PowerLaw(p, np.linspace(-1.5, 2.5, len(p)), -1e-4),
+    "Gravity": lambda x, p, t, s: pt.Gravity((0.3, -0.2, -9.81)),
+    "Drag": lambda x, p, t, s: pt.Drag(np.linspace(1e-4, 3e-4, len(x))),
+}
+
+
+def _system(name: str, seed: int):
+    x, v, pairs, triples, strands = _strands(seed)
+    s = pt.ParticleSystem(x, v, masses=np.linspace(1e-4, 2e-4, len(x)), fixed=ROOTS)
+    s.add(pt.Spring(pairs, 50.0, 0.01))
+    return s, s.add(TERMS[name](x, pairs, triples, strands))
+
+
+@pytest.mark.parametrize("seed", [1, 2])
+@pytest.mark.parametrize("name", TERMS)
+def test_parameter_derivatives_match_differences(name, seed):
+    s, term = _system(name, seed)
+    report = pt.check_term(term, s, seed=seed)
+    check = report["parameters"]
+    assert check.ok is True, str(report)
+    assert all(p in check.detail for p in term.parameters)
+
+
+@pytest.mark.parametrize("name", TERMS)
+def test_set_parameter_round_trip(name):
+    s, term = _system(name, 1)
+    f0 = s.forces(terms=[term])
+    for p in term.parameters:
+        theta = term.get_parameter(p)
+        assert theta is not term.get_parameter(p)  # a copy
+        changed = theta * 1.1 + 0.01
+        term.set_parameter(p, changed)
+        np.testing.assert_array_equal(term.get_parameter(p), changed)
+        if not np.array_equal(changed, theta):
+            assert not np.array_equal(s.forces(terms=[term]), f0)
+        term.set_parameter(p, theta)
+    np.testing.assert_array_equal(s.forces(terms=[term]), f0)
+
+
+@pytest.mark.parametrize("solver", ["strands", "general"])
+@pytest.mark.parametrize("name", TERMS)
+def test_every_path_reads_the_new_values(name, solver):
+    """A solver that stepped at the old values steps at the new ones as a solver that never saw the old."""
+    from potentia.integrators.implicit import ImplicitEuler
+
+    s, term = _system(name, 1)
+    fresh, twin = _system(name, 1)
+    stepped = ImplicitEuler(solver=solver)
+    stepped.advance(s, 1e-4)  # plans and caches made at the old values
+    for p in term.parameters:
+        new = term.get_parameter(p) * 1.05 + 0.001
+        term.set_parameter(p, new)
+        twin.set_parameter(p, new)
+    a = stepped.advance(s, 1e-4)
+    b = ImplicitEuler(solver=solver).advance(fresh, 1e-4)
+    for u, w in zip(a, b, strict=True):
+        np.testing.assert_array_equal(u, w)
+
+
+def test_set_parameter_is_the_constructor():
+    """A spring set to new values exerts the forces of a spring made with them, to the bit."""
+    x, v, pairs, _, _ = _strands(3)
+    k, c, L = np.linspace(5, 9, len(pairs)), np.linspace(0.1, 0.2, len(pairs)), 0.9 * _lengths(x, pairs)
+    a, b = pt.ParticleSystem(x, v), pt.ParticleSystem(x, v)
+    spring = a.add(pt.Spring(pairs, 1.0, 0.0, rest_length=1.0))
+    b.add(pt.Spring(pairs, k, c, rest_length=L))
+    for name, value in (("stiffness", k), ("damping", c), ("rest_length", L)):
+        spring.set_parameter(name, value)
+    np.testing.assert_array_equal(a.forces(), b.forces())
+    for J, K in zip(a.jacobians(definite=True), b.jacobians(definite=True), strict=True):
+        np.testing.assert_array_equal(J.toarray(), K.toarray())
+
+
+def test_a_wrong_derivative_fails_the_check():
+    class Off(pt.Spring):
+        def parameter_derivatives(self, name, x, v):
+            elements, D = super().parameter_derivatives(name, x, v)
+            return elements, D * (1.0 + 1e-4 * (name == "damping"))
+
+    x, v, pairs, _, _ = _strands(1)
+    s = pt.ParticleSystem(x, v, fixed=ROOTS)
+    term = s.add(Off(pairs, 20.0, 0.02))
+    check = pt.check_term(term, s)["parameters"]
+    assert check.ok is False and "damping" in check.detail
+
+
+def test_jacobian_and_contraction_agree():
+    s, term = _system("Spring", 2)
+    w = np.random.default_rng(0).normal(size=s.x.shape)
+    for p in term.parameters:
+        J = parameter_jacobian(term, p, s.x, s.v)
+        assert J.shape == (3 * s.n, term.get_parameter(p).size)
+        np.testing.assert_allclose(contract(term, p, s.x, s.v, w), J.T @ w.ravel(), rtol=1e-13, atol=1e-300)
+
+
+def test_gravity_mass_derivatives_match_rebuilt_systems():
+    x, v, pairs, _, _ = _strands(1)
+    m = np.linspace(1e-4, 2e-4, len(x))
+    g = (0.3, -0.2, -9.81)
+
+    def forces(masses):
+        s = pt.ParticleSystem(x, v, masses=masses)
+        return s.add(pt.Gravity(g)), s.forces()
+
+    gravity, _ = forces(m)
+    assert gravity.uses_masses
+    elements, D = gravity.mass_derivatives(x, v)
+    for j in (0, 5, 20):
+        h = 1e-6 * m[j]
+        up, down = m.copy(), m.copy()
+        up[j] += h
+        down[j] -= h
+        numeric = (forces(up)[1] - forces(down)[1]) / (2 * h)
+        exact = np.zeros_like(numeric)
+        exact[elements[j]] = D[j]
+        np.testing.assert_allclose(exact, numeric, rtol=1e-8, atol=1e-8)
+
+
+def test_terms_that_do_not_read_masses_have_no_mass_derivatives():
+    s, term = _system("Spring", 1)
+    assert not term.uses_masses
+    elements, D = term.mass_derivatives(s.x, s.v)
+    assert elements.shape == (s.n, 0) and D.shape == (s.n, 0, 3)
+
+
+# -- errors ------------------------------------------------------------------------------------------------------
+def test_unknown_parameter_is_named():
+    s, term = _system("Spring", 1)
+    for call in (lambda: term.get_parameter("k"), lambda: term.set_parameter("k", 1.0),
+                 lambda: term.parameter_derivatives("k", s.x, s.v)):  # fmt: skip
+        with pytest.raises(ValueError, match=r"^Spring: no parameter 'k' to differentiate; it has stiffness, damping, "
+                                             r"rest_length$"):  # fmt: skip
+            call()
+
+
+@pytest.mark.parametrize(
+    ("values", "message"),
+    [
+        (np.ones(3), r"^Spring: stiffness must have shape \(18,\) \(as get_parameter gives it\), got \(3,\)$"),
+        (1.0, r"^Spring: stiffness must have shape \(18,\) \(as get_parameter gives it\), got \(\)$"),
+        (np.r_[np.ones(17), np.nan], r"^Spring: stiffness\[17\] = nan is not finite$"),
+        (np.r_[np.ones(17), -1.0], r"^Spring: stiffness\[17\] = -1 must be >= 0$"),
+        ("stiff", r"^Spring: stiffness must be numbers of shape \(18,\): could not convert"),
+    ],
+)
+def test_bad_values_are_refused_in_one_line(values, message):
+    s, term = _system("Spring", 1)
+    before = term.get_parameter("stiffness")
+    with pytest.raises(ValueError, match=message) as info:
+        term.set_parameter("stiffness", values)
+    assert "\n" not in str(info.value)
+    np.testing.assert_array_equal(term.get_parameter("stiffness"), before)  # nothing changed
+
+
+def test_a_scalar_parameter_takes_a_number():
+    s, term = _system("Gravity", 1)
+    with pytest.raises(ValueError, match=r"^Gravity: acceleration must have shape \(3,\)"):
+        term.set_parameter("acceleration", 9.81)
+
+
+def test_a_user_term_listing_a_parameter_is_told_what_to_override():
+    class Pull(pt.Term):
+        parameters = ("strength",)
+        strength = 2.0
+
+        def energy(self, x, v):
+            return 0.0
+
+        def add_forces(self, x, v, f):
+            f[:, 0] += self.strength
+
+    s = pt.ParticleSystem(np.zeros((2, 3)))
+    term = s.add(Pull())
+    assert term.get_parameter("strength") == 2.0
+    with pytest.raises(NotImplementedError, match="does not override parameter_derivatives"):
+        term.parameter_derivatives("strength", s.x, s.v)
+    with pytest.raises(NotImplementedError, match="does not override set_parameter"):
+        term.set_parameter("strength", 1.0)
+
+
+def test_a_parameter_unknown_before_the_system_is_said_so():
+    with pytest.raises(ValueError, match=r"^Drag: coefficient is not known until the term is added to a system$"):
+        pt.Drag(0.1).get_parameter("coefficient")
