@@ -47,7 +47,18 @@ TERMS = {
     "PowerLaw": lambda x, p, t, s: pt.PowerLaw(p, np.linspace(-1.5, 2.5, len(p)), -1e-4),
     "Gravity": lambda x, p, t, s: pt.Gravity((0.3, -0.2, -9.81)),
     "Drag": lambda x, p, t, s: pt.Drag(np.linspace(1e-4, 3e-4, len(x))),
+    "BendSpring": lambda x, p, t, s: pt.BendSpring(t, np.linspace(1e-3, 3e-3, len(t)), np.linspace(0.1, 0.5, len(t))),
+    "BendDamper": lambda x, p, t, s: pt.BendDamper(t, np.linspace(1e-5, 3e-5, len(t))),
+    "ElasticRod": lambda x, p, t, s: pt.ElasticRod(
+        s, pt.StrandMaterial(radius=1e-3), rest=_bent(x), straight_radius=1.0
+    ),
 }
+
+
+def _bent(x):
+    """A rest shape near x, curled differently: every bend and twist of x is away from its rest value."""
+    z = x[:, 2] - 0.6
+    return x + np.stack([0.003 * np.cos(40 * z), 0.003 * np.sin(40 * z), 0.0 * z], 1)
 
 
 def _system(name: str, seed: int):

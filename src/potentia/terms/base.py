@@ -171,7 +171,7 @@ class Term:
             If the term has no parameter ``name``, or it is not known before the term is added to a system.
         """
         self._check_parameter(name)
-        value = getattr(self, name)
+        value = getattr(self, name, None)  # None, or an AttributeError: set when the term is bound
         if value is None:
             raise ValueError(f"{self.label}: {name} is not known until the term is added to a system")
         return np.array(value, dtype=float)

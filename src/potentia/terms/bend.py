@@ -9,6 +9,10 @@ from . import _bend_kernels as bk
 from . import _kernels as kern
 from .base import ElementPartition, Term
 from .elements import BendTriples
+from .parameters import derivatives_doc, element_forces, setter_doc, validated
+
+#: The layout of every triple term's parameter derivatives.
+TRIPLES = ("(m, 3) int64", "The triples (p0, p1, p2).")
 
 
 class TripleTerm(Term):
@@ -80,6 +84,7 @@ class BendSpring(TripleTerm):
     """
 
     rest_parameters = ("rest_angles",)
+    parameters = ("stiffness", "rest_angles")
 
     def __init__(self, triples, stiffness, rest_angles=0.0) -> None:
         super().__init__(triples)
@@ -112,15 +117,48 @@ class BendSpring(TripleTerm):
         """∂f/∂θ0 of every triple (``_bend_kernels.bend_rest_derivatives``; see :meth:`Term.rest_derivatives`)."""
         if name != "rest_angles":
             raise ValueError(f"{self.label}: no rest parameter {name!r}; it has rest_angles")
-        D = np.empty((self.size, 3, 3))
-        bk.bend_rest_derivatives(x, *self._i, self._box, self.stiffness, self._cos0, self._sin0, D)
-        return self.triples, D
+        return self.parameter_derivatives(name, x, np.zeros_like(x))
 
     def set_rest(self, name: str, values) -> None:
         """Set the rest angles θ0 (m,) in [0, π] (rad)."""
         if name != "rest_angles":
             raise ValueError(f"{self.label}: no rest parameter {name!r}; it has rest_angles")
         self._set_angles(values)
+
+    @derivatives_doc(
+        """∂f/∂k or ∂f/∂θ0 of every triple (note §6).
+
+        The forces f = k/2 (cos θ0 ∇c + sin θ0 ∇s) are linear in k: ∂f/∂k is the triple's own force
+        (``_bend_kernels.bend_forces``) at k = 1; ∂f/∂θ0 is ``_bend_kernels.bend_rest_derivatives``.""",
+        ('name : {"stiffness", "rest_angles"}', "k (J) or θ0 (rad)."),
+        TRIPLES,
+        ("(m, 3, 3) float64", "D[e, α] = ∂f_α/∂θ_e on the triple's particles (N/J or N/rad)."),
+    )
+    def parameter_derivatives(self, name: str, x: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        self._check_parameter(name)
+        if name == "stiffness":
+            one = np.ones(self.size)
+
+            def add(xg, vg, cols, order, starts, f):
+                bk.bend_forces(xg, *cols, self._box, one, self._cos0, self._sin0, order, starts, f)
+
+            return self.triples, element_forces(self.triples, x, v, add)
+        D = np.empty((self.size, 3, 3))
+        bk.bend_rest_derivatives(x, *self._i, self._box, self.stiffness, self._cos0, self._sin0, D)
+        return self.triples, D
+
+    @setter_doc(
+        "Set ``stiffness`` k (J), >= 0, or ``rest_angles`` θ0 (rad) in [0, π].",
+        '{"stiffness", "rest_angles"}',
+        ("(m,) array_like", "The new values."),
+        "negative, not finite or (rest angles) above π",
+    )
+    def set_parameter(self, name: str, values) -> None:
+        self._check_parameter(name)
+        if name == "stiffness":
+            self.stiffness = validated(self, name, values)
+        else:
+            self._set_angles(validated(self, name, values))
 
     def angles(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(cos θ, sin θ) of every triple, each of shape (m,)."""
@@ -177,10 +215,32 @@ class BendDamper(TripleTerm):
     """
 
     has_potential = False
+    parameters = ("damping",)
 
     def __init__(self, triples, damping) -> None:
         super().__init__(triples)
         self.damping = check.coefficient(damping, "BendDamper: damping", self.size)
+
+    @derivatives_doc(
+        """∂f/∂kd of every triple: the force f = −kd θ̇ ∇θ is linear in kd, so this is the damper's own force
+        (``_bend_kernels.bend_damping_forces``) at kd = 1 (note §5's damping with C = θ, §6's angle).""",
+        ('name : {"damping"}', "kd (N m s)."),
+        TRIPLES,
+        ("(m, 3, 3) float64", "D[e, α] = ∂f_α/∂kd_e = −θ̇ ∇_α θ (N per N m s)."),
+    )
+    def parameter_derivatives(self, name: str, x: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        self._check_parameter(name)
+        one = np.ones(self.size)
+
+        def add(xg, vg, cols, order, starts, f):
+            bk.bend_damping_forces(xg, vg, *cols, self._box, one, order, starts, f)
+
+        return self.triples, element_forces(self.triples, x, v, add)
+
+    @setter_doc("Set ``damping`` kd (N m s), >= 0.", '{"damping"}', ("(m,) array_like", "The new values, >= 0."))
+    def set_parameter(self, name: str, values) -> None:
+        self._check_parameter(name)
+        self.damping = validated(self, name, values)
 
     def energy(self, x, v) -> float:
         return 0.0

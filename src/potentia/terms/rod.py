@@ -11,6 +11,7 @@ from . import _twist_kernels as tk
 from .base import ElementPartition, Term
 from .bend import BendSpring
 from .elements import TwistQuads
+from .parameters import derivatives_doc, element_forces, setter_doc, validated
 
 
 class ElasticRod(Term):
@@ -93,6 +94,7 @@ class ElasticRod(Term):
 
     rigid_invariant = True
     rest_parameters = ("rest_angles", "rest_twists")
+    parameters = ("bend_stiffness", "rest_angles", "twist_stiffness", "rest_twists")
 
     def __init__(self, strands, material, rest=None, straight_radius: float = 0.03) -> None:
         self.strands = _strand_list(strands)
@@ -210,13 +212,52 @@ class ElasticRod(Term):
 
     def rest_derivatives(self, name: str, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """∂f/∂θ0 of the bends or ∂f/∂ψ0 of the twists (see :meth:`Term.rest_derivatives`)."""
-        if name == "rest_angles":
-            return self._rest_bend().rest_derivatives(name, x)
-        if name != "rest_twists":
+        if name not in self.rest_parameters:
             raise ValueError(f"ElasticRod: no rest parameter {name!r}; it has rest_angles, rest_twists")
+        return self.parameter_derivatives(name, x, np.zeros_like(x))
+
+    @derivatives_doc(
+        """∂f/∂θ of the bends' k and θ0 or the twists' K and ψ0 (note §6 and ``_twist_kernels``).
+
+        The bends are :class:`BendSpring`'s (its ``stiffness`` and ``rest_angles``). The twist forces
+        f_α = −K r ∇_α r are linear in K: ∂f/∂K is the quadruple's own force (``_twist_kernels.twist_forces``)
+        at K = 1; ∂f/∂ψ0 is ``_twist_kernels.twist_rest_derivatives``.""",
+        (
+            'name : {"bend_stiffness", "rest_angles", "twist_stiffness", "rest_twists"}',
+            "k (J), θ0 (rad), K (J) or ψ0 (rad).",
+        ),  # fmt: skip
+        ("(m, 3) or (q, 4) int64", "The bends' triples or the twists' quadruples."),
+        ("(m, 3, 3) or (q, 4, 3) float64", "D[e, α] = ∂f_α/∂θ_e on the element's particles (N/J or N/rad)."),
+    )
+    def parameter_derivatives(self, name: str, x: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        self._check_parameter(name)
+        if name in ("bend_stiffness", "rest_angles"):
+            return self._rest_bend().parameter_derivatives("stiffness" if name == "bend_stiffness" else name, x, v)
+        if name == "twist_stiffness":
+            one = np.ones(len(self.quads))
+
+            def add(xg, vg, cols, order, starts, f):
+                tk.twist_forces(xg, *cols, self._box, one, self._cos0, self._sin0, order, starts, f)
+
+            return self.quads, element_forces(self.quads, x, v, add)
         D = np.empty((len(self.quads), 4, 3))
         tk.twist_rest_derivatives(x, *self._q, self._box, self.twist_stiffness, self._cos0, self._sin0, D)
         return self.quads, D
+
+    @setter_doc("Set ``bend_stiffness`` k (J) or ``twist_stiffness`` K (J), >= 0, ``rest_angles`` θ0 (rad) in [0, π] "
+                "or ``rest_twists`` ψ0 (rad).", '{"bend_stiffness", "rest_angles", "twist_stiffness", "rest_twists"}',
+                ("(m,) or (q,) array_like", "The new values, one per bend or per twist."),
+                "negative, not finite, or (rest angles) above π")  # fmt: skip
+    def set_parameter(self, name: str, values) -> None:
+        self._check_parameter(name)
+        new = validated(self, name, values, signed=name == "rest_twists")
+        if name == "bend_stiffness":
+            self._rest_bend().set_parameter("stiffness", new)
+        elif name == "twist_stiffness":
+            new.flags.writeable = False
+            self.twist_stiffness = new
+        else:
+            setattr(self, name, new)
 
     def set_rest(self, name: str, values) -> None:
         """Set ``rest_angles`` θ0 (m,) in [0, π] or ``rest_twists`` ψ0 (q,) (rad)."""
