@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+import trimesh
 
 import potentia as pt
 from potentia.terms.parameters import contract, parameter_jacobian
@@ -49,10 +50,27 @@ TERMS = {
     "Drag": lambda x, p, t, s: pt.Drag(np.linspace(1e-4, 3e-4, len(x))),
     "BendSpring": lambda x, p, t, s: pt.BendSpring(t, np.linspace(1e-3, 3e-3, len(t)), np.linspace(0.1, 0.5, len(t))),
     "BendDamper": lambda x, p, t, s: pt.BendDamper(t, np.linspace(1e-5, 3e-5, len(t))),
+    "Sphere": lambda x, p, t, s: pt.Sphere([0.03, 0.0, 0.47], 0.05, 200.0, 0.5),
+    "moving Sphere": lambda x, p, t, s: pt.Sphere([0.03, 0.0, 0.47], 0.05, 200.0, 0.5, motion=_turning()),
+    "Plane": lambda x, p, t, s: pt.Plane([0.0, 0.0, 0.5], [0.1, 0.0, 1.0], 300.0, 0.2),
+    "moving Plane": lambda x, p, t, s: pt.Plane([0.0, 0.0, 0.5], [0.1, 0.0, 1.0], 300.0, 0.2, motion=_turning()),
+    "MeshCollider": lambda x, p, t, s: pt.MeshCollider(_ball(), 200.0, 0.3, cell_size=0.004),
+    "LennardJones": lambda x, p, t, s: pt.LennardJones(1e-6, 0.01, cutoff=0.03, exclude=p),
+    "shifted LennardJones": lambda x, p, t, s: pt.LennardJones(1e-6, 0.012, cutoff=0.03, shift=True, skin=0.01),
     "ElasticRod": lambda x, p, t, s: pt.ElasticRod(
         s, pt.StrandMaterial(radius=1e-3), rest=_bent(x), straight_radius=1.0
     ),
 }
+
+
+def _turning():
+    """A motion that turns and moves its body at t = 0 (the systems' time)."""
+    return pt.RigidMotion([-1.0, 1.0], [[0, 0, -0.01], [0, 0, 0.01]], [[0, 0, -0.3], [0, 0, 0.3]], center=[0.0, 0, 0.5])
+
+
+def _ball():
+    mesh = trimesh.creation.icosphere(subdivisions=3, radius=0.05).apply_translation([0.03, 0.0, 0.47])
+    return mesh.vertices, mesh.faces
 
 
 def _bent(x):
@@ -94,8 +112,13 @@ def test_set_parameter_round_trip(name):
     np.testing.assert_array_equal(s.forces(terms=[term]), f0)
 
 
-@pytest.mark.parametrize("solver", ["strands", "general"])
-@pytest.mark.parametrize("name", TERMS)
+#: Terms that couple the strands to each other: the strand solver declines them.
+ACROSS_STRANDS = {"LennardJones", "shifted LennardJones"}
+
+
+@pytest.mark.parametrize(
+    ("name", "solver"), [(n, "general") for n in TERMS] + [(n, "strands") for n in TERMS if n not in ACROSS_STRANDS]
+)
 def test_every_path_reads_the_new_values(name, solver):
     """A solver that stepped at the old values steps at the new ones as a solver that never saw the old."""
     from potentia.integrators.implicit import ImplicitEuler
@@ -104,6 +127,7 @@ def test_every_path_reads_the_new_values(name, solver):
     fresh, twin = _system(name, 1)
     stepped = ImplicitEuler(solver=solver)
     stepped.advance(s, 1e-4)  # plans and caches made at the old values
+    s.time = 0.0  # advance leaves the system at the time of its last evaluation
     for p in term.parameters:
         new = term.get_parameter(p) * 1.05 + 0.001
         term.set_parameter(p, new)

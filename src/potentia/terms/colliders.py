@@ -24,6 +24,7 @@ from ..motion import RigidMotion, carry_points, rotate_vectors, surface_velociti
 from . import _kernels as kern
 from .base import ElementPartition, Term
 from .elements import PlaneContact, SphereContact
+from .parameters import PenaltyCoefficients
 
 
 def _motion(value, owner: str) -> RigidMotion | None:
@@ -37,8 +38,8 @@ def _cross_matrix(w: np.ndarray) -> np.ndarray:
     return np.array([[0.0, -w[2], w[1]], [w[2], 0.0, -w[0]], [-w[1], w[0], 0.0]])
 
 
-class _Collider(Term):
-    """What the two colliders share: coefficients, the motion and the system's clock."""
+class _Collider(PenaltyCoefficients, Term):
+    """What the two colliders share: coefficients (parameters ``stiffness``, ``damping``), the motion and the clock."""
 
     _system = None
 
@@ -129,12 +130,19 @@ class Plane(_Collider):
         return float(0.5 * self.stiffness * np.dot(C, C))
 
     def add_forces(self, x, v, f) -> None:
+        self._penalty_forces(x, v, self.stiffness, self.damping, f)
+
+    def _penalty_forces(self, x, v, ks, kd, f) -> None:
+        """The forces at the coefficients (ks, kd), added into f (``_kernels.plane_forces``)."""
         if self.motion is None:
-            kern.plane_forces(x, v, self.point, self.normal, self.stiffness, self.damping, f)
+            kern.plane_forces(x, v, self.point, self.normal, ks, kd, f)
             return
         pose = self.motion.at(self._now())
         q, nrm = self._placed(pose)
-        kern.plane_forces(x, v - self._surface_velocity(x, pose), q, nrm, self.stiffness, self.damping, f)
+        kern.plane_forces(x, v - self._surface_velocity(x, pose), q, nrm, ks, kd, f)
+
+    def _coefficients_changed(self) -> None:
+        """Nothing is derived from the coefficients: the kernels read them."""
 
     def add_jacobians(self, x, v, jac, definite) -> None:
         K = np.empty((len(x), 3, 3))
@@ -211,9 +219,8 @@ class Sphere(_Collider):
         self._system = system
         self._all = np.arange(n)
         self._zero = np.zeros(n, dtype=np.int64)
-        # profile CONTACT: φ = ks/2 min(r − R, 0)², damping only while inside
-        self._p0, self._p1 = np.full(n, self.stiffness), np.full(n, self.radius)
-        self._kd = np.full(n, self.damping)
+        self._p1 = np.full(n, self.radius)
+        self._coefficients_changed()
         self._partition = ElementPartition(np.stack([self._all, np.full(n, -1)], axis=1), n)
         self._no_anchor_force = np.zeros((1, 3))
 
@@ -229,9 +236,17 @@ class Sphere(_Collider):
         self._follow()
         return self._c[0], self._vc[0]
 
-    def _kernel_args(self, x, v):
-        c, vc, kd = self._c, self._vc, self._kd  # the centre is the collider's own point: no images
-        return x, v, self._all, c, vc, self._zero, kern.OPEN_SPACE, kern.CONTACT, self._p0, self._p1, kd
+    def _coefficients_changed(self) -> None:
+        """The kernels' per-particle coefficients (profile CONTACT: φ = ks/2 min(r − R, 0)², damped only inside)."""
+        if self._system is not None:
+            n = self._system.n
+            self._p0, self._kd = np.full(n, self.stiffness), np.full(n, self.damping)
+
+    def _kernel_args(self, x, v, p0=None, kd=None):
+        c, vc = self._c, self._vc  # the centre is the collider's own point: no images
+        p0 = self._p0 if p0 is None else p0
+        kd = self._kd if kd is None else kd
+        return x, v, self._all, c, vc, self._zero, kern.OPEN_SPACE, kern.CONTACT, p0, self._p1, kd
 
     def distance(self, x: np.ndarray) -> np.ndarray:
         """r = |p − center| of every particle, shape (n,) (moving: to the centre at the system's time)."""
@@ -248,6 +263,13 @@ class Sphere(_Collider):
         self._follow()
         part = self._partition
         kern.axial_forces(*self._kernel_args(x, v), part.order, part.starts, f, self._no_anchor_force, False)
+
+    def _penalty_forces(self, x, v, ks, kd, f) -> None:
+        """The forces at the coefficients (ks, kd), added into f (the kernel of :meth:`add_forces`)."""
+        self._follow()
+        part, n = self._partition, len(x)
+        args = self._kernel_args(x, v, np.full(n, ks), np.full(n, kd))
+        kern.axial_forces(*args, part.order, part.starts, f, self._no_anchor_force, False)
 
     def add_jacobians(self, x, v, jac, definite) -> None:
         self._follow()

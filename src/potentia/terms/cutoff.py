@@ -24,6 +24,7 @@ from . import _kernels as kern
 from . import _neighbours as nb
 from . import _pair_kernels as pk
 from .base import Term
+from .parameters import derivatives_doc, setter_doc, validated, whole
 
 
 @contextmanager
@@ -287,6 +288,15 @@ class CutoffPair(Term):
             self._energy = float(np.sum(self._slab_energy))
         self._forces_current = True
 
+    def _entry_forces(self, lst: nb.VerletList, dphi: np.ndarray) -> np.ndarray:
+        """The forces (n, 3) of the profile φ′ given per entry of the list (``dphi``), by the term's kernel."""
+        fs, f = np.empty((lst.xs.shape[0], 3)), np.zeros((lst.xs.shape[0], 3))
+        energy = np.zeros(lst.slab_lo.shape[0] - 1)
+        pk.pair_forces(lst.xs, lst.nbr, lst.start, lst.plain, lst.slab_lo, lst.grid.next_slab, lst.box, lst.inv_box,
+                       self.cutoff**2, pk.PER_ENTRY, 0.0, 0.0, 0.0, dphi, False, fs, energy)  # fmt: skip
+        pk.scatter_add(fs, lst.order, f)
+        return f
+
     _no_entries = np.zeros(0)
     _eps4 = 0.0
     _sigma2 = 0.0
@@ -379,6 +389,46 @@ class LennardJones(CutoffPair):
         """Row k of (φ, φ′, φ″) at the lengths l, from the compiled profile the kernels use (``pk.lj_profile``)."""
         l = np.asarray(l, dtype=np.float64)
         return pk.lj_profiles(np.ascontiguousarray(l.reshape(-1)), self._eps4, self._sigma2)[k].reshape(l.shape)
+
+    parameters = ("epsilon", "sigma")
+
+    @derivatives_doc(
+        """∂f/∂ε or ∂f/∂σ: the forces of every pair closer than rc of the profile ∂φ′/∂θ (note §4).
+
+        φ is linear in ε, so ∂φ′/∂ε = φ′/ε; and φ is a function of l/σ, so ∂φ′/∂σ = −(φ′ + l φ″)/σ,
+        both from the compiled profile (``_pair_kernels.lj_profile``) and lifted to forces by the term's
+        own kernel (f_i = −(∂φ′/∂θ) u). The energy shift of ``shift=True`` moves no force.""",
+        ('name : {"epsilon", "sigma"}', "ε (energy) or σ (length), scalars."),
+        ("(1, n) int64", "Every particle (the parameter is a scalar)."),
+        ("(1, n, 3) float64", "∂f_i/∂θ (force per unit of θ)."),
+    )
+    def parameter_derivatives(self, name: str, x: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        self._check_parameter(name)
+        with _threads_for(x.shape[0]):
+            lst = self._at(x)
+            l, inside = self._lengths(lst)
+            dphi = np.zeros(lst.size)
+            if name == "epsilon":
+                dphi[inside] = self.dphi(l) / self.epsilon
+            else:
+                dphi[inside] = -(self.dphi(l) + l * self.d2phi(l)) / self.sigma
+            return whole(self._entry_forces(lst, dphi))
+
+    @setter_doc(
+        "Set ``epsilon`` ε (energy) or ``sigma`` σ (length), scalars > 0.",
+        '{"epsilon", "sigma"}',
+        ("float", "The new value, > 0."),
+        "not > 0",
+    )
+    def set_parameter(self, name: str, values) -> None:
+        self._check_parameter(name)
+        value = float(validated(self, name, values, positive=True))
+        if name == "epsilon":
+            self._epsilon, self._eps4 = value, 4.0 * value
+        else:
+            self._sigma, self._sigma2 = value, value**2
+        # φ(rc) and the cached forces and energy were those of the old values; the list depends on rc alone
+        self._energy_shift, self._forces_current, self._energy = None, False, None
 
     def phi(self, l: np.ndarray) -> np.ndarray:
         """φ(l) = 4ε[(σ/l)¹² − (σ/l)⁶], shape (m,)."""

@@ -33,6 +33,7 @@ from ..motion import RigidMotion, arm, rotate, surface_velocity, to_body
 from . import _kernels as kern
 from ._sdf import BAND_CELLS, signed_distance_grid
 from .base import Term
+from .parameters import PenaltyCoefficients
 
 if TYPE_CHECKING:
     from ..system import ParticleSystem
@@ -48,7 +49,7 @@ MAX_SAMPLES = 64 * 2**20
 __all__ = ["BAND_CELLS", "DEFAULT_RESOLUTION", "MAX_SAMPLES", "PAD_CELLS", "MeshCollider", "signed_distance_grid"]
 
 
-class MeshCollider(Term):
+class MeshCollider(PenaltyCoefficients, Term):
     """Keeps every particle outside a closed triangle mesh (at least ``thickness`` away from it).
 
     With φ the trilinear interpolant of the mesh's signed distance sampled on a grid (positive
@@ -218,6 +219,15 @@ class MeshCollider(Term):
 
     def add_forces(self, x, v, f) -> None:
         _forces(x, v, *self._args(), self.thickness, self.stiffness, self.damping, f)
+
+    positive_stiffness = True  # parameters: stiffness (> 0) and damping (>= 0), of PenaltyCoefficients
+
+    def _penalty_forces(self, x, v, ks, kd, f) -> None:
+        """The forces at the coefficients (ks, kd), added into f (``_forces``, the kernel of :meth:`add_forces`)."""
+        _forces(x, v, *self._args(), self.thickness, ks, kd, f)
+
+    def _coefficients_changed(self) -> None:
+        """Nothing is derived from the coefficients: the kernels read them."""
 
     def add_jacobians(self, x, v, jac, definite) -> None:
         K = np.empty((len(x), 3, 3))

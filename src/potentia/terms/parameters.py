@@ -34,6 +34,7 @@ if TYPE_CHECKING:
     from .base import Term
 
 __all__ = [
+    "PenaltyCoefficients",
     "contract",
     "derivatives_doc",
     "element_forces",
@@ -228,7 +229,7 @@ def validated(term: Term, name: str, values, *, signed: bool = False, positive: 
     if arr.shape != shape:
         raise ValueError(f"{what} must have shape {shape} (as get_parameter gives it), got {arr.shape}")
     flat = check.coefficient(arr.reshape(-1), what, arr.size, signed=signed, positive=positive)
-    return np.ascontiguousarray(flat.reshape(shape))
+    return flat.reshape(shape).copy()  # C-contiguous (np.ascontiguousarray would make a scalar 1-d)
 
 
 def parameter_jacobian(term: Term, name: str, x: np.ndarray, v: np.ndarray) -> sp.csr_array:
@@ -308,3 +309,40 @@ def _checked(term: Term, name: str, x: np.ndarray, v: np.ndarray) -> tuple[np.nd
         raise ValueError(f"{term.label}: parameter_derivatives({name!r}) must return elements (p, q) and D (p, q, 3) "
                          f"with p = {p}, got {elements.shape} and {D.shape}")  # fmt: skip
     return elements, D
+
+
+class PenaltyCoefficients:
+    """What colliders share for their parameters: a force −(ks C + kd Ċ) ∇C linear in the scalars ks and kd.
+
+    The one-sided penalty of note §5. A class that mixes it in (before :class:`~potentia.Term`) provides
+    ``_penalty_forces(x, v, ks, kd, f)``, its own force evaluation at the coefficients given (its kernel), and
+    ``_coefficients_changed()``, which refreshes what it derives from ``stiffness`` and ``damping``; with
+    ``positive_stiffness`` a stiffness of 0 is refused.
+    """
+
+    parameters = ("stiffness", "damping")
+    positive_stiffness = False
+
+    @derivatives_doc(
+        """∂f/∂ks or ∂f/∂kd of every particle: the collider's own force at (ks, kd) = (1, 0) or (0, 1).
+
+        While C < 0, ∂f/∂ks = −C ∇C and ∂f/∂kd = −Ċ ∇C (Ċ the normal velocity relative to the surface);
+        zero elsewhere (note §5, one-sided).""",
+        ('name : {"stiffness", "damping"}', "ks (N/m) or kd (N s/m), scalars."),
+        ("(1, n) int64", "Every particle (the parameter is a scalar)."),
+        ("(1, n, 3) float64", "∂f_i/∂θ (m or m/s)."),
+    )
+    def parameter_derivatives(self, name: str, x: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        self._check_parameter(name)
+        f = np.zeros_like(x)
+        self._penalty_forces(x, v, *((1.0, 0.0) if name == "stiffness" else (0.0, 1.0)), f)
+        return whole(f)
+
+    @setter_doc("Set ``stiffness`` ks (N/m) or ``damping`` kd (N s/m), scalars >= 0.", '{"stiffness", "damping"}',
+                ("float", "The new value."), "negative (a stiffness of 0 too where the collider refuses it) or not "
+                "finite")  # fmt: skip
+    def set_parameter(self, name: str, values) -> None:
+        self._check_parameter(name)
+        positive = self.positive_stiffness and name == "stiffness"
+        setattr(self, name, float(validated(self, name, values, positive=positive)))
+        self._coefficients_changed()
