@@ -10,6 +10,7 @@ from .assembly import JacobianAccumulator
 from .motion import RigidMotion
 from .terms import _kernels as kern
 from .terms.base import Term
+from .terms.parameters import derived_parameters
 
 
 class ParticleSystem:
@@ -301,6 +302,36 @@ class ParticleSystem:
     def mass_matrix(self) -> sp.dia_array:
         """M = diag(m_1, m_1, m_1, m_2, ...), shape (3n, 3n)."""
         return sp.diags_array(np.repeat(self.masses, 3))
+
+    # -- parameters derived from objects outside the system ----------------------------------------
+    def derived_parameters(self, source, field: str) -> list[tuple[Term | None, str, np.ndarray]]:
+        """How the terms' parameters and the masses depend on ``field`` of ``source``, an object they were made from.
+
+        The terms' ``derivations`` (:class:`~potentia.terms.parameters.Derivation`, which :func:`potentia.strands`
+        records for the :class:`~potentia.StrandMaterial` it builds from) for that source and field: the source
+        itself, or else one equal to it (:func:`potentia.terms.parameters.derived_parameters`). A gradient with
+        respect to ``(source, field)`` is Σ ⟨∂L/∂θ, dθ/d(field)⟩ over the entries.
+
+        Parameters
+        ----------
+        source : object
+            The object (a StrandMaterial).
+        field : str
+            One of its fields (``"young_modulus"``, ...).
+
+        Returns
+        -------
+        list of (Term or None, str, ndarray)
+            (term, parameter name, dθ/d(field) shaped like the parameter); (None, ``"masses"``, dm/d(field) (n,))
+            for the masses. Empty where nothing depends on the field (G of strands without twist).
+
+        Raises
+        ------
+        ValueError
+            If no term of the system was made from ``source``, ``source`` has no field ``field``, or the dependence
+            cannot be differentiated (the line says why).
+        """
+        return derived_parameters(self.terms, source, field)
 
     def _terms(self, terms):
         return self.terms if terms is None else terms

@@ -24,6 +24,7 @@ bend spring alone (``model="bend-spring"``) lets a curl uncoil for free.
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
@@ -31,6 +32,7 @@ import numpy as np
 from .. import _validate as check
 from ..rest_shape import sag_free as balance
 from ..terms import BendDamper, BendSpring, ElasticRod, Spring, Term
+from ..terms.parameters import Derivation, derived_parameters
 from .structure import Structure, strand_table
 
 #: A damping ratio above this is refused (ten times critical is already treacle).
@@ -90,6 +92,30 @@ class StrandMaterial:
         if bend < 0:
             raise ValueError(f"StrandMaterial: bend_damping = {bend:g} must be >= 0")
         object.__setattr__(self, "bend_damping", bend)
+
+    def replace(self, **changes) -> StrandMaterial:
+        """A copy with some fields changed (``material.replace(young_modulus=1e9)``), validated as a new one.
+
+        Parameters
+        ----------
+        **changes : float
+            New values of fields of the material, by name.
+
+        Returns
+        -------
+        StrandMaterial
+            The new material.
+
+        Raises
+        ------
+        ValueError
+            For a name that is not a field, or a value the field does not take.
+        """
+        unknown = sorted(set(changes) - {f.name for f in dataclasses.fields(self)})
+        if unknown:
+            raise ValueError(f"StrandMaterial.replace: no field {unknown[0]!r}; the fields are "
+                             f"{', '.join(f.name for f in dataclasses.fields(self))}")  # fmt: skip
+        return dataclasses.replace(self, **changes)
 
     @property
     def area(self) -> float:
@@ -180,7 +206,9 @@ def strands(
         :class:`~potentia.ElasticRod` (or a :class:`~potentia.BendSpring` per triple;
         rest angles: the curve's; with ``sag_free``, balanced, and ``sag_free_report`` the
         :class:`~potentia.SagFreeReport`), and, when ``material.bend_damping > 0``, a :class:`~potentia.BendDamper`
-        per triple, with the parameters of the module docstring; ``drawing["strands"]``.
+        per triple, with the parameters of the module docstring; ``drawing["strands"]``. Each term records
+        how its parameters (and the masses) depend on the material's fields (``derivations``, see
+        :func:`material_derivatives`), for gradients with respect to ``(material, field)``.
 
     Raises
     ------
@@ -225,6 +253,7 @@ def strands(
     # the segment's reduced mass, a fixed end counting as infinitely heavy
     mu = np.where(fixed[pairs[:, 0]], mj, np.where(fixed[pairs[:, 1]], mi, mi * mj / (mi + mj)))
     damping = np.where(fixed[pairs[:, 0]] & fixed[pairs[:, 1]], 0.0, material.damping_ratio * 2.0 * np.sqrt(k * mu))
+    critical = np.where(fixed[pairs[:, 0]] & fixed[pairs[:, 1]], 0.0, 2.0 * np.sqrt(k * mu))  # dc/dζ
     terms: list[Term] = [Spring(pairs, k, damping, rest_length=ell)]
     middle = np.concatenate([np.arange(a + 1, a + c - 1) for a, c in zip(starts, counts, strict=True)])
     triples = np.stack([middle - 1, middle, middle + 1], axis=1)
@@ -236,7 +265,84 @@ def strands(
         terms.append(BendSpring.at_rest(triples, 2.0 * material.bending_rigidity / mean_length, x))
     if material.bend_damping:
         terms.append(BendDamper(triples, material.bending_rigidity * material.bend_damping / mean_length))
+    _record_derivations(material, terms, masses, critical, sag_free)
     out = Structure(x, np.zeros_like(x), masses, fixed, terms, {"strands": strand_table(counts)})
     if sag_free:
         out.sag_free_report = balance(out.system(), gravity=gravity)
     return out
+
+
+#: The fields that the static balance of ``sag_free`` depends on (through the masses and the stiffnesses).
+BALANCED_FIELDS = ("density", "radius", "young_modulus", "shear_modulus")
+
+
+def _record_derivations(material: StrandMaterial, terms: list[Term], masses: np.ndarray, critical: np.ndarray,
+                        sag_free: bool) -> None:  # fmt: skip
+    """Give each term of :func:`strands` its ``derivations``: d(parameter)/d(field) for every field it depends on.
+
+    Every parameter is a power law in the fields, so that each derivative is the parameter times its exponent over
+    the field (k = E A / ℓ ∝ E r², k_b = 2 E I / ℓ̄ ∝ E r⁴, G J ∝ G r⁴, kd = E I τ / ℓ̄, m ∝ ρ r²), but for the
+    stretch damping c = ζ 2 √(k μ) (μ ∝ ρ r²): dc/dζ = 2 √(k μ), dc/dE = c / 2E, dc/dρ = c / 2ρ, dc/dr = 2c / r.
+    The masses are recorded on the springs, as the name ``"masses"``.
+    """
+    E, G, rho, r = material.young_modulus, material.shear_modulus, material.density, material.radius
+    spring, rest = terms[0], terms[1]
+    c = spring.damping
+    records = {
+        spring: [("masses", "density", masses / rho), ("masses", "radius", 2.0 * masses / r),
+                 ("stiffness", "young_modulus", spring.stiffness / E),
+                 ("stiffness", "radius", 2.0 * spring.stiffness / r),
+                 ("damping", "damping_ratio", critical), ("damping", "young_modulus", c / (2.0 * E)),
+                 ("damping", "density", c / (2.0 * rho)), ("damping", "radius", 2.0 * c / r)],
+    }  # fmt: skip
+    bend = "bend_stiffness" if isinstance(rest, ElasticRod) else "stiffness"
+    kb = rest.get_parameter(bend)
+    records[rest] = [(bend, "young_modulus", kb / E), (bend, "radius", 4.0 * kb / r)]
+    if isinstance(rest, ElasticRod):
+        K = rest.twist_stiffness
+        records[rest] += [("twist_stiffness", "shear_modulus", K / G), ("twist_stiffness", "radius", 4.0 * K / r)]
+    if len(terms) > 2:
+        kd = terms[2].damping
+        records[terms[2]] = [("damping", "young_modulus", kd / E), ("damping", "bend_damping",
+                             kd / material.bend_damping), ("damping", "radius", 4.0 * kd / r)]  # fmt: skip
+    for term, rows in records.items():
+        term.derivations = [Derivation(material, field, name, d) for name, field, d in rows]
+    refusals = []
+    if not material.bend_damping:
+        refusals.append(("bend_damping", "it is 0, so the strands were built without a BendDamper to carry it; build "
+                                         "them with bend_damping > 0 to differentiate it"))  # fmt: skip
+    if sag_free:
+        why = "the rest shape that sag_free balanced depends on it through a static solve that is not differentiated"
+        refusals += [(field, why) for field in BALANCED_FIELDS]
+    spring.derivations += [Derivation(material, field, "", None, refused=why) for field, why in refusals]
+
+
+def material_derivatives(system, material: StrandMaterial, field: str) -> list[tuple[Term | None, str, np.ndarray]]:
+    """How the parameters of the elements that :func:`strands` built (and the masses) depend on a material field.
+
+    The terms that ``strands(curves, material)`` returns record it (their ``derivations``), so a system made from
+    them, alone or with other terms, knows it: this is :meth:`potentia.ParticleSystem.derived_parameters`.
+
+    Parameters
+    ----------
+    system : ParticleSystem or Structure
+        A system with the strands' terms (a Structure: the one ``strands`` returned).
+    material : StrandMaterial
+        The material given to ``strands`` (or one equal to it).
+    field : str
+        One of the material's fields: density, radius, young_modulus, shear_modulus, damping_ratio, bend_damping.
+
+    Returns
+    -------
+    list of (Term or None, str, ndarray)
+        (term, parameter name, dθ/d(field) shaped like the parameter); (None, ``"masses"``, dm/d(field) (n,),
+        kg per unit of the field) for the masses.
+
+    Raises
+    ------
+    ValueError
+        If no term was built from ``material``, ``field`` is not one of its fields, or the dependence cannot be
+        differentiated: ``bend_damping`` of strands built with it 0 (no BendDamper carries it), or a field
+        that the rest shape of ``sag_free=True`` depends on.
+    """
+    return derived_parameters(system.terms, material, field)

@@ -226,6 +226,11 @@ class Term:
         raise NotImplementedError(f"{type(self).__name__} lists the parameter {name!r} but does not override "
                                   "set_parameter(name, values) (see potentia.Term)")  # fmt: skip
 
+    #: How the term's parameters depend on fields of objects it was made from (a StrandMaterial's, recorded by
+    #: :func:`potentia.strands`): :class:`~potentia.terms.parameters.Derivation` records, which
+    #: :meth:`ParticleSystem.derived_parameters <potentia.ParticleSystem.derived_parameters>` collects.
+    derivations: tuple = ()
+
     #: True for terms whose forces depend on the system's masses (:class:`~potentia.Gravity`'s m g, the grid of
     #: :class:`~potentia.HairInteraction`): a gradient with respect to ``"masses"`` adds their
     #: :meth:`mass_derivatives` to the masses' part in the equations of motion. A term of your own that reads

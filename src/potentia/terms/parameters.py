@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import inspect
 from collections.abc import Callable
+from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 import numba
@@ -34,8 +35,10 @@ if TYPE_CHECKING:
     from .base import Term
 
 __all__ = [
+    "Derivation",
     "PenaltyCoefficients",
     "contract",
+    "derived_parameters",
     "derivatives_doc",
     "element_forces",
     "parameter_jacobian",
@@ -44,6 +47,81 @@ __all__ = [
     "validated",
     "whole",
 ]
+
+
+@dataclass(frozen=True)
+class Derivation:
+    """How one parameter of a term (or the system's masses) depends on a field of an object it was made from.
+
+    :func:`potentia.strands` gives each term it builds a list of these in the attribute ``derivations``,
+    one per (material field, parameter) that depends on it, and :meth:`potentia.ParticleSystem.derived_parameters`
+    collects them, so that a gradient with respect to ``(material, "young_modulus")`` follows by the chain rule
+    from the gradients with respect to the terms' parameters and the masses.
+
+    Attributes
+    ----------
+    source : object
+        The object whose field it is (a :class:`~potentia.StrandMaterial`).
+    field : str
+        The field (``"young_modulus"``, ...).
+    name : str
+        The term's parameter (one of its ``parameters``), or ``"masses"``: the system's masses, (n,).
+    derivative : ndarray or None
+        dθ/d(field), shaped like the parameter (units of θ per unit of the field); None when ``refused``.
+    refused : str
+        Empty, or why the dependence cannot be differentiated (a gradient with respect to the field is then
+        refused with this line).
+    """
+
+    source: object
+    field: str
+    name: str
+    derivative: np.ndarray | None
+    refused: str = ""
+
+
+def derived_parameters(terms, source, field: str) -> list[tuple[Term | None, str, np.ndarray]]:
+    """The :class:`Derivation` records of ``terms`` for ``field`` of ``source`` (itself, or else an equal one).
+
+    Parameters
+    ----------
+    terms : list of Term
+        The terms to search (a system's, or a Structure's).
+    source : object
+        The object the terms were made from (a :class:`~potentia.StrandMaterial`).
+    field : str
+        One of its fields.
+
+    Returns
+    -------
+    list of (Term or None, str, ndarray)
+        (term, parameter name, dθ/d(field) shaped like the parameter); (None, ``"masses"``, dm/d(field) (n,))
+        for the masses. Empty where nothing depends on the field.
+
+    Raises
+    ------
+    ValueError
+        If no term was made from ``source``, ``source`` has no field ``field``, or the dependence cannot be
+        differentiated (the line says why).
+    """
+    records = [(t, d) for t in terms for d in getattr(t, "derivations", ())]
+    mine = [(t, d) for t, d in records if d.source is source] or [(t, d) for t, d in records if d.source == source]
+    kind = type(source).__name__
+    if not mine:
+        raise ValueError(f"derived_parameters: no term of the system was made from this {kind} (potentia.strands "
+                         "records what it builds from its material)")  # fmt: skip
+    fields = getattr(type(source), "__dataclass_fields__", None)
+    if (field not in fields) if fields is not None else not hasattr(source, field):
+        known = f"; it has {', '.join(fields)}" if fields is not None else ""
+        raise ValueError(f"derived_parameters: {kind} has no field {field!r}{known}")
+    out = []
+    for t, d in mine:
+        if d.field != field:
+            continue
+        if d.refused:
+            raise ValueError(f"derived_parameters: {kind}.{field}: {d.refused}")
+        out.append((None, "masses", d.derivative) if d.name == "masses" else (t, d.name, d.derivative))
+    return out
 
 
 def derivatives_doc(summary: str, name: tuple[str, str], elements: tuple[str, str], D: tuple[str, str]) -> Callable:
