@@ -67,7 +67,9 @@ def test_the_system_resolves_the_material():
     s.add(pt.Gravity())
     a = s.derived_parameters(MATERIAL, "young_modulus")
     b = material_derivatives(built, MATERIAL, "young_modulus")
-    assert [(t, n) for t, n, _ in a] == [(t, n) for t, n, _ in b] and len(a) == 4  # stretch, its damping, bend, bend damping
+    assert [(t, n) for t, n, _ in a] == [(t, n) for t, n, _ in b] and len(
+        a
+    ) == 4  # stretch, its damping, bend, bend damping
     # an equal material is the same material; a different one built nothing
     assert len(s.derived_parameters(MATERIAL.replace(), "young_modulus")) == 4
     with pytest.raises(ValueError, match=r"^derived_parameters: no term of the system was made from this "):

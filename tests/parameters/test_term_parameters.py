@@ -57,6 +57,10 @@ TERMS = {
     "MeshCollider": lambda x, p, t, s: pt.MeshCollider(_ball(), 200.0, 0.3, cell_size=0.004),
     "LennardJones": lambda x, p, t, s: pt.LennardJones(1e-6, 0.01, cutoff=0.03, exclude=p),
     "shifted LennardJones": lambda x, p, t, s: pt.LennardJones(1e-6, 0.012, cutoff=0.03, shift=True, skin=0.01),
+    "Wind": lambda x, p, t, s: pt.Wind([0.5, 0.2, 0.0], np.linspace(1e-5, 3e-5, len(x))),
+    "gusty Wind": lambda x, p, t, s: pt.Wind([0.5, 0.2, 0.0], 2e-5, gust=pt.Gust(1.0, 0.05, 0.5, seed=3)),
+    "HairInteraction": lambda x, p, t, s: pt.HairInteraction(0.02, 0.1, 1e-3),
+    "AllPairsPowerLaw": lambda x, p, t, s: pt.AllPairsPowerLaw(-1.0, -1e-6, np.linspace(1.0, 2.0, len(x))),
     "ElasticRod": lambda x, p, t, s: pt.ElasticRod(
         s, pt.StrandMaterial(radius=1e-3), rest=_bent(x), straight_radius=1.0
     ),
@@ -113,7 +117,7 @@ def test_set_parameter_round_trip(name):
 
 
 #: Terms that couple the strands to each other: the strand solver declines them.
-ACROSS_STRANDS = {"LennardJones", "shifted LennardJones"}
+ACROSS_STRANDS = {"LennardJones", "shifted LennardJones", "AllPairsPowerLaw"}
 
 
 @pytest.mark.parametrize(
@@ -262,3 +266,17 @@ def test_a_user_term_listing_a_parameter_is_told_what_to_override():
 def test_a_parameter_unknown_before_the_system_is_said_so():
     with pytest.raises(ValueError, match=r"^Drag: coefficient is not known until the term is added to a system$"):
         pt.Drag(0.1).get_parameter("coefficient")
+
+
+def test_mass_derivatives_that_are_not_provided_are_refused_in_one_line():
+    s, term = _system("HairInteraction", 1)
+    assert term.uses_masses
+    with pytest.raises(NotImplementedError, match=r"^HairInteraction: the derivatives of its forces with respect to the "
+                                                  r"masses .* are not provided; [^\n]*$"):  # fmt: skip
+        term.mass_derivatives(s.x, s.v)
+
+    class Heavy(pt.Term):
+        uses_masses = True
+
+    with pytest.raises(NotImplementedError, match="declares uses_masses but does not override mass_derivatives"):
+        Heavy().mass_derivatives(s.x, s.v)

@@ -24,7 +24,7 @@ from . import _kernels as kern
 from . import _neighbours as nb
 from . import _pair_kernels as pk
 from .base import Term
-from .parameters import derivatives_doc, setter_doc, validated, whole
+from .parameters import SCALAR, derivatives_doc, setter_doc, validated, whole
 
 
 @contextmanager
@@ -399,7 +399,7 @@ class LennardJones(CutoffPair):
         both from the compiled profile (``_pair_kernels.lj_profile``) and lifted to forces by the term's
         own kernel (f_i = −(∂φ′/∂θ) u). The energy shift of ``shift=True`` moves no force.""",
         ('name : {"epsilon", "sigma"}', "ε (energy) or σ (length), scalars."),
-        ("(1, n) int64", "Every particle (the parameter is a scalar)."),
+        SCALAR,
         ("(1, n, 3) float64", "∂f_i/∂θ (force per unit of θ)."),
     )
     def parameter_derivatives(self, name: str, x: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -8,7 +8,7 @@ from .. import _validate as check
 from . import _kernels as kern
 from .base import Term
 from .elements import ParticleDrag, ParticleForces
-from .parameters import derivatives_doc, per_particle, setter_doc, validated
+from .parameters import componentwise, derivatives_doc, per_particle, setter_doc, validated
 
 
 class Gravity(Term):
@@ -55,11 +55,7 @@ class Gravity(Term):
     )
     def parameter_derivatives(self, name: str, x: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         self._check_parameter(name)
-        m = self._bound_masses()
-        D = np.zeros((3, len(m), 3))
-        for a in range(3):
-            D[a, :, a] = m
-        return np.broadcast_to(np.arange(len(m), dtype=np.int64), (3, len(m))).copy(), D
+        return componentwise(self._bound_masses())
 
     @setter_doc(
         "Set ``acceleration`` g (m/s²).", '{"acceleration"}', ("(3,) array_like", "The new g (m/s²)."), "not finite"

@@ -9,6 +9,7 @@ import numpy as np
 from .. import _validate as check
 from . import _grid as grid
 from .base import Term
+from .parameters import SCALAR, derivatives_doc, setter_doc, validated, whole
 
 if TYPE_CHECKING:
     from ..assembly import JacobianAccumulator
@@ -205,6 +206,9 @@ class HairInteraction(Term):
     Hair", Pixar Technical Memo #06-08 (2005).
     """
 
+    parameters = ("friction", "repulsion")
+    uses_masses = True
+
     def __init__(self, cell_size: float, friction: float, repulsion: float, rest_density: float | None = None) -> None:
         self.cell_size = check.scalar(cell_size, "HairInteraction: cell_size", positive=True)
         self.friction = _non_negative(friction, "HairInteraction: friction")
@@ -321,6 +325,62 @@ class HairInteraction(Term):
         grid.exact_self_blocks(x, v, m, g.inv_h, g.lo, g.cd, g.G, mu, k, rho0, g.h3inv, Ks, Ds)
         jac.add_blocks(pairs, dfdx=Kp, dfdv=Dp if mu > 0.0 else None)
         jac.add_blocks(self._all, dfdx=Ks.reshape(n, 1, 1, 3, 3), dfdv=Ds.reshape(n, 1, 1, 3, 3) if mu > 0.0 else None)
+
+    @derivatives_doc(
+        """∂f/∂μ or ∂f/∂k: the forces are linear in both, so these are the term's own forces at (μ, k) = (1, 0)
+        and (0, 1): −m_i (v_i − v̄_i) and −(m_i / h³) Σ_c max(ρ_c − ρ0, 0) ∇w_ic (Petrovic et al. 2005).""",
+        ('name : {"friction", "repulsion"}', "μ (1/s) or k (J m⁶/kg²), scalars."),
+        SCALAR,
+        ("(1, n, 3) float64", "∂f_i/∂θ (N s or N per J m⁶/kg²)."),
+    )
+    def parameter_derivatives(self, name: str, x: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        self._check_parameter(name)
+        f = np.zeros_like(x)
+        g = self._grid
+        if x.shape[0] and g.update(x, v, self._masses):
+            mu, k = (1.0, 0.0) if name == "friction" else (0.0, 1.0)
+            g.evaluate(mu, k, self.rest_density, False)
+            grid.scatter(g.rank, g.F, g.C, True, False, k > 0.0, mu > 0.0, f, self._K, self._D)
+        elif x.shape[0]:
+            f.fill(np.nan)
+        return whole(f)
+
+    @setter_doc(
+        "Set ``friction`` μ (1/s) or ``repulsion`` k (J m⁶/kg²), scalars >= 0.",
+        '{"friction", "repulsion"}',
+        ("float", "The new value, >= 0."),
+    )
+    def set_parameter(self, name: str, values) -> None:
+        self._check_parameter(name)
+        setattr(self, name, float(validated(self, name, values)))
+        self._blocks_of = -1  # the definite blocks kept were made with the old coefficients
+
+    def mass_derivatives(self, x: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Not provided: refused (see :meth:`Term.mass_derivatives`).
+
+        The grid's forces depend on every mass through the nodes' M_c, V_c and ρ_c, coupling all the particles
+        that share a node; their derivatives are not written out.
+
+        Parameters
+        ----------
+        x : (n, 3) float64
+            Positions (m).
+        v : (n, 3) float64
+            Velocities (m/s).
+
+        Returns
+        -------
+        tuple of ndarray
+            Never: it raises.
+
+        Raises
+        ------
+        NotImplementedError
+            Always, in one line.
+        """
+        raise NotImplementedError("HairInteraction: the derivatives of its forces with respect to the masses (through "
+                                  "the grid's M_c, V_c and ρ_c) are not provided; differentiate with respect to the "
+                                  "masses without it")  # fmt: skip
 
     def __repr__(self) -> str:
         rho = "None" if self.rest_density is None else f"{self.rest_density:g}"

@@ -16,7 +16,7 @@ from .. import _validate as check
 from . import _kernels as kern
 from .base import ElementPartition, Term
 from .elements import RadialPairs
-from .parameters import derivatives_doc, element_forces, setter_doc, validated
+from .parameters import SCALAR, derivatives_doc, element_forces, setter_doc, validated, whole
 
 
 class PairTerm(Term):
@@ -329,6 +329,7 @@ class AllPairsPowerLaw(Term):
     """
 
     rigid_invariant = True
+    parameters = ("k",)
 
     def __init__(self, exponent: float, k: float = 1.0, weights=None) -> None:
         self.exponent = check.scalar(exponent, "AllPairsPowerLaw: exponent")
@@ -356,6 +357,25 @@ class AllPairsPowerLaw(Term):
 
     def add_forces(self, x, v, f) -> None:
         kern.all_pairs_power_forces(x, self.weights, self._box, self.k, self.exponent, self._bounds, self._schedule, f)
+
+    @derivatives_doc(
+        """∂f/∂k: the forces are linear in k, so this is the term's own force (``_kernels.all_pairs_power_forces``)
+        at k = 1 (note §4, "Power law").""",
+        ('name : {"k"}', "The coefficient k, a scalar."),
+        SCALAR,
+        ("(1, n, 3) float64", "∂f_i/∂k."),
+    )
+    def parameter_derivatives(self, name: str, x: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        self._check_parameter(name)
+        f = np.zeros_like(x)
+        kern.all_pairs_power_forces(x, self.weights, self._box, 1.0, self.exponent, self._bounds, self._schedule, f)
+        return whole(f)
+
+    @setter_doc("Set ``k``, any real number.", '{"k"}', ("float", "The new coefficient."), "not finite")
+    def set_parameter(self, name: str, values) -> None:
+        self._check_parameter(name)
+        self.k = float(validated(self, name, values, signed=True))
+        self._pairwise = None  # its pairs' coefficients were k w_i w_j
 
     def add_jacobians(self, x, v, jac, definite) -> None:
         if self._pairwise is None:  # the dense Jacobian needs the pair list: built on first use

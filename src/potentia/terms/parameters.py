@@ -35,6 +35,7 @@ if TYPE_CHECKING:
     from .base import Term
 
 __all__ = [
+    "SCALAR",
     "Derivation",
     "PenaltyCoefficients",
     "contract",
@@ -44,6 +45,7 @@ __all__ = [
     "parameter_jacobian",
     "per_particle",
     "setter_doc",
+    "componentwise",
     "validated",
     "whole",
 ]
@@ -78,6 +80,10 @@ class Derivation:
     name: str
     derivative: np.ndarray | None
     refused: str = ""
+
+
+#: The layout of a scalar parameter's elements, for :func:`derivatives_doc`: one row, every particle (:func:`whole`).
+SCALAR = ("(1, n) int64", "Every particle (the parameter is a scalar).")
 
 
 def derived_parameters(terms, source, field: str) -> list[tuple[Term | None, str, np.ndarray]]:
@@ -252,6 +258,28 @@ def whole(f: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return np.arange(n, dtype=np.int64)[None], np.ascontiguousarray(f, dtype=np.float64)[None]
 
 
+def componentwise(scale: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The layout of a uniform vector parameter g (3,) whose force is f_i = s_i g + ...: ∂f_i/∂g_a = s_i e_a.
+
+    Parameters
+    ----------
+    scale : (n,) float64
+        s_i of every particle (a mass for gravity's g, a drag coefficient for the wind's w0).
+
+    Returns
+    -------
+    elements : (3, n) int64
+        Every particle, for each component of g.
+    D : (3, n, 3) float64
+        D[a, i] = s_i e_a.
+    """
+    n = scale.shape[0]
+    D = np.zeros((3, n, 3))
+    for a in range(3):
+        D[a, :, a] = scale
+    return np.broadcast_to(np.arange(n, dtype=np.int64), (3, n)).copy(), D
+
+
 def per_particle(f: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """The layout of a parameter with one entry per particle that moves that particle's force alone.
 
@@ -407,7 +435,7 @@ class PenaltyCoefficients:
         While C < 0, ∂f/∂ks = −C ∇C and ∂f/∂kd = −Ċ ∇C (Ċ the normal velocity relative to the surface);
         zero elsewhere (note §5, one-sided).""",
         ('name : {"stiffness", "damping"}', "ks (N/m) or kd (N s/m), scalars."),
-        ("(1, n) int64", "Every particle (the parameter is a scalar)."),
+        SCALAR,
         ("(1, n, 3) float64", "∂f_i/∂θ (m or m/s)."),
     )
     def parameter_derivatives(self, name: str, x: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -19,6 +19,7 @@ from numba import njit, prange
 from .. import _validate as check
 from . import _kernels as kern
 from .base import Term
+from .parameters import componentwise, derivatives_doc, per_particle, setter_doc, validated
 
 if TYPE_CHECKING:
     from ..assembly import JacobianAccumulator
@@ -215,6 +216,7 @@ class Wind(Term):
     """
 
     has_potential = False
+    parameters = ("coefficient", "velocity")
 
     def __init__(self, velocity, coefficient, gust: Gust | None = None) -> None:
         self.velocity = _wind_velocity(velocity)
@@ -229,10 +231,13 @@ class Wind(Term):
 
     def bind(self, system: ParticleSystem) -> None:
         n = system.n
-        self.coefficient = check.coefficient(self._value, "Wind: coefficient", n)
         self._system = system
         self._all = np.arange(n)
-        self._D = -self.coefficient[:, None, None] * np.eye(3)  # ∂f/∂v, (n, 3, 3), the same every step
+        self._coefficients(check.coefficient(self._value, "Wind: coefficient", n))
+
+    def _coefficients(self, c: np.ndarray) -> None:
+        self.coefficient = c
+        self._D = -c[:, None, None] * np.eye(3)  # ∂f/∂v, (n, 3, 3), the same every step
 
     @property
     def time(self) -> float:
@@ -257,13 +262,45 @@ class Wind(Term):
         return 0.0
 
     def add_forces(self, x: np.ndarray, v: np.ndarray, f: np.ndarray) -> None:
+        self._forces(x, v, self.coefficient, f)
+
+    def _forces(self, x: np.ndarray, v: np.ndarray, c: np.ndarray, f: np.ndarray) -> None:
+        """Add c_i (w(x_i, t) − v_i) into f, for the coefficients c (n,)."""
         if self.gust is None:
-            _uniform_forces(v, self.velocity, self.coefficient, f)
+            _uniform_forces(v, self.velocity, c, f)
         else:
             rel = self.gust.velocity(x, self.time)  # u(x, t), then w − v = w0 + u − v
             rel += self.velocity
             rel -= v
-            kern.add_scaled_rows(f, self.coefficient, rel)
+            kern.add_scaled_rows(f, c, rel)
+
+    @derivatives_doc(
+        """∂f/∂c or ∂f/∂w0: ∂f_i/∂c_i = w(x_i, t) − v_i, the wind's own force at c = 1, and ∂f_i/∂w0 = c_i I.""",
+        ('name : {"coefficient", "velocity"}', "c (kg/s), one per particle, or the mean wind w0 (m/s), three entries."),
+        ("(n, 1) or (3, n) int64", "Particle i for entry i of c; every particle for each component of w0."),
+        ("(n, 1, 3) or (3, n, 3) float64", "w(x_i, t) − v_i (m/s), or c_i e_a (kg/s)."),
+    )
+    def parameter_derivatives(self, name: str, x: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        self._check_parameter(name)
+        if self.coefficient is None:
+            raise ValueError("Wind: the term is not in a system yet (ParticleSystem.add it first)")
+        if name == "velocity":
+            return componentwise(self.coefficient)
+        f = np.zeros_like(x)
+        self._forces(x, v, np.ones(x.shape[0]), f)
+        return per_particle(f)
+
+    @setter_doc(
+        "Set ``coefficient`` c (kg/s), (n,) >= 0 (once in a system), or ``velocity`` w0 (m/s), (3,).",
+        '{"coefficient", "velocity"}',
+        ("(n,) or (3,) array_like", "The new values."),
+    )
+    def set_parameter(self, name: str, values) -> None:
+        self._check_parameter(name)
+        if name == "velocity":
+            self.velocity = validated(self, name, values, signed=True)
+        else:
+            self._coefficients(validated(self, name, values))
 
     def add_jacobians(self, x: np.ndarray, v: np.ndarray, jac: JacobianAccumulator, definite: bool) -> None:
         if self.gust is None or definite:
