@@ -237,7 +237,18 @@ def test_bad_values_are_refused_in_one_line(values, message):
     np.testing.assert_array_equal(term.get_parameter("stiffness"), before)  # nothing changed
 
 
-def test_a_scalar_parameter_takes_a_number():
+def test_a_scalar_parameter_is_named_without_an_index():
+    s, term = _system("LennardJones", 1)
+    with pytest.raises(ValueError, match=r"^LennardJones: sigma = 0 must be > 0$"):
+        term.set_parameter("sigma", 0.0)
+    with pytest.raises(ValueError, match=r"^LennardJones: epsilon = inf is not finite$"):
+        term.set_parameter("epsilon", np.inf)
+    s, term = _system("Sphere", 1)
+    with pytest.raises(ValueError, match=r"^Sphere: damping = -1 must be >= 0$"):
+        term.set_parameter("damping", -1.0)
+
+
+def test_a_vector_parameter_takes_no_number():
     s, term = _system("Gravity", 1)
     with pytest.raises(ValueError, match=r"^Gravity: acceleration must have shape \(3,\)"):
         term.set_parameter("acceleration", 9.81)

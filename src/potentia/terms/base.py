@@ -50,6 +50,15 @@ class Term:
         that frame continue bit for bit. A term whose forces depend on the state
         alone needs none.
 
+    ``parameters``, ``parameter_derivatives(name, x, v)``, ``set_parameter(name, values)`` (optional: gradients)
+        List the names of the attributes that :func:`potentia.gradients` may differentiate with respect to
+        in the class attribute ``parameters``, and give their exact ∂f/∂θ entry by entry
+        (:meth:`parameter_derivatives`) and a way to change them that every solver sees
+        (:meth:`set_parameter`); :meth:`get_parameter` reads the attribute. :mod:`potentia.terms.parameters`
+        has what the built-in terms use: ``element_forces`` (a linear coefficient's derivative by the
+        term's own force kernel), ``whole`` and ``per_particle`` (layouts), ``validated`` (the checks and
+        one-line errors). :func:`potentia.check_term` compares them with differences. A term whose forces
+        read the system's masses sets ``uses_masses = True`` and overrides :meth:`mass_derivatives`.
     ``elements(x) -> tuple[Elements, ...] | None`` (optional: the solvers' protocol)
         Describe the term to solvers that evaluate elements in their own
         compiled pass, as records of :mod:`potentia.terms.elements`

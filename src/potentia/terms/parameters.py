@@ -334,7 +334,9 @@ def validated(term: Term, name: str, values, *, signed: bool = False, positive: 
         raise ValueError(f"{what} must be numbers of shape {shape}: {' '.join(str(exc).split())}") from None
     if arr.shape != shape:
         raise ValueError(f"{what} must have shape {shape} (as get_parameter gives it), got {arr.shape}")
-    flat = check.coefficient(arr.reshape(-1), what, arr.size, signed=signed, positive=positive)
+    flat = check.coefficient(
+        arr if arr.ndim == 0 else arr.reshape(-1), what, arr.size, signed=signed, positive=positive
+    )  # a scalar is named without an index
     return flat.reshape(shape).copy()  # C-contiguous (np.ascontiguousarray would make a scalar 1-d)
 
 
