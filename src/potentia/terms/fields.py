@@ -81,7 +81,7 @@ class Gravity(Term):
         elements : (n, 1) int64
             Particle j for the mass m_j.
         D : (n, 1, 3) float64
-            g (N/kg) in every row.
+            The acceleration g (N/kg), in every row.
         """
         return per_particle(np.broadcast_to(self.acceleration, (x.shape[0], 3)))
 

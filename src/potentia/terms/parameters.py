@@ -35,7 +35,6 @@ if TYPE_CHECKING:
     from .base import Term
 
 __all__ = [
-    "SCALAR",
     "Derivation",
     "PenaltyCoefficients",
     "contract",
@@ -60,7 +59,7 @@ class Derivation:
     collects them, so that a gradient with respect to ``(material, "young_modulus")`` follows by the chain rule
     from the gradients with respect to the terms' parameters and the masses.
 
-    Attributes
+    Parameters
     ----------
     source : object
         The object whose field it is (a :class:`~potentia.StrandMaterial`).
@@ -222,7 +221,7 @@ def element_forces(elements: np.ndarray, x: np.ndarray, v: np.ndarray, add: Call
     Returns
     -------
     (m, q, 3) float64
-        out[e, α] = the force (N) of element e on its particle elements[e, α].
+        The force (N) of element e on its particle elements[e, α], at [e, α].
     """
     elements = np.asarray(elements, dtype=np.int64)
     m, q = elements.shape

@@ -278,7 +278,10 @@ class Wind(Term):
         """∂f/∂c or ∂f/∂w0: ∂f_i/∂c_i = w(x_i, t) − v_i, the wind's own force at c = 1, and ∂f_i/∂w0 = c_i I.""",
         ('name : {"coefficient", "velocity"}', "c (kg/s), one per particle, or the mean wind w0 (m/s), three entries."),
         ("(n, 1) or (3, n) int64", "Particle i for entry i of c; every particle for each component of w0."),
-        ("(n, 1, 3) or (3, n, 3) float64", "w(x_i, t) − v_i (m/s), or c_i e_a (kg/s)."),
+        (
+            "(n, 1, 3) or (3, n, 3) float64",
+            "The air's velocity relative to the particle, w(x_i, t) − v_i (m/s), or c_i e_a (kg/s).",
+        ),
     )
     def parameter_derivatives(self, name: str, x: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         self._check_parameter(name)
