@@ -61,6 +61,9 @@ TERMS = {
     "gusty Wind": lambda x, p, t, s: pt.Wind([0.5, 0.2, 0.0], 2e-5, gust=pt.Gust(1.0, 0.05, 0.5, seed=3)),
     "HairInteraction": lambda x, p, t, s: pt.HairInteraction(0.02, 0.1, 1e-3),
     "AllPairsPowerLaw": lambda x, p, t, s: pt.AllPairsPowerLaw(-1.0, -1e-6, np.linspace(1.0, 2.0, len(x))),
+    "Constraint": lambda x, p, t, s: pt.Constraint(
+        p[:4], lambda q: np.sqrt(np.sum((q[:, 0] - q[:, 1]) ** 2, axis=-1)) - 0.015, np.linspace(3, 5, 4), 0.01
+    ),
     "ElasticRod": lambda x, p, t, s: pt.ElasticRod(
         s, pt.StrandMaterial(radius=1e-3), rest=_bent(x), straight_radius=1.0
     ),

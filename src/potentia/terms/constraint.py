@@ -10,6 +10,7 @@ from .. import _validate as check
 from . import _kernels as kern
 from ._hyperdual import HyperDual
 from .base import Term
+from .parameters import derivatives_doc, setter_doc, validated
 
 #: Upper bound on the floats held by one hyper-dual evaluation; instances are
 #: processed in chunks below it.
@@ -70,6 +71,7 @@ class Constraint(Term):
     """
 
     _box = kern.OPEN_SPACE
+    parameters = ("stiffness", "damping")
 
     def __init__(
         self,
@@ -224,11 +226,37 @@ class Constraint(Term):
         return v[self.indices].reshape(self.size, -1)
 
     def add_forces(self, x, v, f) -> None:
+        np.add.at(f, self.indices, self._instance_forces(x, v, self.stiffness, self.damping))
+
+    def _instance_forces(self, x, v, ks, kd) -> np.ndarray:
+        """The forces (m, k, 3) of every instance on its particles, −Jᵀ(ks C + kd J v), at the coefficients given."""
         C, J, _ = self._derivatives(x, second=False)
         Cdot = np.einsum("erj,ej->er", J, self._velocities(v))
-        lam = self.stiffness[:, None] * C + self.damping[:, None] * Cdot
+        lam = ks[:, None] * C + kd[:, None] * Cdot
         fe = -np.einsum("erj,er->ej", J, lam)
-        np.add.at(f, self.indices, fe.reshape(self.indices.shape + (3,)))
+        return fe.reshape(self.indices.shape + (3,))
+
+    @derivatives_doc(
+        """∂f/∂ks or ∂f/∂kd of every instance (note §5): f = −Jᵀ(ks C + kd J v) is linear in both, so these are
+        the instance's own forces at (ks, kd) = (1, 0) and (0, 1): −Jᵀ C and −Jᵀ J v.""",
+        ('name : {"stiffness", "damping"}', "ks or kd, one per instance."),
+        ("(m, k) int64", "The particles of each instance."),
+        ("(m, k, 3) float64", "∂f_α/∂θ_e on the instance's particles."),
+    )
+    def parameter_derivatives(self, name: str, x: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        self._check_parameter(name)
+        one, zero = np.ones(self.size), np.zeros(self.size)
+        ks, kd = (one, zero) if name == "stiffness" else (zero, one)
+        return self.indices, self._instance_forces(x, v, ks, kd)
+
+    @setter_doc(
+        "Set ``stiffness`` ks or ``damping`` kd, (m,) >= 0.",
+        '{"stiffness", "damping"}',
+        ("(m,) array_like", "The new values, >= 0."),
+    )
+    def set_parameter(self, name: str, values) -> None:
+        self._check_parameter(name)
+        setattr(self, name, validated(self, name, values))
 
     def add_jacobians(self, x, v, jac, definite) -> None:
         C, J, H = self._derivatives(x, second=not definite)
