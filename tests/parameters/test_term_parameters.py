@@ -7,7 +7,7 @@ import pytest
 import trimesh
 
 import potentia as pt
-from potentia.terms.parameters import contract, parameter_jacobian
+from potentia.terms.parameters import contract, contract_masses, parameter_jacobian
 
 S, P = 3, 7  # strands x points
 ROOTS = np.arange(0, S * P, P)
@@ -202,6 +202,13 @@ def test_gravity_mass_derivatives_match_rebuilt_systems():
         exact = np.zeros_like(numeric)
         exact[elements[j]] = D[j]
         np.testing.assert_allclose(exact, numeric, rtol=1e-8, atol=1e-8)
+
+
+def test_the_masses_contraction_sums_the_terms_that_read_them():
+    s, gravity = _system("Gravity", 1)
+    s.add(pt.Gravity((0.0, 1.0, 0.0)))
+    w = np.random.default_rng(1).normal(size=s.x.shape)
+    np.testing.assert_allclose(contract_masses(s.terms, s.x, s.v, w), w @ np.array([0.3, 0.8, -9.81]), rtol=1e-14)
 
 
 def test_terms_that_do_not_read_masses_have_no_mass_derivatives():

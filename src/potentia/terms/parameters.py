@@ -38,6 +38,7 @@ __all__ = [
     "Derivation",
     "PenaltyCoefficients",
     "contract",
+    "contract_masses",
     "derived_parameters",
     "derivatives_doc",
     "element_forces",
@@ -401,10 +402,50 @@ def contract(term: Term, name: str, x: np.ndarray, v: np.ndarray, w: np.ndarray)
         If the term has no parameter ``name``, or its derivatives are not shaped as the protocol says.
     """
     elements, D = _checked(term, name, x, v)
+    return _contracted(elements, D, w).reshape(term.get_parameter(name).shape)
+
+
+def contract_masses(terms, x: np.ndarray, v: np.ndarray, w: np.ndarray) -> np.ndarray:
+    """wᵀ ∂f/∂m: the forces' part of a gradient with respect to the masses, summed over the terms that read them.
+
+    The terms with ``uses_masses`` (:class:`~potentia.Gravity`: ∂f_i/∂m_i = g) through their
+    :meth:`~potentia.Term.mass_derivatives`; the masses' part in the equations of motion (M a = f) is the
+    caller's.
+
+    Parameters
+    ----------
+    terms : list of Term
+        The terms (a system's ``terms``).
+    x : (n, 3) float64
+        Positions (m).
+    v : (n, 3) float64
+        Velocities (m/s).
+    w : (n, 3) float64
+        The vector to contract with.
+
+    Returns
+    -------
+    (n,) float64
+        Σ_terms wᵀ ∂f/∂m_j for every particle j.
+
+    Raises
+    ------
+    NotImplementedError
+        If a term reads the masses and does not provide their derivatives (:class:`~potentia.HairInteraction`).
+    """
+    out = np.zeros(x.shape[0])
+    for t in terms:
+        if t.uses_masses:
+            out += _contracted(*t.mass_derivatives(x, v), w)
+    return out
+
+
+def _contracted(elements: np.ndarray, D: np.ndarray, w) -> np.ndarray:
+    """Σ_α w[elements[e, α]] · D[e, α] for every row e, (p,); negative indices add nothing."""
     w = np.asarray(w, dtype=np.float64).reshape(-1, 3)
+    elements = np.asarray(elements, dtype=np.int64)
     wg = np.where((elements >= 0)[..., None], w[np.maximum(elements, 0)], 0.0)
-    out = np.einsum("eqa,eqa->e", wg, D)
-    return out.reshape(term.get_parameter(name).shape)
+    return np.einsum("eqa,eqa->e", wg, np.asarray(D, dtype=np.float64))
 
 
 def _checked(term: Term, name: str, x: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
