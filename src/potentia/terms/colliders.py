@@ -24,7 +24,7 @@ from ..motion import RigidMotion, carry_points, rotate_vectors, surface_velociti
 from . import _kernels as kern
 from .base import ElementPartition, Term
 from .elements import PlaneContact, SphereContact
-from .parameters import PenaltyCoefficients
+from .parameters import SCALAR, PenaltyCoefficients, derivatives_doc, setter_doc, validated, whole
 
 
 def _motion(value, owner: str) -> RigidMotion | None:
@@ -277,6 +277,39 @@ class Sphere(_Collider):
         D = np.empty((len(x), 3, 3))
         kern.axial_blocks(*self._kernel_args(x, v), definite, K, D)
         jac.add_particle_blocks(self._all, dfdx=K, dfdv=D if self.damping else None)
+
+    parameters = ("stiffness", "damping", "radius")
+
+    @derivatives_doc(
+        """∂f/∂ks, ∂f/∂kd or ∂f/∂R of every particle (note §5, one-sided, C = r − R).
+
+        The stiffness and damping are :class:`~potentia.terms.parameters.PenaltyCoefficients`' (the sphere's own
+        force at unit coefficients); while r < R, ∂f/∂R = ks u with u = (p − center)/r, and 0 outside.""",
+        ('name : {"stiffness", "damping", "radius"}', "ks (N/m), kd (N s/m) or R (m), scalars."),
+        SCALAR,
+        ("(1, n, 3) float64", "∂f_i/∂θ (m, m/s or N/m)."),
+    )
+    def parameter_derivatives(self, name: str, x: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        if name != "radius":
+            return super().parameter_derivatives(name, x, v)
+        d = x - self.anchor()[0]
+        r = np.linalg.norm(d, axis=1)
+        inside = (r < self.radius) & (r > kern.COINCIDENT)  # the kernel's CONTACT profile and coincident limit
+        return whole(np.where(inside[:, None], self.stiffness * d / np.where(inside, r, 1.0)[:, None], 0.0))
+
+    @setter_doc(
+        "Set ``stiffness`` ks (N/m) or ``damping`` kd (N s/m), scalars >= 0, or ``radius`` R (m) > 0.",
+        '{"stiffness", "damping", "radius"}',
+        ("float", "The new value."),
+        "out of range or not finite",
+    )
+    def set_parameter(self, name: str, values) -> None:
+        if name != "radius":
+            super().set_parameter(name, values)
+            return
+        self.radius = float(validated(self, name, values, positive=True))
+        if self._system is not None:
+            self._p1 = np.full(self._system.n, self.radius)
 
     def elements(self, x) -> tuple[SphereContact]:
         """The sphere as :class:`~potentia.terms.elements.SphereContact`, about its centre at the system's time."""
