@@ -121,16 +121,16 @@ osc = pt.ParticleSystem(np.stack([amplitudes, np.zeros(3), np.zeros(3)], axis=1)
 osc.add(QuarticTrap(np.arange(3), center=(0.0, 0.0, 0.0), k=2.0))
 traj = pt.Simulator(osc, dt=1e-3, integrator="verlet").run(20_000)
 exact = 4 / amplitudes * np.sqrt(2 * 1.0 / 2.0) * gamma(0.25) ** 2 / (4 * np.sqrt(2 * np.pi))
+# The period is the time between two upward passes through the centre, each interpolated between steps.
+x = traj.positions[:, :, 0]
 measured = []
-for b in range(3):
-    x = traj.positions[:, b, 0]
-    k = np.flatnonzero(np.sign(x[:-1]) != np.sign(x[1:]))
-    crossings = traj.times[k] - x[k] * (traj.times[k + 1] - traj.times[k]) / (x[k + 1] - x[k])
-    measured.append(2 * np.diff(crossings).mean())
-    print(
-        f"A = {amplitudes[b]}: T = {measured[-1]:.5f} s, closed form {exact[b]:.5f} s "
-        f"({measured[-1] / exact[b] - 1:+.1e})"
-    )
+for b, A in enumerate(amplitudes):
+    ups = [
+        np.interp(0.0, x[i : i + 2, b], traj.times[i : i + 2])
+        for i in np.flatnonzero((x[:-1, b] < 0) & (x[1:, b] >= 0))
+    ]
+    measured.append(ups[1] - ups[0])
+    print(f"A = {A}: T = {measured[-1]:.5f} s, closed form {exact[b]:.5f} s ({measured[-1] / exact[b] - 1:+.1e})")
 
 # %%
 # The figure
