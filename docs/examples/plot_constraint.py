@@ -50,11 +50,13 @@ def on_hoop(p):
 # The beads do not interact; each starts on the hoop at angle :math:`\theta_0` from the bottom. The penalty
 # stiffness :math:`k_s = 4 \cdot 10^4` N/m holds a 100 g bead within a fraction of a millimetre of the hoop
 # (its radial oscillation, :math:`\sqrt{k_s/m} \approx 630` rad/s, is resolved by the 0.5 ms step of
-# velocity Verlet).
+# velocity Verlet). Witkin's damping :math:`k_d` acts on :math:`\dot C` alone, so it damps the bead's
+# oscillation across the hoop and leaves its swing along the hoop alone: :math:`k_d = 20` N s/m is about a
+# sixth of critical for the radial mode.
 amplitudes = np.radians([10.0, 45.0, 90.0, 150.0])
 x0 = np.stack([R * np.sin(amplitudes), np.zeros(4), -R * np.cos(amplitudes)], axis=1)
 beads = pt.ParticleSystem(x0, masses=0.1)
-hoop = beads.add(pt.Constraint(np.arange(4)[:, None], on_hoop, stiffness=4e4))
+hoop = beads.add(pt.Constraint(np.arange(4)[:, None], on_hoop, stiffness=4e4, damping=20.0))
 beads.add(pt.Gravity((0.0, 0.0, -g)))
 print(pt.check_derivatives(beads))
 
@@ -64,7 +66,9 @@ traj = pt.Simulator(beads, dt=5e-4, integrator="verlet").run(16_000, record_ever
 # The periods against the elliptic integral
 # -----------------------------------------
 # A bead released at rest passes the bottom (x = 0) twice a period; the times of those passes, interpolated
-# between frames, give the measured period.
+# between frames, give the measured period. The penalty lets the beads ride a little outside the hoop, by up
+# to about 0.1 mm at the bottom of the widest swing, which lengthens the pendulum and its period by a few
+# parts in 10⁵.
 exact = 4 * np.sqrt(R / g) * ellipk(np.sin(amplitudes / 2) ** 2)
 measured = []
 for b in range(4):

@@ -67,8 +67,8 @@ print(f"kinetic energy: {traj.kinetic_energy.max():.2e} J at most, {traj.kinetic
 # %%
 # The animation
 # -------------
-# Every second frame (30 frames a second), drawn as the strands' polylines over the head.
-fig = plt.figure(figsize=(6, 6))
+# Every fourth frame (15 frames a second of simulated time), drawn as the strands' polylines over the head.
+fig = plt.figure(figsize=(5, 5), dpi=72)
 ax = fig.add_subplot(projection="3d")
 u, v = np.meshgrid(np.linspace(0, 2 * np.pi, 30), np.linspace(0, np.pi, 15))
 ax.plot_surface(*(center[:, None, None] + radius * np.array([np.cos(u) * np.sin(v), np.sin(u) * np.sin(v),
@@ -86,7 +86,7 @@ def draw(i):
     return (lines,)
 
 
-anim = animation.FuncAnimation(fig, draw, frames=range(0, len(traj), 2), interval=33)
+anim = animation.FuncAnimation(fig, draw, frames=range(0, len(traj), 4), interval=67)
 plt.show()
 
 # %%

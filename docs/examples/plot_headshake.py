@@ -87,7 +87,7 @@ fig, ax = plt.subplots(figsize=(8, 3.5))
 ax.plot(traj.times, yaw_head, "k-", label="head: yaw")
 ax.plot(traj.times, yaw_hair, "C1-", label="hair tips: mean turn about z")
 ax.axvspan(1.0, 1.5, color="0.9", label="the nod")
-ax.set(xlabel="t (s)", ylabel="angle (°)", title="the hair follows the head, late, and overshoots")
+ax.set(xlabel="t (s)", ylabel="angle (°)", title="the hair follows the head, late and far less")
 ax.legend(loc="lower left")
 fig.tight_layout()
 plt.show()
@@ -95,9 +95,9 @@ plt.show()
 # %%
 # The animation
 # -------------
-# Seen from above and from the front, every second frame (30 a second); the head is drawn turned, with its
-# nose (it looks along −y).
-fig, (top, front) = plt.subplots(1, 2, figsize=(10, 5))
+# Seen from above and from the front, every third frame (20 a second of simulated time); the head is drawn
+# turned, with its nose (it looks along −y).
+fig, (top, front) = plt.subplots(1, 2, figsize=(8, 4), dpi=72)
 views = ((top, [0, 1], "from above (x, y)"), (front, [0, 2], "from the front (x, z)"))
 drawn = []
 for ax, axes, name in views:
@@ -120,5 +120,5 @@ def draw(i):
     return [d[0] for d in drawn]
 
 
-anim = animation.FuncAnimation(fig, draw, frames=range(0, len(traj), 2), interval=33)
+anim = animation.FuncAnimation(fig, draw, frames=range(0, len(traj), 3), interval=50)
 plt.show()
