@@ -105,6 +105,7 @@ for n in counts:
     )
 order = np.polyfit(np.log(counts), np.log(errors), 1)[0]
 print(f"observed order of convergence: {-order:.2f}")
+assert errors[-1] < 0.03 and 0.9 < -order < 1.1  # the gallery checks what it shows
 
 # %%
 # The figure: the sagged shapes against the closed form, the settling, and the error

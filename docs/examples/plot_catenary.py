@@ -74,6 +74,7 @@ for k in (2e3, 2e4, 2e5):
 x_final = results[2e5][0]
 z_exact = a * (np.cosh((x_final[:, 0] - D / 2) / a) - np.cosh(D / (2 * a)))
 print(f"largest distance from the catenary (k = 2e5 N/m): {np.abs(x_final[:, 2] - z_exact).max() * 1e3:.2f} mm")
+assert np.abs(x_final[:, 2] - z_exact).max() < 1e-3  # m
 
 # %%
 # The figure: the fall, and the settled chains

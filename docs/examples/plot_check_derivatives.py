@@ -79,6 +79,7 @@ wrong.add(Buggy(np.arange(5), center=(0.0, 0.0, 0.0), k=2.0))
 report = pt.check_derivatives(wrong)
 print(report)
 print("buggy term passes:", report.ok)
+assert pt.check_derivatives(s).ok and pt.check_term(trap, s).ok and not report.ok
 
 # %%
 # What the check sees: the error against the step
@@ -131,6 +132,7 @@ for b, A in enumerate(amplitudes):
     ]
     measured.append(ups[1] - ups[0])
     print(f"A = {A}: T = {measured[-1]:.5f} s, closed form {exact[b]:.5f} s ({measured[-1] / exact[b] - 1:+.1e})")
+    assert abs(measured[-1] / exact[b] - 1) < 1e-6
 
 # %%
 # The figure

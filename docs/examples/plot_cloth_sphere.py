@@ -56,6 +56,7 @@ print(
     f"weight {weight:.5f} N; the ball carries {carried['ball']:.5f} N, the floor {carried['floor']:.5f} N: "
     f"together {sum(carried.values()) / weight - 1:+.1e} of the weight"
 )
+assert abs(sum(carried.values()) / weight - 1) < 1e-3
 print(f"the springs' total force: {np.abs(cloth.forces(terms=springs).sum(axis=0)).max():.1e} N")
 print(f"deepest into the ball: {(ball.radius - np.linalg.norm(cloth.x - ball.center, axis=1).min()) * 1e3:.2f} mm")
 

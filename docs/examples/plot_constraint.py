@@ -82,6 +82,7 @@ for b in range(4):
     )
 C = np.array([on_hoop(traj.positions[f][:, None]) for f in range(len(traj))])
 print(f"largest |C| over the run: {np.abs(C).max() * 1e6:.1f} µm")
+assert np.allclose(measured, exact, rtol=1e-4) and np.abs(C).max() < 2e-4
 
 # %%
 # The figure: the swings, the periods, and how far the beads leave the hoop

@@ -67,6 +67,7 @@ for alpha in angles:
         f"ElasticRod {stretch['elastic-rod'] * 1e3:.3f} mm ({stretch['elastic-rod'] / delta - 1:+.1%}), "
         f"bend springs alone {stretch['bend-spring'] * 1e3:.3f} mm"
     )
+    assert abs(stretch["elastic-rod"] / delta - 1) < 0.05 and stretch["bend-spring"] > 2 * delta
 rows = np.array(rows)
 
 # %%
@@ -91,6 +92,7 @@ for balanced in (False, True):
     moved = np.linalg.norm(traj.positions - traj.positions[0], axis=2).max(axis=1)
     paths[balanced] = (traj, moved)
     print(f"sag_free={balanced}: largest displacement over 2 s {moved.max() * 1e3:.4g} mm")
+    assert moved.max() < (1e-8 if balanced else 1.0)  # m
 
 # %%
 # The figure

@@ -63,6 +63,11 @@ depth = radius - np.linalg.norm(x - center, axis=2).min()
 print(f"strand lengths: {rest.mean() * 100:.2f} cm, changed by {np.abs(final / rest - 1).max():.1e} at most")
 print(f"deepest a particle went into the head: {depth * 1e3:.2f} mm")
 print(f"kinetic energy: {traj.kinetic_energy.max():.2e} J at most, {traj.kinetic_energy[-1]:.2e} J at the end")
+assert (
+    np.abs(final / rest - 1).max() < 1e-4
+    and depth < 2e-3
+    and traj.kinetic_energy[-1] < 1e-3 * traj.kinetic_energy.max()
+)
 
 # %%
 # The animation

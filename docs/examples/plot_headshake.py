@@ -60,6 +60,7 @@ roots = np.flatnonzero(hair.fixed)
 error = max(np.abs(traj.positions[f, roots] - motion.apply(traj.positions[0, roots], traj.times[f])[0]).max()
             for f in range(len(traj)))  # fmt: skip
 print(f"roots against the head's motion: {error:.1e} m at most")
+assert error < 1e-12
 
 # %%
 # The hair lags behind the head

@@ -62,6 +62,7 @@ for a in (0.5, 1.0, 2.0):
         f"a = {a}: T = {measured[a]:.6f} (Kepler: {T:.6f}, relative error {measured[a] / T - 1:+.1e}); "
         f"energy drift {np.abs(E - E[0]).max() / abs(E[0]):.1e}"
     )
+    assert abs(measured[a] / T - 1) < 1e-4 and np.abs(E - E[0]).max() < 1e-4 * abs(E[0])
 
 # %%
 # The orbit against the ellipse

@@ -67,6 +67,7 @@ print(
     f"liquid: {liquid.n} atoms, T* = {T_liquid:.3f}, first peak g = {g_liquid.max():.2f} at r = "
     f"{r[np.argmax(g_liquid)]:.3f} σ; energy drift {(E[-1] - E[0]) / abs(E[0]):+.1e} (the unshifted cutoff)"
 )
+assert 2.5 < g_liquid.max() < 3.5 and abs(r[np.argmax(g_liquid)] - 1.1) < 0.1
 
 gas, gas_traj, T_gas = simulate(0.02, 2.0, 5, equilibrate=1000, frames=400)
 r_gas, g_gas = rdf(gas_traj.positions, gas.box, r_max=3.0, bins=60)
@@ -84,6 +85,7 @@ print(
     f"gas: {gas.n} atoms, T* = {T_gas:.3f}; g(r) against exp(−U/kT) over 0.95σ < r < 2.5σ: largest difference "
     f"{np.abs(g_gas[near] - boltzmann[near]).max():.3f}, mean {np.abs(g_gas[near] - boltzmann[near]).mean():.3f}"
 )
+assert np.abs(g_gas[near] - boltzmann[near]).mean() < 0.05
 print(f"peak: simulated {g_gas.max():.3f}, exp(−U_min/kT) = {np.exp(1 / T_gas):.3f} at r = 2^(1/6) σ")
 
 # %%

@@ -77,6 +77,7 @@ print(
     f"wraps: {np.abs(ring.images).sum()} in all; centre of mass against P t / M: {np.abs(com - expected).max():.1e} m"
 )
 print(f"segment lengths, minimum image against unwrapped: {np.abs(minimum_image - from_unwrapped).max():.1e} m")
+assert np.abs(com - expected).max() < 1e-12 and np.abs(minimum_image - from_unwrapped).max() < 1e-12
 print(f"energy: {energy[0]:.6f} J, largest change {np.abs(energy - energy[0]).max() / energy[0]:.1e} of it")
 
 # %%

@@ -59,6 +59,7 @@ a, b = hair(50), hair(50)
 pt.Simulator(a, 1 / 240, "implicit_euler", solver="strands").step(10)
 pt.Simulator(b, 1 / 240, "implicit_euler", solver="general").step(10)
 print(f"after 10 steps the paths differ by {np.abs(a.x - b.x).max():.1e} m")
+assert np.abs(a.x - b.x).max() < 1e-9
 
 # %%
 # Timing

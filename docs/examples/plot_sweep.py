@@ -70,6 +70,7 @@ summary["sag"] = -summary["bbox_min_z"]
 for points, rows in summary.groupby("rope.points"):
     excess = rows["sag"].to_numpy() / sag_catenary - 1
     print(f"{points} points: sag / catenary's − 1 = " + ", ".join(f"{e:+.2%}" for e in excess))
+    assert (rows["status"] == "done").all() and abs(excess[-1]) < 0.005
 
 fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(12, 4.3))
 for points, rows in summary.groupby("rope.points"):
