@@ -80,7 +80,9 @@ ax.plot_surface(*(center[:, None, None] + radius * np.array([np.cos(u) * np.sin(
                 np.cos(v)])), color="peachpuff", alpha=0.6, linewidth=0)  # fmt: skip
 lines = Line3DCollection(x[0][strands], colors="saddlebrown", linewidths=0.6)
 ax.add_collection(lines)
-ax.set(xlim=(-0.3, 0.3), ylim=(-0.3, 0.3), zlim=(-0.35, 0.25), box_aspect=(1, 1, 1))
+ax.set(xlim=(-0.22, 0.22), ylim=(-0.22, 0.22), zlim=(-0.3, 0.14))
+ax.set_box_aspect((1, 1, 1), zoom=1.4)
+fig.subplots_adjust(0, 0, 1, 0.95)
 ax.set_axis_off()
 title = ax.set_title("")
 
