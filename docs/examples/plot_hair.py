@@ -18,6 +18,7 @@ with :func:`potentia.load` and :class:`potentia.io.TrajectoryFile`, as any H5MD 
 # ``potentia run hair --out DIR --no-preview`` writes ``DIR/hair.h5``, 121 frames over 2 s (the command line
 # draws its own preview too; here the gallery draws one instead). ``python -m potentia.cli`` is the same
 # command as ``potentia``.
+import shutil
 import subprocess
 import sys
 import tempfile
@@ -47,6 +48,7 @@ with TrajectoryFile(out / "hair.h5") as f:
     strands = f.connectivity["strands"]
     springs = f.connectivity["springs"]
     center, radius = f.geometry["spheres"][0, :3], f.geometry["spheres"][0, 3]
+shutil.rmtree(out)  # the frames are in memory now
 print(f"{len(traj)} frames of {traj.positions.shape[1]} particles, {len(strands)} strands; head radius {radius} m")
 
 # %%

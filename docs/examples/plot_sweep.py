@@ -23,6 +23,7 @@ against a key.
 # example passes a client of its own: an in-process cluster of two threads, which starts in a fraction of a
 # second. The sweep uses a client it is given as it is, and leaves it open.
 import logging
+import shutil
 import tempfile
 from pathlib import Path
 
@@ -54,6 +55,7 @@ print(df[["member", "status", "steps", "wall_time"]].to_string())
 # for any tool that reads CSV, beside a folder per member with its trajectory.
 summary = pd.read_csv(out / "summary.csv")
 print(f"{sum(p.is_dir() for p in out.iterdir())} member folders, and", sorted(p.name for p in out.glob("summary.*")))
+shutil.rmtree(out.parent)  # the sweep's files: the table is in memory
 print(summary[["rope.stiffness", "rope.points", "max_stretch", "bbox_min_z", "kinetic_energy"]].to_string())
 
 # %%
