@@ -23,6 +23,7 @@ import time
 from pathlib import Path
 
 import matplotlib.pyplot as plt
+import numba
 import numpy as np
 from matplotlib import animation
 from matplotlib.collections import LineCollection
@@ -41,7 +42,12 @@ print(f"{scene.steps} steps of {scene.dt:.5f} s with {scene.integrator}")
 # %%
 # Running it
 # ----------
-# The scene's own time step and integrator; a frame every 4 steps (60 a second).
+# The scene's own time step and integrator; a frame every 4 steps (60 a second). A run steps on the
+# caller's Numba threads. This gallery is built on a 2-core machine shared with other work, where the strand
+# solver's second thread waits for a busy core at every step: there one thread stepped this scene 10× faster
+# than two (5.2 s against 55 s, one run after the other, at a load average of 9), so the example asks for one.
+# On a machine of your own, leave ``numba.set_num_threads(1)`` out.
+numba.set_num_threads(1)
 sim = pt.Simulator(hair, scene.dt, scene.integrator)
 t0 = time.perf_counter()
 traj = sim.run(scene.steps, record_every=4)
