@@ -17,7 +17,10 @@ with :func:`potentia.load` and :class:`potentia.io.TrajectoryFile`, as any H5MD 
 # -----------------
 # ``potentia run hair --out DIR --no-preview`` writes ``DIR/hair.h5``, 121 frames over 2 s (the command line
 # draws its own preview too; here the gallery draws one instead). ``python -m potentia.cli`` is the same
-# command as ``potentia``.
+# command as ``potentia``. The gallery is built on a 2-core machine shared with other work, where a second
+# thread that waits for a busy core at every step slows the strand solver many times over, so the command runs
+# with ``NUMBA_NUM_THREADS=1`` here; on a machine of your own, run plain ``potentia run hair``.
+import os
 import shutil
 import subprocess
 import sys
@@ -33,8 +36,9 @@ import potentia as pt
 from potentia.io import TrajectoryFile
 
 out = Path(tempfile.mkdtemp())
+one_thread = {**os.environ, "NUMBA_NUM_THREADS": "1"}  # see below
 done = subprocess.run([sys.executable, "-m", "potentia.cli", "run", "hair", "--out", str(out), "--no-preview",
-                       "--quiet"], capture_output=True, text=True, check=True)  # fmt: skip
+                       "--quiet"], capture_output=True, text=True, check=True, env=one_thread)  # fmt: skip
 print(done.stdout)
 
 # %%
