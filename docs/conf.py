@@ -25,6 +25,7 @@ extensions = [
     "sphinx.ext.viewcode",
     "numpydoc",
     "sphinx_gallery.gen_gallery",
+    "potentia_sphinx",  # docs/_ext: the scene keys, the command line and the benchmark tables, from the code
 ]
 
 exclude_patterns = ["_build", "**.ipynb_checkpoints", "examples/GALLERY_HEADER.rst"]
@@ -42,7 +43,9 @@ intersphinx_mapping = {
     "h5py": ("https://docs.h5py.org/en/stable/", None),
 }
 # The machines that build the site have no internet: intersphinx reads the inventories kept in docs/_inv
-# (objects.inv of each project) when they are there, and links nothing otherwise.
+# (objects.inv of each project) when they are there, and links nothing otherwise. Those files are written
+# offline by docs/_ext/make_inventories.py from the installed NumPy, SciPy and h5py and Python's standard
+# library (each name with the address its project documents it at) and committed; rerun it after upgrading.
 _inv = HERE / "_inv"
 intersphinx_mapping = {
     name: (url, str(_inv / f"{name}.inv"))

@@ -31,7 +31,7 @@ DIRECT_LIMIT = 60_000
 
 
 class ImplicitEuler(Integrator):
-    """Baraff & Witkin's linearised backward Euler (NOTES.md)::
+    """Baraff & Witkin's linearised backward Euler (see the Theory page, :doc:`/theory/implicit`)::
 
         (M − h D − h² K) Δv = h (f0 + h K v0),    v1 = v0 + Δv,    x1 = x0 + h v1
 
@@ -205,7 +205,7 @@ class ImplicitEuler(Integrator):
         K's and D's (fresh on every call; K and D are spent afterwards). The
         rows and columns of fixed degrees of freedom are then cleared and their
         diagonal set to 1: their equations read Δv = 0 and no other equation
-        sees them, which is the same solve as removing them (NOTES.md), without
+        sees them, which is the same solve as removing them (Theory: /theory/implicit), without
         copying the matrix. The positions of the diagonal and of those rows and
         columns, and the bandwidth, are found once and kept with the pattern.
         Returns (A, None, None) with A unmodified for a matrix of another pattern.

@@ -1,6 +1,6 @@
 """Cem Yuksel's binary ``.hair`` format: read with validation, write with NumPy alone.
 
-Layout (little-endian; ``NOTES.md``): a 128-byte header, then the arrays
+Layout (little-endian): a 128-byte header, then the arrays
 whose flag bit is set, in this order::
 
     bytes 0–3    "HAIR"

@@ -1,6 +1,6 @@
 """Compiled kernels of the bend triple (note §6): one implementation of each of its formulas.
 
-Notation (note §6 and NOTES.md, "Second derivatives"). For a triple (p0, p1, p2)::
+Notation (note §6; see the Theory page, :doc:`/theory/bending`). For a triple (p0, p1, p2)::
 
     a = p1 − p0,   b = p2 − p1,   â = a/|a|,   b̂ = b/|b|,   c = cos θ = â·b̂,   s = sin θ = |â × b̂|
 
@@ -154,7 +154,7 @@ def bend_forces(x, i0, i1, i2, box, k, cos0, sin0, order, starts, f):
         f0 = −w1 g_a,   f2 = w1 g_b,   f1 = −f0 − f2
 
     which for θ0 = 0 are the note's f0 = −k/(2|a|) (b̂ − (â·b̂) â) and
-    f2 = k/(2|b|) (â − (â·b̂) b̂). Zero when a segment has zero length (NOTES.md).
+    f2 = k/(2|b|) (â − (â·b̂) b̂). Zero when a segment has zero length (Theory: /theory/errata).
     """
     B = starts.shape[0] - 2
     for b in prange(B):

@@ -1,6 +1,6 @@
 """Compiled element kernels: one implementation of each formula of the note.
 
-Notation (note §4 and NOTES.md, "Second derivatives"). For an element
+Notation (note §4; see the Theory page, :doc:`/theory/radial`). For an element
 joining a point ``k`` and a point ``l``::
 
     d = p_k − p_l,   l = |d|,   u = d / l,   P = I3 − u uᵀ,   Δv = v_k − v_l
@@ -29,7 +29,7 @@ a particle against a collider's own point, which is not a pair of particles). A
 coordinate is wrapped into [0, L) by :func:`wrap`, the one wrap of the system and of the
 neighbour lists.
 
-Degenerate geometry (NOTES.md, "Degenerate cases"): when ``l <=
+Degenerate geometry (see the Theory page, :doc:`/theory/errata`): when ``l <=
 COINCIDENT`` the direction u is undefined. The element then exerts no force
 and contributes zero blocks: the force's average over all directions, and
 the only choice that never produces a NaN.
@@ -312,7 +312,7 @@ def axial_blocks_at(frame, kind, p0, p1, kd, definite, K, D, e):
 
         ∂f_k/∂p_k = −[φ''(l) u uᵀ + (φ'(l) / l) P]
 
-    Damping part (NOTES.md)::
+    Damping part (see the Theory page, :doc:`/theory/constraints`)::
 
         ∂f_k/∂v_k = −kd u uᵀ
         ∂f_k/∂p_k += −(kd / l) [(u·Δv) P + u Δvᵀ P]

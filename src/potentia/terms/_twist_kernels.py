@@ -21,7 +21,7 @@ straight and ψ has no meaning). The twist energy of a rest dihedral ψ0 is::
 so that U ≈ K |a|²|b|² (ψ − ψ0)² / 2 near rest.
 
 Derivatives, by the chain rule through the unit vectors (note §4: ∂t/∂e = P/l with
-P = I − t tᵀ, and its second derivative, NOTES.md "Second derivatives")::
+P = I − t tᵀ, and its second derivative: see the Theory page, :doc:`/theory/bending`)::
 
     g_k = ∂r/∂t_k:  cos ψ0 ∂S/∂t_k − sin ψ0 ∂C/∂t_k,
         ∂S/∂t0 = t1 × t2,  ∂S/∂t1 = t2 × t0,  ∂S/∂t2 = t0 × t1,

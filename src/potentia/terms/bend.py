@@ -42,7 +42,7 @@ class BendSpring(TripleTerm):
     θ is the angle between the segments, cos θ = â·b̂ and sin θ = |â × b̂|.
     With the default θ0 = 0 this is the note's §6 hair bend spring
     U = k/2 (1 − â·b̂) ≈ k θ²/4 near straight, so the angular stiffness is
-    k/2 per radian² there (NOTES.md), and the forces are the note's::
+    k/2 per radian² there (see the Theory page, :doc:`/theory/bending`), and the forces are the note's::
 
         f0 = −k/(2|a|) (b̂ − (â·b̂) â),   f2 = k/(2|b|) (â − (â·b̂) b̂),   f1 = −f0 − f2
 

@@ -24,7 +24,7 @@ class Constraint(Term):
 
         U = ks/2 |C|²,    f = −Jᵀ (ks C + kd dC/dt),    dC/dt = J v,   J = ∂C/∂p
 
-    and the Jacobians of NOTES.md ("Witkin constraint")::
+    and its Jacobians (see the Theory page, :doc:`/theory/constraints`)::
 
         ∂f/∂v = −kd JᵀJ
         ∂f/∂x = −ks (JᵀJ + Σ_r C_r ∇²C_r) − kd Σ_r Ċ_r ∇²C_r − kd Jᵀ ∂(J v)/∂x

@@ -36,7 +36,7 @@ class Spring(RadialPair):
 
         f_i = −(δ_ki − δ_li) u (ks (l − L) + kd uᵀ(v_k − v_l))
 
-    The elastic Jacobian is −ks [u uᵀ + (1 − L/l) P] (NOTES.md), indefinite
+    The elastic Jacobian is −ks [u uᵀ + (1 − L/l) P] (see the Theory page, :doc:`/theory/constraints`), indefinite
     when compressed (l < L). ``ParticleSystem.jacobians(definite=True)``,
     the default inside ``implicit_euler``, clamps (1 − L/l) at 0 and drops the
     non-symmetric damping block; ``definite=False`` gives the exact blocks.
