@@ -32,6 +32,9 @@ exclude_patterns = ["_build", "**.ipynb_checkpoints", "examples/GALLERY_HEADER.r
 templates_path = ["_templates"]
 html_static_path = ["_static"] if (HERE / "_static").is_dir() else []
 
+# Quotes and ellipses only: "--out" and "--force" stay two hyphens, not an en dash.
+smartquotes_action = "qe"
+
 html_theme = "pydata_sphinx_theme"
 html_title = "potentia"
 html_theme_options = {"navigation_depth": 2, "show_toc_level": 2}

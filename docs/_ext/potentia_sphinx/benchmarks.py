@@ -2,8 +2,8 @@
 
 ``make bench`` (``benchmarks/bench.py``) writes that file: a ``meta`` record of the machine and versions,
 ``results`` by case, and ``meta_strand_cases`` where the strand-solver cases were measured in a later run.
-Without an argument the directive writes the machine and every case, each under a title; with case names,
-those cases' tables only; ``machine`` is the machine alone. A case that this module has no table for is
+Without an argument the directive writes every case, each under a title; with case names, those cases'
+tables only; ``machine`` is the machines and versions the results were measured with. A case that this module has no table for is
 shown as the list of its measured values, so a new case appears without a change here.
 """
 
@@ -189,7 +189,7 @@ def case_lines(name: str, data: dict) -> list[str]:
 
 
 def benchmarks_rst(names: list[str] | None = None, underline: str = "~", path: Path = RESULTS) -> list[str]:
-    """The machine and tables of the given cases (all, each titled, when None), as reStructuredText lines."""
+    """The tables of the given cases (all, each titled, when None), as reStructuredText lines."""
     data = json.loads(Path(path).read_text())
     known = list(data["results"])
     if names is not None:
@@ -202,7 +202,7 @@ def benchmarks_rst(names: list[str] | None = None, underline: str = "~", path: P
             else:
                 raise ValueError(f"potentia-benchmarks: no case {name!r} in {path.name}; it has {', '.join(known)}")
         return out
-    out = machine_lines(data)
+    out = []
     for name in known:
         out += title(name, underline)
         if name in DESCRIPTIONS:

@@ -18,7 +18,7 @@ from . import GeneratedDirective
 from ._rst import escape, list_table, literal, title
 
 #: The width usage lines are wrapped to on the page.
-WIDTH = 92
+WIDTH = 76
 
 
 @contextmanager
