@@ -56,6 +56,17 @@ def test_the_text_is_valid_restructuredtext():
     parse(scene_keys.scene_keys_rst(["material", "terms"]))
 
 
+def test_the_built_in_scenes_are_listed_with_their_descriptions():
+    from potentia.scenes import builtin_names
+
+    lines = scene_keys.scene_keys_rst(["builtins"])
+    text = "\n".join(lines)
+    for name in builtin_names():
+        assert f"* - ``{name}``" in text
+    assert "a 1.2 m rope of 40 particles" in text
+    parse(lines)
+
+
 def test_an_unknown_table_is_refused_naming_it():
     with pytest.raises(ValueError, match="unknown table 'simulations'"):
         scene_keys.scene_keys_rst(["simulations"])

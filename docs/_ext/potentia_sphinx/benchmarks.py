@@ -3,8 +3,9 @@
 ``make bench`` (``benchmarks/bench.py``) writes that file: a ``meta`` record of the machine and versions,
 ``results`` by case, and ``meta_strand_cases`` where the strand-solver cases were measured in a later run.
 Without an argument the directive writes every case, each under a title; with case names, those cases'
-tables only; ``machine`` is the machines and versions the results were measured with. A case that this module has no table for is
-shown as the list of its measured values, so a new case appears without a change here.
+tables only; ``machine`` is the machines and versions the results were measured with. A case that this
+module has no table for is shown as the list of its measured values, so a new case appears without a
+change here.
 """
 
 from __future__ import annotations

@@ -1,14 +1,17 @@
 """``.. potentia-scene-keys::``: the reference of the scene format, generated from :mod:`potentia.scenes.schema`.
 
 Without an argument the directive writes every table, each under a title of its own; with table names
-(``simulation hair-file material``, the names of :data:`TABLES`) it writes those tables only, untitled.
+(``simulation hair-file material``, the names of :func:`tables`, or ``terms``) it writes those tables
+only, untitled; ``builtins`` is the list of built-in scenes.
 The text is made from the same :class:`~potentia.scenes.schema.Field` records that the scene loader
 validates against and ``potentia scene --reference`` prints.
 """
 
 from __future__ import annotations
 
-from potentia.scenes import schema
+import tomllib
+
+from potentia.scenes import builtin_names, builtin_text, schema
 
 from . import GeneratedDirective
 from ._rst import escape, list_table, literal, title
@@ -88,16 +91,27 @@ def terms_lines() -> list[str]:
             "the scene, and a collider takes ``motion = { ... }``.", ""]  # fmt: skip
 
 
+def builtins_lines() -> list[str]:
+    """The built-in scenes, each with the description its file gives (what ``potentia scenes`` lists)."""
+    rows = []
+    for name in builtin_names():
+        description = tomllib.loads(builtin_text(name)).get("scene", {}).get("description", "")
+        rows.append([literal(name), escape(description)])
+    return list_table(["scene", "what it is"], rows, widths=[16, 84])
+
+
 def scene_keys_rst(names: list[str] | None = None, underline: str = "~") -> list[str]:
     """The reference of the given tables (all, each titled, when None), as reStructuredText lines."""
     known = tables()
     if names is not None:
-        unknown = [n for n in names if n not in known and n != "terms"]
+        extra = {"terms": terms_lines, "builtins": builtins_lines}
+        unknown = [n for n in names if n not in known and n not in extra]
         if unknown:
-            raise ValueError(f"potentia-scene-keys: unknown table {unknown[0]!r}; known: {', '.join(known)}, terms")
+            raise ValueError(f"potentia-scene-keys: unknown table {unknown[0]!r}; known: "
+                             f"{', '.join([*known, *extra])}")  # fmt: skip
         out = []
         for name in names:
-            out += terms_lines() if name == "terms" else table_lines(known[name][2])
+            out += extra[name]() if name in extra else table_lines(known[name][2])
         return out
     out = []
     for head, what, fields in known.values():
@@ -109,7 +123,7 @@ def scene_keys_rst(names: list[str] | None = None, underline: str = "~") -> list
 
 
 class SceneKeysDirective(GeneratedDirective):
-    """``.. potentia-scene-keys:: [TABLE ...]``: tables of the scene format (every table, titled, by default)."""
+    """``.. potentia-scene-keys:: [TABLE ... | builtins]``: tables of the scene format (all, titled, by default)."""
 
     generate = staticmethod(scene_keys_rst)
 
