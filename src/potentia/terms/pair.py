@@ -126,7 +126,7 @@ class RadialPair(PairTerm):
 class PowerLaw(RadialPair):
     """Power-law pair potential U = Σ k |p_k − p_l|^α (note §4, "Power law").
 
-    ∂U/∂p_i = α k |d|^(α−1) (δ_ki − δ_li) ûᵀ (the note's last line; the Theory page,
+    ∂U/∂p_i = α k ‖d‖^(α−1) (δ_ki − δ_li) ûᵀ (the note's last line; the Theory page,
     :doc:`/theory/errata`, lists the typo in its first). With α = −1 and k = −G m_k m_l this is
     Newtonian gravity. Profile ``POWER``: φ' = k α l^(α−1), φ'' = k α (α−1) l^(α−2).
 
