@@ -3,7 +3,7 @@
 ``.. potentia-scene-keys::``
     every table and key of the scene format, from :mod:`potentia.scenes.schema` (:mod:`.scene_keys`);
 ``.. potentia-cli::``
-    every command of ``potentia``, from the argparse parser :func:`potentia.cli.build_parser` builds (:mod:`.cli`);
+    every command of ``potentia``, from the argparse parser ``potentia.cli.build_parser`` builds (:mod:`.cli`);
 ``.. potentia-benchmarks::``
     the benchmark tables, from ``benchmarks/results.json`` (:mod:`.benchmarks`).
 

@@ -2,7 +2,7 @@
 
 Without an argument the directive writes the top-level command and every subcommand, each under a
 title of its own (usage, description, arguments and examples); with command names (``run resume``)
-those commands only. The text comes from :func:`potentia.cli.build_parser`, the parser the console
+those commands only. The text comes from ``potentia.cli.build_parser``, the parser the console
 script runs, so the page lists what the command accepts.
 """
 
