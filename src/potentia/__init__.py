@@ -5,11 +5,12 @@ Physical Simulation" (2019); each term's docstring names the section it
 implements.
 """
 
+from .adjoint import Loss, PositionLoss, gradients
 from .assembly import JacobianAccumulator
 from .conformance import TermReport, check_term
 from .diagnostics import DerivativeReport, check_derivatives
 from .errors import SimulationError
-from .integrators import INTEGRATORS, Integrator
+from .integrators import INTEGRATORS, ImplicitEuler, Integrator
 from .io import load
 from .io.exports import export
 from .motion import RigidMotion
@@ -61,12 +62,15 @@ __all__ = [
     "Gravity",
     "Gust",
     "HairInteraction",
+    "ImplicitEuler",
     "Integrator",
     "JacobianAccumulator",
     "LennardJones",
+    "Loss",
     "MeshCollider",
     "ParticleSystem",
     "Plane",
+    "PositionLoss",
     "PowerLaw",
     "RadialPair",
     "RigidMotion",
@@ -84,6 +88,7 @@ __all__ = [
     "check_derivatives",
     "check_term",
     "export",
+    "gradients",
     "load",
     "sag_free",
     "strands",

@@ -186,6 +186,80 @@ class RigidMotion:
         _to_body_points(x, _float64(R), _float64(T), self.center, out)  # x − T + (Rᵀ − I)(x − T − c)
         return out
 
+    def key_derivatives(self, name: str, points, t: float) -> tuple[np.ndarray, np.ndarray]:
+        """The exact derivatives of reference points carried to time t with respect to the keys ``name``.
+
+        T(t) is linear in the translation keys (the spline's slopes solve a linear system), so its
+        derivatives are the interpolation of unit keys. R(t) and ω(t) are analytic functions of the
+        rotation keys away from the branch points of the logarithm (consecutive keys half a turn
+        apart), and their derivatives are taken by the complex step, Im F(ρ + i ε e) / ε, exact to
+        rounding (no difference is formed).
+
+        Parameters
+        ----------
+        name : {"translations", "rotations"}
+            The keys.
+        points : (k, 3) array of float
+            Reference positions p0 (m).
+        t : float
+            Time (s).
+
+        Returns
+        -------
+        dx : (K, 3, k, 3) float64
+            dx[j, c, a, r] = ∂p_{a, r}(t) / ∂name[j, c] (m per m, or m per rad).
+        dv : (K, 3, k, 3) float64
+            The same of the points' velocities dp/dt (1/s, or m/(s rad)).
+
+        Raises
+        ------
+        ValueError
+            If ``name`` is neither.
+        """
+        p0 = check.vectors(points, "RigidMotion.key_derivatives: points")
+        t = check.scalar(t, "RigidMotion.key_derivatives: t")
+        K, k = len(self.times), len(p0)
+        dx, dv = np.zeros((K, 3, k, 3)), np.zeros((K, 3, k, 3))
+        i, h, s = self._interval(t)
+        if name == "translations":
+            if i is None:  # held at the first or the last key
+                w, dw = np.zeros(K), np.zeros(K)
+                w[0 if t <= self.times[0] else -1] = 1.0
+            else:
+                unit = np.eye(K)
+                w, dw = _hermite(unit, _clamped_spline_slopes(self.times, unit), i, h, s)
+            for c in range(3):
+                dx[:, c, :, c] = w[:, None]
+                dv[:, c, :, c] = dw[:, None]
+            return dx, dv
+        if name != "rotations":
+            raise ValueError(f"RigidMotion: no keys {name!r} to differentiate; it has translations and rotations")
+        T, V = (np.zeros(3), np.zeros(3)) if i is None else _hermite(self.translations, self._slopes, i, h, s)
+        eps = 1e-30
+        for j in range(K):
+            for c in range(3):
+                rot = self.rotations.astype(np.complex128)
+                rot[j, c] += 1j * eps
+                keys = np.array([_exp(r) for r in rot])
+                if i is None:
+                    R, omega = keys[0 if t <= self.times[0] else -1], np.zeros(3)
+                else:
+                    R, omega = _hermite_rotation(keys, _rotation_controls(self.times, rot), i, h, s)
+                arm = (p0 - self.center) @ R.T
+                x = self.center + T + arm
+                u = V + np.cross(omega, arm)
+                dx[j, c], dv[j, c] = x.imag / eps, u.imag / eps
+        return dx, dv
+
+    def _interval(self, t: float) -> tuple[int | None, float, float]:
+        """(i, h, s) of the interval [t_i, t_{i+1}) holding t, or (None, 0, 0) where the motion holds still."""
+        ts = self.times
+        if t <= ts[0] or len(ts) == 1 or t >= ts[-1]:
+            return None, 0.0, 0.0
+        i = int(np.searchsorted(ts, t, side="right")) - 1  # ts[i] <= t < ts[i + 1]
+        h = self._h[i]
+        return i, h, (t - ts[i]) / h
+
     def __repr__(self) -> str:
         span = f"t = {self.times[0]:g} s" if len(self.times) == 1 else f"{self.times[0]:g} s to {self.times[-1]:g} s"
         return f"RigidMotion({len(self.times)} keys, {span})"
@@ -193,28 +267,38 @@ class RigidMotion:
     # -- interpolation on one interval -------------------------------------------------
     def _translation(self, i: int, h: float, s: float) -> tuple[np.ndarray, np.ndarray]:
         """T and dT/dt of the cubic Hermite interval i at s ∈ [0, 1)."""
-        y0, y1 = self.translations[i], self.translations[i + 1]
-        m0, m1 = self._slopes[i] * h, self._slopes[i + 1] * h
-        s2, s3 = s * s, s * s * s
-        T = (2 * s3 - 3 * s2 + 1) * y0 + (s3 - 2 * s2 + s) * m0 + (3 * s2 - 2 * s3) * y1 + (s3 - s2) * m1
-        V = ((6 * s2 - 6 * s) * (y0 - y1) + (3 * s2 - 4 * s + 1) * m0 + (3 * s2 - 2 * s) * m1) / h
-        return T, V
+        return _hermite(self.translations, self._slopes, i, h, s)
 
     def _rotation(self, i: int, h: float, s: float) -> tuple[np.ndarray, np.ndarray]:
-        """R and the world angular velocity ω of the cumulative Hermite interval i at s ∈ [0, 1).
+        """R and the world angular velocity ω of the cumulative Hermite interval i at s ∈ [0, 1)."""
+        return _hermite_rotation(self._R, self._a, i, h, s)
 
-        With E_k = exp([a_k] β_k) (each a rotation about a fixed axis, so
-        dE_k/dt = E_k [a_k] β_k'), the product rule gives the body rate
-        Ω = E_3ᵀ E_2ᵀ a_1 β_1' + E_3ᵀ a_2 β_2' + a_3 β_3' (Rᵀ[a]R = [Rᵀa]), and ω = R Ω.
-        """
-        a1, a2, a3 = self._a[i]
-        r = 1.0 - s
-        beta = (1.0 - r * r * r, s * s * (3.0 - 2.0 * s), s * s * s)
-        dbeta = (3.0 * r * r / h, 6.0 * s * r / h, 3.0 * s * s / h)
-        E1, E2, E3 = _exp(a1 * beta[0]), _exp(a2 * beta[1]), _exp(a3 * beta[2])
-        R = self._R[i] @ E1 @ E2 @ E3
-        body = E3.T @ (E2.T @ (a1 * dbeta[0]) + a2 * dbeta[1]) + a3 * dbeta[2]
-        return R, R @ body
+
+def _hermite(ys: np.ndarray, slopes: np.ndarray, i: int, h: float, s: float) -> tuple[np.ndarray, np.ndarray]:
+    """The cubic Hermite interval i of keys ``ys`` (K, m) with knot slopes ``slopes`` at s ∈ [0, 1): value, rate."""
+    y0, y1 = ys[i], ys[i + 1]
+    m0, m1 = slopes[i] * h, slopes[i + 1] * h
+    s2, s3 = s * s, s * s * s
+    T = (2 * s3 - 3 * s2 + 1) * y0 + (s3 - 2 * s2 + s) * m0 + (3 * s2 - 2 * s3) * y1 + (s3 - s2) * m1
+    V = ((6 * s2 - 6 * s) * (y0 - y1) + (3 * s2 - 4 * s + 1) * m0 + (3 * s2 - 2 * s) * m1) / h
+    return T, V
+
+
+def _hermite_rotation(keys: np.ndarray, a: np.ndarray, i: int, h: float, s: float) -> tuple[np.ndarray, np.ndarray]:
+    """R and the world angular velocity ω of the cumulative Hermite interval i at s ∈ [0, 1).
+
+    ``keys`` (K, 3, 3) are the key rotations, ``a`` (K − 1, 3, 3) the intervals' control vectors. With
+    E_k = exp([a_k] β_k) (each a rotation about a fixed axis, so dE_k/dt = E_k [a_k] β_k'), the product
+    rule gives the body rate Ω = E_3ᵀ E_2ᵀ a_1 β_1' + E_3ᵀ a_2 β_2' + a_3 β_3' (Rᵀ[a]R = [Rᵀa]), and ω = R Ω.
+    """
+    a1, a2, a3 = a[i]
+    r = 1.0 - s
+    beta = (1.0 - r * r * r, s * s * (3.0 - 2.0 * s), s * s * s)
+    dbeta = (3.0 * r * r / h, 6.0 * s * r / h, 3.0 * s * s / h)
+    E1, E2, E3 = _exp(a1 * beta[0]), _exp(a2 * beta[1]), _exp(a3 * beta[2])
+    R = keys[i] @ E1 @ E2 @ E3
+    body = E3.T @ (E2.T @ (a1 * dbeta[0]) + a2 * dbeta[1]) + a3 * dbeta[2]
+    return R, R @ body
 
 
 # -- a pose applied to points: compiled, the one place of each formula ----------------------------
@@ -403,14 +487,14 @@ def _rotation_controls(ts: np.ndarray, rotvecs: np.ndarray) -> np.ndarray:
         return np.zeros((0, 3, 3))
     q = np.array([_quat(r) for r in rotvecs])
     for i in range(1, K):  # each key's sign closer to the previous one: the short way
-        if np.dot(q[i], q[i - 1]) < 0.0:
+        if np.dot(q[i], q[i - 1]).real < 0.0:
             q[i] = -q[i]
     rel = [_qmul(_qconj(q[i]), q[i + 1]) for i in range(K - 1)]  # R_iᵀ R_{i+1}
     h = np.diff(ts)
     rates = np.array([_log(r) for r in rel]) / h[:, None]  # r_i
-    w = np.zeros((K, 3))
+    w = np.zeros((K, 3), dtype=rates.dtype)
     w[1:-1] = (h[1:, None] * rates[:-1] + h[:-1, None] * rates[1:]) / (h[:-1] + h[1:])[:, None]
-    a = np.empty((K - 1, 3, 3))
+    a = np.empty((K - 1, 3, 3), dtype=q.dtype)
     for i in range(K - 1):
         a1, a3 = h[i] * w[i] / 3.0, h[i] * w[i + 1] / 3.0
         middle = _qmul(_qmul(_quat(-a1), rel[i]), _quat(-a3))
@@ -420,9 +504,9 @@ def _rotation_controls(ts: np.ndarray, rotvecs: np.ndarray) -> np.ndarray:
 
 def _quat(r: np.ndarray) -> np.ndarray:
     """The unit quaternion (w, x, y, z) of the rotation vector r: (cos(θ/2), sin(θ/2) r/θ)."""
-    theta = float(np.sqrt(r @ r))
+    theta = np.sqrt(r @ r)  # complex for the complex-step derivatives of key_derivatives: tests on the real part
     half = 0.5 * theta
-    k = 0.5 - theta * theta / 48.0 if theta < SMALL_ANGLE else np.sin(half) / theta
+    k = 0.5 - theta * theta / 48.0 if theta.real < SMALL_ANGLE else np.sin(half) / theta
     return np.concatenate([[np.cos(half)], k * r])
 
 
@@ -438,19 +522,20 @@ def _qmul(p: np.ndarray, q: np.ndarray) -> np.ndarray:
 
 def _log(q: np.ndarray) -> np.ndarray:
     """The rotation vector of the unit quaternion q, the short way (angle in [0, π])."""
-    if q[0] < 0.0:
+    if q[0].real < 0.0:
         q = -q
     v = q[1:]
-    s = float(np.sqrt(v @ v))
-    if s < SMALL_ANGLE:  # 2 atan2(s, w) / s = (2 / w)(1 − s² / (3 w²) + …), w ≈ 1
+    s = np.sqrt(v @ v)
+    if s.real < SMALL_ANGLE:  # 2 atan2(s, w) / s = (2 / w)(1 − s² / (3 w²) + …), w ≈ 1
         return (2.0 / q[0]) * (1.0 - s * s / (3.0 * q[0] * q[0])) * v
-    return (2.0 * np.arctan2(s, q[0]) / s) * v
+    angle = np.arctan(s / q[0]) if np.iscomplexobj(q) else np.arctan2(s, q[0])  # w >= 0: the same angle
+    return (2.0 * angle / s) * v
 
 
 def _exp(r: np.ndarray) -> np.ndarray:
     """Rodrigues' formula: exp([r]×) = I + (sin θ / θ) [r]× + (2 sin²(θ/2) / θ²) [r]×², θ = |r|."""
-    theta2 = float(r @ r)
-    if theta2 < SMALL_ANGLE * SMALL_ANGLE:
+    theta2 = r @ r
+    if theta2.real < SMALL_ANGLE * SMALL_ANGLE:
         a = 1.0 - theta2 / 6.0 + theta2 * theta2 / 120.0
         b = 0.5 - theta2 / 24.0 + theta2 * theta2 / 720.0
     else:

@@ -81,6 +81,7 @@ class ParticleSystem:
         self.driven = np.zeros(n, dtype=bool)
         self.driven.flags.writeable = False
         self._drives: list[tuple[np.ndarray, object]] = []
+        self._rigid_drives: list[tuple[np.ndarray, RigidMotion, np.ndarray]] = []
         self.terms: list[Term] = []
         self._pattern_cache: dict = {}
         self.time = 0.0
@@ -184,14 +185,17 @@ class ParticleSystem:
                 return rigid.apply(reference, t)
 
             prescribed = follow
+            rigid_record = [(idx, rigid, reference)]
         elif callable(motion):
             prescribed = motion
+            rigid_record = []
         else:
             raise ValueError("drive: motion must be a potentia.RigidMotion or a callable t -> (positions, "
                              f"velocities), got {type(motion).__name__}")  # fmt: skip
         x, v = _prescribed(prescribed, self.time, len(idx))
         self._x[idx], self._v[idx] = x, v
         self._drives.append((idx, prescribed))
+        self._rigid_drives += rigid_record
         driven = self.driven.copy()
         driven[idx] = True
         fixed = self.fixed | driven
@@ -204,6 +208,11 @@ class ParticleSystem:
         """Write the driven particles' positions and velocities at time ``t`` into the (n, 3) arrays x, v."""
         for idx, motion in self._drives:
             x[idx], v[idx] = _prescribed(motion, t, len(idx))
+
+    @property
+    def rigid_drives(self) -> list[tuple[np.ndarray, RigidMotion, np.ndarray]]:
+        """(indices, motion, reference positions (k, 3)) of each :meth:`drive` by a :class:`~potentia.RigidMotion`."""
+        return list(self._rigid_drives)
 
     @property
     def has_drives(self) -> bool:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import numbers
 import warnings
 
 import numpy as np
@@ -9,8 +10,10 @@ import scipy.linalg as la
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
+from .. import _validate as check
 from ..errors import SolverError
 from .base import Integrator
+from .newton import converge
 from .strands import NotStrandShaped, PlanKey, StrandPlan
 
 SOLVERS = ("auto", "strands", "general", "banded", "direct", "cg")
@@ -86,16 +89,53 @@ class ImplicitEuler(Integrator):
     rtol : float
         Relative residual ‖b − A Δv‖ / ‖b‖ at which CG stops (default 1e-6:
         the step's own error is O(h), and Baraff & Witkin also stop early).
+    newton_tol : float or None
+        None (default): the linearised step above, one solve per step. A number > 0: each
+        step is converged backward Euler, M (v1 − v0) = h f(x0 + h v1, v1, t1), solved by
+        Newton's method from the linearised step until the residual's norm over the free
+        degrees of freedom is at most ``newton_tol`` times ‖M v0‖ + h ‖f(x0, v0)‖ (the
+        step's momentum scale, kg m/s); see :mod:`potentia.integrators.newton`, which also
+        says how the strand solver iterates. :func:`potentia.gradients` needs it.
+    max_newton : int
+        Most Newton corrections per step (default 8); a step that has not converged by
+        then raises :class:`~potentia.errors.SolverError`, reported by the simulator as a
+        :class:`~potentia.SimulationError` naming the step.
+
+    Examples
+    --------
+    >>> import potentia as pt
+    >>> s = pt.ParticleSystem([[0.0, 0.0, 0.0], [1.2, 0.0, 0.0]], masses=1.0, fixed=[0])
+    >>> _ = s.add(pt.Spring([[0, 1]], stiffness=100.0, rest_length=1.0))
+    >>> sim = pt.Simulator(s, 0.01, integrator=pt.ImplicitEuler(newton_tol=1e-12))
+    >>> sim.step(10)
+    >>> bool(s.x[1, 0] < 1.2)
+    True
     """
 
     name = "implicit_euler"
 
-    def __init__(self, definite: bool = True, solver: str = "auto", rtol: float = 1e-6) -> None:
+    def __init__(
+        self,
+        definite: bool = True,
+        solver: str = "auto",
+        rtol: float = 1e-6,
+        newton_tol: float | None = None,
+        max_newton: int = 8,
+    ) -> None:
         if solver not in SOLVERS:
             raise ValueError(f"unknown solver {solver!r}; valid solvers: {', '.join(SOLVERS)}")
         self.definite = bool(definite)
         self.solver = solver
         self.rtol = float(rtol)
+        if newton_tol is not None:
+            newton_tol = check.scalar(newton_tol, "ImplicitEuler: newton_tol", positive=True)
+        self.newton_tol: float | None = newton_tol
+        if isinstance(max_newton, bool) or not isinstance(max_newton, numbers.Integral) or max_newton < 1:
+            raise ValueError(f"ImplicitEuler: max_newton must be an integer >= 1, got {max_newton!r}")
+        self.max_newton = int(max_newton)
+        #: Newton corrections the last step took (0 without ``newton_tol``), and its last relative residual.
+        self.last_newton_iterations: int = 0
+        self.last_residual: float | None = None
         #: Which solver the last step used, and CG's iteration count.
         self.last_solver: str | None = None
         self.last_iterations: int = 0
@@ -111,8 +151,15 @@ class ImplicitEuler(Integrator):
         """(x1, v1) one backward Euler step after the system's state; ``system.time`` is left at the step's end.
 
         The forces are evaluated at the step's end, so ``system.time`` is moved there first and left
-        there (the :class:`~potentia.Simulator` sets it back); ``x`` and ``v`` are not changed.
+        there (the :class:`~potentia.Simulator` sets it back); ``x`` and ``v`` are not changed. With
+        ``newton_tol`` the step is converged by :func:`potentia.integrators.newton.converge`.
         """
+        if self.newton_tol is not None:
+            return converge(self, system, dt)
+        return self.linearised(system, dt)
+
+    def linearised(self, system, dt):
+        """(x1, v1) of the linearised step (the class docstring); ``system.time`` is left at the step's end."""
         system.time += dt  # backward Euler evaluates at the step's end, f(x1, v1, t1), linearised at (x0, v0)
         dvp = self._prescribed_change(system, dt)
         if self.solver in ("auto", "strands"):

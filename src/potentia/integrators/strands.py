@@ -480,13 +480,20 @@ class StrandPlan:
         self._frozen_records[type(record)] = (record, out)
         return out
 
-    def step(self, system, h: float, dvp: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray] | int:
+    def step(
+        self, system, h: float, dvp: np.ndarray | None = None, *, at=None, extra_force: np.ndarray | None = None
+    ) -> tuple[np.ndarray, np.ndarray] | int:
         """(x1, v1) of one linearised backward Euler step, or the first strand whose matrix is not definite.
 
         ``dvp`` (n, 3): the prescribed Δv of the driven particles (zero elsewhere), or None.
         The arrays are the plan's buffers, overwritten by the next step.
+
+        A Newton correction (:mod:`potentia.integrators.newton`) passes ``at`` = (x, v), the state
+        to evaluate at instead of the system's, and ``extra_force`` (n, 3): the pass then solves
+        A δ = h (f(x, v) + extra_force) with no h K v term, returns v + δ as v1, and :attr:`f`
+        holds f(x, v) + extra_force.
         """
-        x, v = system.x, system.v
+        x, v = (system.x, system.v) if at is None else at
         P, Bd, Tw, C, F = self._arguments(system, self._records(x))
         if self.others:
             self.fext.fill(0.0)
@@ -494,9 +501,17 @@ class StrandPlan:
                 t.add_forces(x, v, self.fext)
             if self.with_jacobians:
                 self._gather_extra(x, v)
-        if self._vflat is None or self._vflat.base is not v:
-            self._vflat = v.reshape(-1)  # a view of the same buffer, made once
-        state = StrandState(x, v, self._vflat, system.masses, system.fixed, _EMPTY_V if dvp is None else dvp,
+        if extra_force is not None:
+            if self.others:
+                self.fext += extra_force
+            else:
+                F = F._replace(other=np.ascontiguousarray(extra_force, dtype=np.float64))
+            vflat = np.zeros(3 * system.n)  # no h K v in the right-hand side
+        else:
+            if self._vflat is None or self._vflat.base is not v:
+                self._vflat = v.reshape(-1)  # a view of the same buffer, made once
+            vflat = self._vflat
+        state = StrandState(x, v, vflat, system.masses, system.fixed, _EMPTY_V if dvp is None else dvp,
                             self._box, self.offsets, self.blocks)  # fmt: skip
         strand_step(float(h), self.definite, self.q, *(self._frozen(r) for r in (state, P, Bd, Tw, C, F, self._extra)),
                     self._work, self._out)  # fmt: skip

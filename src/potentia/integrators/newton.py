@@ -1,0 +1,134 @@
+"""Converged backward Euler: Newton's method on the step's own equations.
+
+The linearised step of :class:`~.implicit.ImplicitEuler` (NOTES.md, "Baraff & Witkin 1998, linearised
+backward Euler") solves the backward-Euler equations once, linearised at the step's start. With
+``newton_tol`` set, the step solves them exactly instead. For the free degrees of freedom F::
+
+    R(v1) = M (v1 − v0) − h f(x1, v1, t1) = 0,    x1 = x0 + h v1
+
+Fixed particles keep x1 = x0, v1 = 0; driven ones are at their motion's state at t1 (where the
+simulator puts them after the step). Newton's method starts from the linearised step, which is one
+solve, and corrects it with::
+
+    A δ = −R(v1),    A = M − h D − h² K at (x1, v1),    v1 ← v1 + δ,    x1 = x0 + h v1
+
+on F (the fixed rows of A are the identity and their δ is 0), until ‖R_F‖ ≤ newton_tol · (‖M v0‖_F +
+h ‖f(x0, v0, t1)‖_F), the step's momentum scale (kg m/s), and raises
+:class:`~potentia.errors.SolverError` when ``max_newton`` corrections do not get there.
+
+**Which matrix.** The general path uses the exact Jacobians (``definite=False``), so its iteration is
+Newton's and converges quadratically; the matrix may then be indefinite or non-symmetric, and
+``ImplicitEuler.solve`` takes the sparse LU factorisation for it. The strand solver needs a symmetric
+positive definite band, so where it applies the corrections are made with its definite blocks at the
+current iterate (quasi-Newton: the fixed point is the same, the convergence linear at the rate at
+which the definite blocks differ from the exact ones, fast when few springs are compressed). The pass
+evaluates the residual and the correction together: it solves A δ = h (f(x1, v1) + e) with the extra
+force e = −M (v1 − v0) / h and no h K v term (``StrandPlan.step(..., at=, extra_force=)``), so each
+iteration costs one linearised step. A correction that shrinks the residual by less than half, or a
+strand whose definite matrix fails, hands the rest of the step to the general path's exact Newton.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..errors import SolverError
+
+#: A strand-solver correction that leaves more than this fraction of the residual moves the rest of
+#: the step to the general path's exact Newton iteration.
+STALL = 0.5
+
+
+def converge(integrator, system, dt: float) -> tuple[np.ndarray, np.ndarray]:
+    """(x1, v1) of a converged backward Euler step of ``system`` (see the module docstring).
+
+    Parameters
+    ----------
+    integrator : ImplicitEuler
+        With ``newton_tol`` and ``max_newton`` set; its linearised step is the first iterate.
+    system : ParticleSystem
+        At the step's start; its ``x`` and ``v`` are not changed, its ``time`` is left at the step's end.
+    dt : float
+        The step h (s).
+
+    Returns
+    -------
+    x1, v1 : (n, 3) float64
+        The converged state (m, m/s), new arrays.
+
+    Raises
+    ------
+    SolverError
+        If ``max_newton`` corrections leave the relative residual above ``newton_tol``, or a linear
+        solve fails.
+    """
+    x0, v0 = system.x, system.v
+    xp, vp = integrator.linearised(system, dt)  # system.time is now t1
+    strands = integrator.last_solver == "strands"
+    f0 = integrator._plan.f.copy() if strands else system.forces(x0, v0)
+    free = ~system.fixed
+    m = system.masses[:, None]
+    scale = float(np.linalg.norm((m * v0)[free]) + dt * np.linalg.norm(f0[free]))
+    tolerance = integrator.newton_tol * scale
+    x, v = np.array(xp, dtype=np.float64), np.array(vp, dtype=np.float64)
+    if system.has_drives:
+        system.prescribe(x, v, system.time)
+    previous = np.inf
+    residual = np.inf
+    for iteration in range(integrator.max_newton + 1):
+        v_new = None
+        if strands:
+            out = integrator._plan.step(system, dt, None, at=(x, v), extra_force=-(m * (v - v0)) / dt)
+            if isinstance(out, int):  # a strand whose definite matrix fails here: the exact path takes over
+                strands = False
+            else:
+                residual = dt * float(np.linalg.norm(integrator._plan.f[free]))
+                if residual <= tolerance:
+                    return _done(integrator, iteration, residual, scale, x, v)
+                v_new = out[1]
+                strands = residual <= STALL * previous
+        if v_new is None:
+            R = m * (v - v0) - dt * system.forces(x, v)
+            R[~free] = 0.0
+            residual = float(np.linalg.norm(R))
+            if residual <= tolerance:
+                return _done(integrator, iteration, residual, scale, x, v)
+            if iteration == integrator.max_newton:
+                break
+            v_new = v + _correction(integrator, system, x, v, R, dt)
+        previous = residual
+        if iteration == integrator.max_newton:
+            break
+        v[free] = v_new[free]
+        x[free] = x0[free] + dt * v[free]
+    integrator.last_newton_iterations = integrator.max_newton
+    integrator.last_residual = residual / scale if scale else np.inf
+    raise SolverError(
+        f"Newton's method did not converge in max_newton = {integrator.max_newton} corrections: the relative "
+        f"residual is {integrator.last_residual:.2e} > newton_tol = {integrator.newton_tol:g}; try a smaller dt "
+        "or a larger max_newton"
+    )
+
+
+def _done(integrator, iteration: int, residual: float, scale: float, x, v):
+    integrator.last_newton_iterations = iteration
+    integrator.last_residual = residual / scale if scale else 0.0
+    return x, v
+
+
+def _correction(integrator, system, x, v, R, dt) -> np.ndarray:
+    """δ (n, 3) of A δ = −R with the exact A = M − h D − h² K at (x, v); zero on the fixed rows."""
+    K, D = system.jacobians(x, v, definite=False)
+    A, diagonal, bandwidth = integrator._matrix(np.repeat(system.masses, 3), K, D, dt, system.fixed)
+    del K, D
+    b = -R.ravel()
+    fixed = np.repeat(system.fixed, 3)
+    delta = np.zeros(3 * system.n)
+    if diagonal is not None:  # fixed rows decoupled in place: the identity, b = 0 there
+        b[fixed] = 0.0
+        delta[:] = integrator.solve(A, b, diagonal=diagonal, half_bandwidth=bandwidth)
+    else:
+        keep = np.flatnonzero(~fixed)
+        delta[keep] = integrator.solve(A[keep][:, keep], b[keep])
+    delta[fixed] = 0.0
+    return delta.reshape(-1, 3)
