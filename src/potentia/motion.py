@@ -464,7 +464,7 @@ def _clamped_spline_slopes(ts: np.ndarray, ys: np.ndarray) -> np.ndarray:
     a symmetric, strictly diagonally dominant tridiagonal system.
     """
     K = len(ts)
-    m = np.zeros((K, 3))
+    m = np.zeros(np.shape(ys))
     if K < 3:
         return m
     h = np.diff(ts)

@@ -26,6 +26,16 @@ evaluates the residual and the correction together: it solves A δ = h (f(x1, v1
 force e = −M (v1 − v0) / h and no h K v term (``StrandPlan.step(..., at=, extra_force=)``), so each
 iteration costs one linearised step. A correction that shrinks the residual by less than half, or a
 strand whose definite matrix fails, hands the rest of the step to the general path's exact Newton.
+
+**Globalised.** Stiff strands at large steps can take the full Newton correction too far; each exact
+correction is halved (at most ``HALVINGS`` times) until it lowers ‖R‖, and the residual so evaluated
+is the next iteration's.
+
+**Rounding floor.** x1 is known to ε ‖x1‖∞ at best, and the stiffness turns that into a residual of
+about ε ‖x1‖∞ ‖(diag A − M) / h‖ (h K times the rounding of x1). For stiff strands nearly at rest
+(hair) that exceeds newton_tol times the momentum scale, so the iteration also stops once an exact
+correction fails to halve ‖R‖ while ‖R‖ is within ``ROUNDING`` times this floor (estimated from the
+last exact correction's matrix): the state is then as converged as double precision lets it be.
 """
 
 from __future__ import annotations
@@ -37,6 +47,10 @@ from ..errors import SolverError
 #: A strand-solver correction that leaves more than this fraction of the residual moves the rest of
 #: the step to the general path's exact Newton iteration.
 STALL = 0.5
+#: The rounding floor of the residual is this many times ε ‖x1‖∞ ‖(diag A − M) / h‖ (see the module docstring).
+ROUNDING = 16.0
+#: Most halvings of a Newton correction in its backtracking line search on ‖R‖.
+HALVINGS = 6
 
 
 def converge(integrator, system, dt: float) -> tuple[np.ndarray, np.ndarray]:
@@ -75,8 +89,10 @@ def converge(integrator, system, dt: float) -> tuple[np.ndarray, np.ndarray]:
         system.prescribe(x, v, system.time)
     previous = np.inf
     residual = np.inf
+    R = None  # the residual at (x, v) on the general path, once it is known
+    floor = 0.0  # the residual that rounding of x1 leaves, from the last exact correction's matrix
+    before = np.inf  # the residual before the last exact correction
     for iteration in range(integrator.max_newton + 1):
-        v_new = None
         if strands:
             out = integrator._plan.step(system, dt, None, at=(x, v), extra_force=-(m * (v - v0)) / dt)
             if isinstance(out, int):  # a strand whose definite matrix fails here: the exact path takes over
@@ -85,22 +101,24 @@ def converge(integrator, system, dt: float) -> tuple[np.ndarray, np.ndarray]:
                 residual = dt * float(np.linalg.norm(integrator._plan.f[free]))
                 if residual <= tolerance:
                     return _done(integrator, iteration, residual, scale, x, v)
-                v_new = out[1]
                 strands = residual <= STALL * previous
-        if v_new is None:
-            R = m * (v - v0) - dt * system.forces(x, v)
-            R[~free] = 0.0
+                if iteration == integrator.max_newton:
+                    break
+                previous = residual
+                if strands:
+                    v[free] = out[1][free]
+                    x[free] = x0[free] + dt * v[free]
+                    continue
+        if R is None:
+            R = _residual(system, x, v, x0, v0, m, free, dt)
             residual = float(np.linalg.norm(R))
-            if residual <= tolerance:
-                return _done(integrator, iteration, residual, scale, x, v)
-            if iteration == integrator.max_newton:
-                break
-            v_new = v + _correction(integrator, system, x, v, R, dt)
-        previous = residual
+        if residual <= tolerance or (residual <= floor and residual > STALL * before):  # converged, or stalled
+            return _done(integrator, iteration, residual, scale, x, v)  # at the rounding floor
         if iteration == integrator.max_newton:
             break
-        v[free] = v_new[free]
-        x[free] = x0[free] + dt * v[free]
+        delta, floor = _correction(integrator, system, x, v, R, dt)
+        before = residual
+        x, v, R, residual = _line_search(system, x, v, delta, R, residual, x0, v0, m, free, dt)
     integrator.last_newton_iterations = integrator.max_newton
     integrator.last_residual = residual / scale if scale else np.inf
     raise SolverError(
@@ -110,6 +128,29 @@ def converge(integrator, system, dt: float) -> tuple[np.ndarray, np.ndarray]:
     )
 
 
+def _residual(system, x, v, x0, v0, m, free, dt) -> np.ndarray:
+    """R = M (v − v0) − h f(x, v) (n, 3), zero on the fixed rows."""
+    R = m * (v - v0) - dt * system.forces(x, v)
+    R[~free] = 0.0
+    return R
+
+
+def _line_search(system, x, v, delta, R, residual, x0, v0, m, free, dt):
+    """The iterate v + α δ with the first α = 1, 1/2, … (``HALVINGS`` at most) that lowers ‖R‖, and its R."""
+    alpha = 1.0
+    for halving in range(HALVINGS + 1):
+        v_try = v.copy()
+        v_try[free] += alpha * delta[free]
+        x_try = x.copy()
+        x_try[free] = x0[free] + dt * v_try[free]
+        R_try = _residual(system, x_try, v_try, x0, v0, m, free, dt)
+        r_try = float(np.linalg.norm(R_try))
+        if r_try < residual or halving == HALVINGS:
+            return x_try, v_try, R_try, r_try
+        alpha *= 0.5
+    raise AssertionError("unreachable")
+
+
 def _done(integrator, iteration: int, residual: float, scale: float, x, v):
     integrator.last_newton_iterations = iteration
     integrator.last_residual = residual / scale if scale else 0.0
@@ -117,7 +158,7 @@ def _done(integrator, iteration: int, residual: float, scale: float, x, v):
 
 
 def _correction(integrator, system, x, v, R, dt) -> np.ndarray:
-    """δ (n, 3) of A δ = −R with the exact A = M − h D − h² K at (x, v); zero on the fixed rows."""
+    """δ (n, 3) of A δ = −R with the exact A = M − h D − h² K at (x, v), zero on the fixed rows; R's rounding floor."""
     K, D = system.jacobians(x, v, definite=False)
     A, diagonal, bandwidth = integrator._matrix(np.repeat(system.masses, 3), K, D, dt, system.fixed)
     del K, D
@@ -131,4 +172,7 @@ def _correction(integrator, system, x, v, R, dt) -> np.ndarray:
         keep = np.flatnonzero(~fixed)
         delta[keep] = integrator.solve(A[keep][:, keep], b[keep])
     delta[fixed] = 0.0
-    return delta.reshape(-1, 3)
+    diagonal = A.diagonal() if diagonal is None else diagonal
+    stiffness = np.linalg.norm((diagonal - np.repeat(system.masses, 3))[~fixed]) / dt
+    floor = ROUNDING * np.finfo(float).eps * float(np.abs(x).max()) * stiffness
+    return delta.reshape(-1, 3), floor
