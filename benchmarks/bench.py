@@ -26,6 +26,7 @@ import numpy as np
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE))
 
+import gradients as gradients_bench  # noqa: E402
 import hair_interaction as hair_interaction_bench  # noqa: E402
 import lj as lj_bench  # noqa: E402
 import strands as strand_bench  # noqa: E402
@@ -292,7 +293,7 @@ def table(results: dict) -> str:
 
 STRAND_CASES = ("hair-100k", "hair-16", "hair-scene", "strand-scaling", "rod-100k", "curly-scene")
 ALL = ("cloth-100", "cloth-1000", "hair-10k", "sheet-100k", "scaling", "nbody", "memory", "startup", *STRAND_CASES,
-       "hair-interaction", "sweep", "lj-32k")  # fmt: skip
+       "hair-interaction", "sweep", "lj-32k", "gradients")  # fmt: skip
 
 
 def hair_interaction_table(r: dict) -> str:
@@ -345,6 +346,8 @@ def main(argv=None) -> int:
             results[case] = sweep_bench.case_sweep()
         elif case == "lj-32k":  # the lj scene's atoms, side by side with LAMMPS; and 10⁶ atoms' memory
             results[case] = {"lj": lj_bench.speed(20, 100, 5, 20), "memory": lj_bench.memory(63, 3)}
+        elif case == "gradients":  # issue 25: the adjoint against the forward run, and Newton's cost per iteration
+            results[case] = gradients_bench.case_gradients()
         if case in STRAND_CASES:
             text = strand_bench.table(case, results[case])
         elif case == "hair-interaction":
@@ -353,6 +356,8 @@ def main(argv=None) -> int:
             text = sweep_bench.table(results[case])
         elif case == "lj-32k":
             text = "lj-32k: " + json.dumps(results[case])
+        elif case == "gradients":
+            text = gradients_bench.table(results[case])
         else:
             text = table({case: results[case]})
         print(text, f"\n  [{time.perf_counter() - t:.0f} s]", flush=True)

@@ -16,7 +16,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..motion import RigidMotion
-from ..terms import Gravity, HairInteraction, MeshCollider, Plane, Sphere
+from ..terms import MeshCollider, Plane, Sphere
 from ..terms.base import Term
 
 
@@ -68,19 +68,21 @@ class _Initial(_Parameter):
 
 
 class _Masses(_Parameter):
-    """ "masses": ∂G_i/∂m_i = (v1 − v0)_i − h g for every Gravity term (its weights m g are the masses')."""
+    """ "masses": ∂G_i/∂m_i = (v1 − v0)_i, and −h ∂f/∂m of every term that reads them (Gravity's m g)."""
 
     def __init__(self, system) -> None:
         super().__init__((system.n,))
-        reader = next((t for t in system.terms if isinstance(t, HairInteraction)), None)
-        if reader is not None:
-            raise ValueError(f"{reader.label} reads the masses (its grid's densities), and its forces' derivatives "
-                             "with respect to them are not provided")  # fmt: skip
-        self.gravity = sum((t.acceleration for t in system.terms if isinstance(t, Gravity)), np.zeros(3))
+        self.readers = [t for t in system.terms if t.uses_masses]
+        for t in self.readers:
+            if type(t).mass_derivatives is Term.mass_derivatives:
+                raise ValueError(f"{t.label} reads the masses, and its forces' derivatives with respect to them are "
+                                 "not provided (Term.mass_derivatives)")  # fmt: skip
 
     def step(self, a) -> None:
         self.gradient -= np.einsum("ij,ij->i", a.mu, a.v1 - a.v0)
-        self.gradient += a.h * (a.mu @ self.gravity)
+        for t in self.readers:
+            elements, D = t.mass_derivatives(a.x1, a.v1)
+            self.gradient += a.h * _share(elements, D, a.mu, self.gradient.size, f"{t.label}.mass_derivatives()")
 
 
 class _TermParameter(_Parameter):
@@ -95,17 +97,21 @@ class _TermParameter(_Parameter):
 
     def step(self, a) -> None:
         elements, D = self.term.parameter_derivatives(self.name, a.x1, a.v1)
-        elements = np.asarray(elements, dtype=np.int64)
-        p = self.gradient.size
-        if elements.ndim != 2 or elements.shape[0] != p or np.shape(D) != (*elements.shape, 3):
-            raise ValueError(
-                f"{self.term.label}.parameter_derivatives({self.name!r}) returned elements of shape "
-                f"{elements.shape} and D of shape {np.shape(D)}; expected ({p}, q) and ({p}, q, 3)"
-            )
-        present = elements >= 0
-        mu = a.mu[np.where(present, elements, 0)]
-        share = np.einsum("eqr,eqr->e", np.where(present[..., None], D, 0.0), mu)
-        self.gradient.reshape(-1)[:] += a.h * share
+        where = f"{self.term.label}.parameter_derivatives({self.name!r})"
+        self.gradient.reshape(-1)[:] += a.h * _share(elements, D, a.mu, self.gradient.size, where)
+
+
+def _share(elements, D, mu: np.ndarray, p: int, where: str) -> np.ndarray:
+    """(∂f/∂θ)ᵀ μ (p,) of a parameter of p entries whose derivatives are (elements (p, q), D (p, q, 3))."""
+    elements = np.asarray(elements, dtype=np.int64)
+    if elements.ndim != 2 or elements.shape[0] != p or np.shape(D) != (*elements.shape, 3):
+        raise ValueError(
+            f"{where} returned elements of shape {elements.shape} and D of shape {np.shape(D)}; expected ({p}, q) "
+            f"and ({p}, q, 3)"
+        )
+    present = elements >= 0
+    mu_e = mu[np.where(present, elements, 0)]
+    return np.einsum("eqr,eqr->e", np.where(present[..., None], D, 0.0), mu_e)
 
 
 class _MotionParameter(_Parameter):
