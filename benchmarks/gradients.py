@@ -4,7 +4,7 @@
     .venv/bin/python benchmarks/bench.py --cases gradients
 
 Hair of 1,000 strands x 32 points (``generators.hair``, curl 4 mm, the sphere head, fixed roots, gravity
-and drag) at dt = 1/240 s with ``ImplicitEuler(newton_tol=1e-8)``. Each measurement runs in a fresh
+and drag) at dt = 1/240 s with ``ImplicitEuler(newton_tol=1e-6, max_newton=40)``. Each measurement runs in a fresh
 process, so that its peak resident set (VmHWM) is its own:
 
 * ``forward``: 200 converged steps;
@@ -33,6 +33,8 @@ DT = 1.0 / 240.0
 STEPS = 200
 EVERY = 10
 CHECKPOINT = 14
+#: The relative residual of the converged steps (the gradients are about this accurate).
+NEWTON_TOL = 1e-6
 
 
 def _peak_kib() -> int:
@@ -42,14 +44,14 @@ def _peak_kib() -> int:
     return 0
 
 
-def _simulator(strands: int, points: int, newton_tol: float | None = 1e-8):
+def _simulator(strands: int, points: int, newton_tol: float | None = NEWTON_TOL):
     import potentia as pt
     from potentia.scenes import generators
 
     s = generators.hair(strands=strands, points=points, curl=0.004).system()
     s.add(pt.Gravity())
     s.add(pt.Drag(2e-5))
-    return pt.Simulator(s, DT, integrator=pt.ImplicitEuler(newton_tol=newton_tol, max_newton=20))
+    return pt.Simulator(s, DT, integrator=pt.ImplicitEuler(newton_tol=newton_tol, max_newton=40))
 
 
 def child(mode: str, strands: int, points: int, steps: int) -> dict:
