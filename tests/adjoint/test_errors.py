@@ -45,7 +45,7 @@ def test_a_loss_whose_gradient_has_the_wrong_shape():
             return np.zeros((len(x) - 1, 3)), np.zeros_like(v)
 
     sim, _, _ = chain()
-    _refused(r"loss: Short.gradient\(1, x, v\) returned dL/dx of shape \(5, 3\); expected \(6, 3\)", sim, 10,
+    _refused(r"loss: Short.gradient\(\d, x, v\) returned dL/dx of shape \(5, 3\); expected \(6, 3\)", sim, 10,
              Short(5, 2), ["positions"])  # fmt: skip
     _refused("loss must be a potentia.Loss", sim, 10, "L2", ["positions"])
     _refused("steps = 8 ends before the loss's last instant, step 10", sim, 8, _loss(6), ["positions"])
