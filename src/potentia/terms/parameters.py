@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import inspect
 from collections.abc import Callable
+from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 import numba
@@ -34,7 +35,10 @@ if TYPE_CHECKING:
     from .base import Term
 
 __all__ = [
+    "Derivation",
+    "PenaltyCoefficients",
     "contract",
+    "derived_parameters",
     "derivatives_doc",
     "element_forces",
     "parameter_jacobian",
@@ -43,6 +47,81 @@ __all__ = [
     "validated",
     "whole",
 ]
+
+
+@dataclass(frozen=True)
+class Derivation:
+    """How one parameter of a term (or the system's masses) depends on a field of an object it was made from.
+
+    :func:`potentia.strands` gives each term it builds a list of these in the attribute ``derivations``,
+    one per (material field, parameter) that depends on it, and :meth:`potentia.ParticleSystem.derived_parameters`
+    collects them, so that a gradient with respect to ``(material, "young_modulus")`` follows by the chain rule
+    from the gradients with respect to the terms' parameters and the masses.
+
+    Attributes
+    ----------
+    source : object
+        The object whose field it is (a :class:`~potentia.StrandMaterial`).
+    field : str
+        The field (``"young_modulus"``, ...).
+    name : str
+        The term's parameter (one of its ``parameters``), or ``"masses"``: the system's masses, (n,).
+    derivative : ndarray or None
+        dθ/d(field), shaped like the parameter (units of θ per unit of the field); None when ``refused``.
+    refused : str
+        Empty, or why the dependence cannot be differentiated (a gradient with respect to the field is then
+        refused with this line).
+    """
+
+    source: object
+    field: str
+    name: str
+    derivative: np.ndarray | None
+    refused: str = ""
+
+
+def derived_parameters(terms, source, field: str) -> list[tuple[Term | None, str, np.ndarray]]:
+    """The :class:`Derivation` records of ``terms`` for ``field`` of ``source`` (itself, or else an equal one).
+
+    Parameters
+    ----------
+    terms : list of Term
+        The terms to search (a system's, or a Structure's).
+    source : object
+        The object the terms were made from (a :class:`~potentia.StrandMaterial`).
+    field : str
+        One of its fields.
+
+    Returns
+    -------
+    list of (Term or None, str, ndarray)
+        (term, parameter name, dθ/d(field) shaped like the parameter); (None, ``"masses"``, dm/d(field) (n,))
+        for the masses. Empty where nothing depends on the field.
+
+    Raises
+    ------
+    ValueError
+        If no term was made from ``source``, ``source`` has no field ``field``, or the dependence cannot be
+        differentiated (the line says why).
+    """
+    records = [(t, d) for t in terms for d in getattr(t, "derivations", ())]
+    mine = [(t, d) for t, d in records if d.source is source] or [(t, d) for t, d in records if d.source == source]
+    kind = type(source).__name__
+    if not mine:
+        raise ValueError(f"derived_parameters: no term of the system was made from this {kind} (potentia.strands "
+                         "records what it builds from its material)")  # fmt: skip
+    fields = getattr(type(source), "__dataclass_fields__", None)
+    if (field not in fields) if fields is not None else not hasattr(source, field):
+        known = f"; it has {', '.join(fields)}" if fields is not None else ""
+        raise ValueError(f"derived_parameters: {kind} has no field {field!r}{known}")
+    out = []
+    for t, d in mine:
+        if d.field != field:
+            continue
+        if d.refused:
+            raise ValueError(f"derived_parameters: {kind}.{field}: {d.refused}")
+        out.append((None, "masses", d.derivative) if d.name == "masses" else (t, d.name, d.derivative))
+    return out
 
 
 def derivatives_doc(summary: str, name: tuple[str, str], elements: tuple[str, str], D: tuple[str, str]) -> Callable:
@@ -228,7 +307,7 @@ def validated(term: Term, name: str, values, *, signed: bool = False, positive: 
     if arr.shape != shape:
         raise ValueError(f"{what} must have shape {shape} (as get_parameter gives it), got {arr.shape}")
     flat = check.coefficient(arr.reshape(-1), what, arr.size, signed=signed, positive=positive)
-    return np.ascontiguousarray(flat.reshape(shape))
+    return flat.reshape(shape).copy()  # C-contiguous (np.ascontiguousarray would make a scalar 1-d)
 
 
 def parameter_jacobian(term: Term, name: str, x: np.ndarray, v: np.ndarray) -> sp.csr_array:
@@ -308,3 +387,40 @@ def _checked(term: Term, name: str, x: np.ndarray, v: np.ndarray) -> tuple[np.nd
         raise ValueError(f"{term.label}: parameter_derivatives({name!r}) must return elements (p, q) and D (p, q, 3) "
                          f"with p = {p}, got {elements.shape} and {D.shape}")  # fmt: skip
     return elements, D
+
+
+class PenaltyCoefficients:
+    """What colliders share for their parameters: a force −(ks C + kd Ċ) ∇C linear in the scalars ks and kd.
+
+    The one-sided penalty of note §5. A class that mixes it in (before :class:`~potentia.Term`) provides
+    ``_penalty_forces(x, v, ks, kd, f)``, its own force evaluation at the coefficients given (its kernel), and
+    ``_coefficients_changed()``, which refreshes what it derives from ``stiffness`` and ``damping``; with
+    ``positive_stiffness`` a stiffness of 0 is refused.
+    """
+
+    parameters = ("stiffness", "damping")
+    positive_stiffness = False
+
+    @derivatives_doc(
+        """∂f/∂ks or ∂f/∂kd of every particle: the collider's own force at (ks, kd) = (1, 0) or (0, 1).
+
+        While C < 0, ∂f/∂ks = −C ∇C and ∂f/∂kd = −Ċ ∇C (Ċ the normal velocity relative to the surface);
+        zero elsewhere (note §5, one-sided).""",
+        ('name : {"stiffness", "damping"}', "ks (N/m) or kd (N s/m), scalars."),
+        ("(1, n) int64", "Every particle (the parameter is a scalar)."),
+        ("(1, n, 3) float64", "∂f_i/∂θ (m or m/s)."),
+    )
+    def parameter_derivatives(self, name: str, x: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        self._check_parameter(name)
+        f = np.zeros_like(x)
+        self._penalty_forces(x, v, *((1.0, 0.0) if name == "stiffness" else (0.0, 1.0)), f)
+        return whole(f)
+
+    @setter_doc("Set ``stiffness`` ks (N/m) or ``damping`` kd (N s/m), scalars >= 0.", '{"stiffness", "damping"}',
+                ("float", "The new value."), "negative (a stiffness of 0 too where the collider refuses it) or not "
+                "finite")  # fmt: skip
+    def set_parameter(self, name: str, values) -> None:
+        self._check_parameter(name)
+        positive = self.positive_stiffness and name == "stiffness"
+        setattr(self, name, float(validated(self, name, values, positive=positive)))
+        self._coefficients_changed()
