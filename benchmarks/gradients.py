@@ -3,8 +3,9 @@
     .venv/bin/python benchmarks/gradients.py            # as JSON
     .venv/bin/python benchmarks/bench.py --cases gradients
 
-Hair of 1,000 strands x 32 points (``generators.hair``, curl 4 mm, the sphere head, fixed roots, gravity
-and drag) at dt = 1/240 s with ``ImplicitEuler(newton_tol=1e-6, max_newton=40)``. Each measurement runs in a fresh
+Hair of 1,000 strands x 32 points (``generators.hair``, curl 4 mm, fixed roots, gravity and drag, but
+not the sphere head: strands coming to rest on it make Newton's exact iteration stall at this step, a
+limit of ``newton_tol`` today) at dt = 1/240 s with ``ImplicitEuler(newton_tol=1e-6, max_newton=40)``. Each measurement runs in a fresh
 process, so that its peak resident set (VmHWM) is its own:
 
 * ``forward``: 200 converged steps;
@@ -48,7 +49,9 @@ def _simulator(strands: int, points: int, newton_tol: float | None = NEWTON_TOL)
     import potentia as pt
     from potentia.scenes import generators
 
-    s = generators.hair(strands=strands, points=points, curl=0.004).system()
+    st = generators.hair(strands=strands, points=points, curl=0.004)
+    st.terms = [t for t in st.terms if not isinstance(t, pt.Sphere)]  # no head: see the module docstring
+    s = st.system()
     s.add(pt.Gravity())
     s.add(pt.Drag(2e-5))
     return pt.Simulator(s, DT, integrator=pt.ImplicitEuler(newton_tol=newton_tol, max_newton=40))

@@ -59,7 +59,8 @@ def hair(values=None, solver="auto"):
     s.drive(np.arange(2), root)
     center = CURVE[-4] - np.array([0.0, 0.0, SPHERE_RADIUS - 1e-4])
     carrier = pt.RigidMotion([0.0, 0.02], v["sphere_translations"], v["sphere_rotations"])
-    s.add(pt.Sphere(center, SPHERE_RADIUS, stiffness=2.0, damping=1e-4, motion=carrier))
+    sphere = s.add(pt.Sphere(center, SPHERE_RADIUS, stiffness=v.get("sphere_stiffness", 2.0), damping=1e-4,
+                             motion=carrier))  # fmt: skip
     sim = pt.Simulator(s, 1e-3, integrator=pt.ImplicitEuler(solver=solver, newton_tol=TOL, max_newton=40))
     bend = next(t for t in terms if isinstance(t, pt.BendSpring))
     if "bend_stiffness" in v:
@@ -67,7 +68,8 @@ def hair(values=None, solver="auto"):
     specs = {"positions": "positions", "velocities": "velocities", "masses": "masses",
              "root_translations": (root, "translations"), "root_rotations": (root, "rotations"),
              "sphere_translations": (carrier, "translations"), "sphere_rotations": (carrier, "rotations"),
-             "bend_stiffness": (bend, "stiffness")}  # fmt: skip
+             "bend_stiffness": (bend, "stiffness"), "sphere_stiffness": (sphere, "stiffness")}  # fmt: skip
+    v["sphere_stiffness"] = sphere.get_parameter("stiffness")
     v["bend_stiffness"] = bend.get_parameter("stiffness")
     return sim, specs, v
 
@@ -77,9 +79,25 @@ def cluster(values=None, solver="auto"):
     rng = np.random.default_rng(3)
     base = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1], [1, 1, 0], [1, 0, 1], [0, 1, 1]]) * 1.12
     v = {"positions": base + 0.03 * rng.normal(size=(7, 3)), "velocities": 0.05 * rng.normal(size=(7, 3)),
-         "masses": np.linspace(1.0, 1.5, 7)}  # fmt: skip
+         "masses": np.linspace(1.0, 1.5, 7), "epsilon": np.array(1.0), "sigma": np.array(1.0)}  # fmt: skip
     v.update(values or {})
     s = pt.ParticleSystem(v["positions"], v["velocities"], masses=v["masses"])
-    s.add(pt.LennardJones(epsilon=1.0, sigma=1.0, cutoff=6.0, shift=True))
+    lj = s.add(pt.LennardJones(epsilon=float(v["epsilon"]), sigma=float(v["sigma"]), cutoff=6.0, shift=True))
     sim = pt.Simulator(s, 0.01, integrator=pt.ImplicitEuler(solver=solver, newton_tol=TOL))
-    return sim, {"positions": "positions", "velocities": "velocities", "masses": "masses"}, v
+    specs = {"positions": "positions", "velocities": "velocities", "masses": "masses", "epsilon": (lj, "epsilon"),
+             "sigma": (lj, "sigma")}  # fmt: skip
+    return sim, specs, v
+
+
+SOFT = {"young_modulus": 1e5, "radius": 1e-4, "damping_ratio": 0.3, "bend_damping": 1e-3, "density": 1320.0}
+
+
+def material(values=None, solver="auto"):
+    """A soft strand of 32 points built by pt.strands from a StrandMaterial, its root driven."""
+    v = {key: np.array(value) for key, value in SOFT.items()}
+    v.update(values or {})
+    mat = pt.StrandMaterial(**{key: float(value) for key, value in v.items()})
+    s = pt.strands(CURVE[None], mat, model="bend-spring").system()
+    s.drive(np.arange(2), pt.RigidMotion([0.0, 0.01], [[0, 0, 0], [1e-4, 0, 1e-4]]))
+    sim = pt.Simulator(s, 1e-3, integrator=pt.ImplicitEuler(solver=solver, newton_tol=TOL, max_newton=40))
+    return sim, {key: (mat, key) for key in SOFT}, v

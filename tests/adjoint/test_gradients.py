@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from problems import chain, cluster, hair
+from problems import chain, cluster, hair, material
 
 import potentia as pt
 
@@ -14,9 +14,17 @@ CASES = {
                              ("damping", 1e-6), ("rest_length", 1e-6), ("acceleration", 1e-6)]),
     "hair": (hair, 20, 10, [("positions", 1e-9), ("velocities", 1e-7), ("masses", 1e-6),
                             ("root_translations", 1e-8), ("root_rotations", 1e-6), ("sphere_translations", 1e-8),
-                            ("sphere_rotations", 1e-6), ("bend_stiffness", 1e-4)]),
-    "cluster": (cluster, 20, 5, [("positions", 1e-6), ("velocities", 1e-6), ("masses", 1e-6)]),
+                            ("sphere_rotations", 1e-6), ("bend_stiffness", 1e-4), ("sphere_stiffness", 1e-4)]),
+    "cluster": (cluster, 20, 5, [("positions", 1e-6), ("velocities", 1e-6), ("masses", 1e-6), ("epsilon", 1e-6),
+                                 ("sigma", 1e-6)]),
+    "material": (material, 20, 10, [("young_modulus", 1e-4), ("radius", 1e-4), ("damping_ratio", 1e-4),
+                                    ("bend_damping", 1e-3), ("density", 1e-4)]),
 }  # fmt: skip
+
+
+#: Parameters perturbed in proportion to their values.
+RELATIVE = ("masses", "bend_stiffness", "sphere_stiffness", "young_modulus", "radius", "damping_ratio",
+            "bend_damping", "density")  # fmt: skip
 
 
 def _loss(build, steps, every):
@@ -46,7 +54,7 @@ def test_every_gradient_matches_central_differences(name):
     for (key, eps), g in zip(params, grads, strict=True):
         base = np.asarray(values[key], dtype=float)
         assert g.shape == base.shape, key
-        d = rng.normal(size=base.shape) * (np.abs(base) if key in ("masses", "bend_stiffness") else 1.0)
+        d = rng.normal(size=base.shape) * (np.abs(base) if key in RELATIVE else 1.0)
         if key in ("positions", "velocities") and name == "hair":
             d[:2] = 0.0  # the driven root: its initial state does not move a converged step
         if key in ("positions", "velocities") and name == "chain":

@@ -201,7 +201,29 @@ def _material_parameter(system, owner, name):
 
     if not isinstance(owner, StrandMaterial):
         return None
-    raise ValueError("the derivatives with respect to a StrandMaterial's fields are not available yet")
+    return _MaterialParameter(system, owner, name)
+
+
+class _MaterialParameter(_Parameter):
+    """(material, field): Σ ⟨dL/dθ, dθ/d(field)⟩ over the parameters and masses that depend on it.
+
+    The dependences are the ones :func:`potentia.strands` recorded
+    (:meth:`ParticleSystem.derived_parameters`); each parameter's dL/dθ is accumulated as its own.
+    """
+
+    def __init__(self, system, material, field: str) -> None:
+        super().__init__(())
+        self.parts = []
+        for term, name, derivative in system.derived_parameters(material, field):
+            part = _Masses(system) if term is None else _TermParameter(system, term, name)
+            self.parts.append((part, np.asarray(derivative, dtype=float)))
+
+    def step(self, a) -> None:
+        for part, _ in self.parts:
+            part.step(a)
+
+    def start(self, lam_x, lam_v) -> None:
+        self.gradient = np.array(sum(float(np.sum(part.gradient * d)) for part, d in self.parts))
 
 
 def _describe(spec) -> str:
