@@ -36,6 +36,13 @@ about ε ‖x1‖∞ ‖(diag A − M) / h‖ (h K times the rounding of x1). Fo
 (hair) that exceeds newton_tol times the momentum scale, so the iteration also stops once an exact
 correction fails to halve ‖R‖ while ‖R‖ is within ``ROUNDING`` times this floor (estimated from the
 last exact correction's matrix): the state is then as converged as double precision lets it be.
+
+**Where it cannot converge.** A damped collider's damping force switches on with a jump where a
+particle reaches its surface (the penalty is C¹ in x, but kd u uᵀ Δv is not continuous there), so a
+step whose solution would put a particle on the surface while it moves has no exact solution: Newton
+then cycles across the surface at the jump's residual and the step raises. Hair coming to rest on a
+damped head sphere at dt = 1/240 s does this (``benchmarks/gradients.py``); a smaller dt, an undamped
+collider, or the linearised step (``newton_tol=None``) avoids it.
 """
 
 from __future__ import annotations
