@@ -26,6 +26,7 @@ Derivatives*), at the cost of a second forward run. Every stored checkpoint call
 from __future__ import annotations
 
 import numbers
+from dataclasses import dataclass
 
 import numpy as np
 import scipy.linalg as la
@@ -280,16 +281,20 @@ def _implicit_simulator(sim) -> Simulator:
     return sim
 
 
-def _snapshot(sim: Simulator) -> tuple:
+@dataclass
+class _State:
+    """A simulator's state: x, v (n, 3), time (s), step count and periodic images (n, 3)."""
+
+    x: np.ndarray
+    v: np.ndarray
+    time: float
+    step_count: int
+    images: np.ndarray
+
+
+def _snapshot(sim: Simulator) -> _State:
     s = sim.system
     return _State(s.x.copy(), s.v.copy(), sim.time, sim.step_count, s.images.copy())
-
-
-class _State:
-    """A simulator's state: x, v, time, step count and periodic images."""
-
-    def __init__(self, x, v, time, step_count, images) -> None:
-        self.x, self.v, self.time, self.step_count, self.images = x, v, time, step_count, images
 
 
 def _restore(sim: Simulator, state: _State) -> None:
