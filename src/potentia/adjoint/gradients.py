@@ -208,14 +208,12 @@ def _back(sim, params, t1, x0, v0, x1, v1, lam_x, lam_v):
     s.time = t1
     K, D = s.jacobians(x1, v1, definite=False)
     fixed = np.repeat(s.fixed, 3)
-    free = (~fixed).astype(float)
-    A = (sp.diags_array(np.repeat(s.masses, 3)) - h * D - (h * h) * K).tocsr()
-    A = (sp.diags_array(free) @ A @ sp.diags_array(free) + sp.diags_array(fixed.astype(float))).tocsr()
     g = (lam_v + h * lam_x).reshape(-1)
     g[fixed] = 0.0
-    mu = _transposed_solve(A, g)
+    mu = _transposed_solve(_step_matrix(K, D, np.repeat(s.masses, 3), fixed, h), g)
     mu[fixed] = 0.0
     KT_mu, DT_mu = (K.T @ mu).reshape(-1, 3), (D.T @ mu).reshape(-1, 3)
+    del K, D
     mu = mu.reshape(-1, 3)
     a = StepAdjoint(s, h, t1, x0, v0, x1, v1, lam_x, lam_v, mu, KT_mu, DT_mu)
     for p in params:
@@ -226,19 +224,50 @@ def _back(sim, params, t1, x0, v0, x1, v1, lam_x, lam_v):
     return new_x, new_v
 
 
+def _step_matrix(K, D, m3: np.ndarray, fixed: np.ndarray, h: float) -> sp.csr_array:
+    """A = M − h D − h² K with the fixed rows and columns replaced by the identity, on K's pattern when D shares it.
+
+    ``ParticleSystem.jacobians`` returns K and D on one pattern holding the diagonal, so A is one new data
+    array on K's index arrays (a step's memory is then K, D and that array).
+    """
+    N = K.shape[0]
+    if K.indptr is D.indptr and K.has_canonical_format and D.has_canonical_format:
+        pattern, data = K, -(h * h) * K.data - h * D.data
+        add_masses = True
+    else:  # patterns of their own: the sum's
+        pattern = (sp.diags_array(m3) - h * D - (h * h) * K).tocsr()
+        pattern.sum_duplicates()
+        data, add_masses = pattern.data.copy(), False
+    rows = np.repeat(np.arange(N), np.diff(pattern.indptr))
+    diagonal = rows == pattern.indices
+    if add_masses:
+        data[diagonal] += m3[rows[diagonal]]
+    data[fixed[rows] | fixed[pattern.indices]] = 0.0
+    data[diagonal & fixed[rows]] = 1.0
+    A = sp.csr_array((data, pattern.indices, pattern.indptr), shape=K.shape)
+    missing = np.setdiff1d(np.arange(N), rows[diagonal])  # rows without a stored diagonal (no term touches them)
+    if len(missing):
+        A = (A + sp.csr_array((np.where(fixed[missing], 1.0, m3[missing]), (missing, missing)), shape=K.shape)).tocsr()
+    return A
+
+
 def _transposed_solve(A: sp.csr_array, g: np.ndarray) -> np.ndarray:
-    """μ with Aᵀ μ = g: banded LU (LAPACK gbsv) while the band is narrow, else SuperLU; A may be indefinite."""
-    AT = A.T.tocsr()
-    N = AT.shape[0]
-    band = _half_bandwidth(AT)
+    """μ with Aᵀ μ = g: banded LU (LAPACK gbsv) while the band is narrow, else SuperLU; A may be indefinite.
+
+    A's CSR arrays read as CSC are Aᵀ, so neither path forms the transpose.
+    """
+    N = A.shape[0]
+    band = _half_bandwidth(A)
     try:
         if N * band**2 <= BANDED_WORK_LIMIT:
-            coo = AT.tocoo()
+            rows = np.repeat(np.arange(N), np.diff(A.indptr))
             ab = np.zeros((2 * band + 1, N))
-            np.add.at(ab, (band + coo.row - coo.col, coo.col), coo.data)  # LAPACK's general band storage
+            ab[band + A.indices - rows, rows] = A.data  # Aᵀ[c, r] = A[r, c] in LAPACK's general band storage
+            del rows
             mu = la.solve_banded((band, band), ab, g, check_finite=False)
         else:
-            mu = spla.splu(AT.tocsc(), permc_spec="MMD_AT_PLUS_A").solve(g)
+            AT = sp.csc_array((A.data, A.indices, A.indptr), shape=A.shape)
+            mu = spla.splu(AT, permc_spec="MMD_AT_PLUS_A").solve(g)
     except (la.LinAlgError, RuntimeError) as exc:
         raise SolverError(f"the adjoint's matrix M − h D − h² K is singular ({exc})") from None
     if not np.isfinite(mu).all():
