@@ -25,7 +25,10 @@ class Loss:
 
     Attributes
     ----------
-    every, count : int
+    every : int
+        Steps between instants.
+    count : int
+        Number of instants.
 
     Examples
     --------
@@ -49,7 +52,13 @@ class Loss:
         self.count = _count(count, "count")
 
     def steps(self) -> np.ndarray:
-        """The steps after which the loss is evaluated, ``every · (1 … count)``, (count,) int64."""
+        """The steps after which the loss is evaluated.
+
+        Returns
+        -------
+        (count,) int64
+            ``every · (1 … count)``, counted from the start of the run.
+        """
         return self.every * np.arange(1, self.count + 1, dtype=np.int64)
 
     def value(self, k: int, x: np.ndarray, v: np.ndarray) -> float:
@@ -67,6 +76,7 @@ class Loss:
         Returns
         -------
         float
+            L_k (the loss's own units).
         """
         raise NotImplementedError(f"{type(self).__name__} must override value(k, x, v) (see potentia.Loss)")
 
@@ -75,8 +85,12 @@ class Loss:
 
         Parameters
         ----------
-        k, x, v
-            The instant and its state, as for :meth:`value`.
+        k : int
+            The instant, 1 … ``count``.
+        x : (n, 3) float64
+            Positions at instant k (m).
+        v : (n, 3) float64
+            Velocities at instant k (m/s).
 
         Returns
         -------
@@ -89,7 +103,7 @@ class Loss:
 
 
 class PositionLoss(Loss):
-    """Weighted squared distance to target positions: L = Σ_k Σ_i w_i |x_i(t_k) − targets[k − 1, i]|².
+    """Weighted squared distance to target positions: L = Σ_k Σ_i w_i ‖x_i(t_k) − targets[k − 1, i]‖².
 
     With t_k = k · every · dt after the start of the run, k = 1 … len(targets).
 
@@ -101,6 +115,12 @@ class PositionLoss(Loss):
         Steps between instants, >= 1.
     weights : None, float or (n,) array of float
         w_i >= 0 (1/m², or whatever makes L's units); None: 1 for every particle.
+
+    Raises
+    ------
+    ValueError
+        If ``targets`` is not (K, n, 3) with K >= 1 or not finite, ``every`` is not an integer >= 1, or
+        ``weights`` is negative or of the wrong length.
 
     Examples
     --------
@@ -124,12 +144,44 @@ class PositionLoss(Loss):
         self.weights = np.ones(n) if weights is None else check.coefficient(weights, "PositionLoss: weights", n)
 
     def value(self, k, x, v) -> float:
-        """Σ_i w_i |x_i − targets[k − 1, i]|²."""
+        """L_k = Σ_i w_i ‖x_i − targets[k − 1, i]‖².
+
+        Parameters
+        ----------
+        k : int
+            The instant, 1 … ``len(targets)``.
+        x : (n, 3) float64
+            Positions at instant k (m).
+        v : (n, 3) float64
+            Velocities at instant k (m/s); unused.
+
+        Returns
+        -------
+        float
+            L_k (m² times the weights' units).
+        """
         d = x - self.targets[k - 1]
         return float(self.weights @ np.einsum("ij,ij->i", d, d))
 
     def gradient(self, k, x, v):
-        """(2 w_i (x_i − targets[k − 1, i]), 0)."""
+        """(∂L_k/∂x, ∂L_k/∂v) = (2 w_i (x_i − targets[k − 1, i]), 0).
+
+        Parameters
+        ----------
+        k : int
+            The instant, 1 … ``len(targets)``.
+        x : (n, 3) float64
+            Positions at instant k (m).
+        v : (n, 3) float64
+            Velocities at instant k (m/s); unused.
+
+        Returns
+        -------
+        dx : (n, 3) float64
+            ∂L_k/∂x (m times the weights' units).
+        dv : (n, 3) float64
+            Zeros: the loss does not depend on the velocities.
+        """
         return 2.0 * self.weights[:, None] * (x - self.targets[k - 1]), np.zeros_like(v)
 
 
