@@ -160,7 +160,7 @@ class Spring(RadialPair):
     @derivatives_doc(
         """∂f/∂ks, ∂f/∂kd or ∂f/∂L of every spring (note §5, C = l − L).
 
-        With d = p_k − p_l, l = |d|, u = d / l and Δv = v_k − v_l, the force
+        With d = p_k − p_l, l = ‖d‖, u = d / l and Δv = v_k − v_l, the force
         f_k = −u (ks (l − L) + kd uᵀΔv) is linear in ks and kd: ∂f_k/∂ks = −(l − L) u and
         ∂f_k/∂kd = −(uᵀΔv) u are the spring's own force (``_kernels.axial_forces``) at (ks, kd) = (1, 0)
         and (0, 1); ∂f_k/∂L = ks u. A coincident pair (u undefined) exerts no force and has none.""",
