@@ -1,10 +1,11 @@
 """Exact gradients of a simulated motion: the discrete adjoint of converged backward-Euler steps.
 
-A converged step (:mod:`potentia.integrators.newton`; NOTES.md, "Exact gradients through implicit
-steps") solves, on the free degrees of freedom F, G = M (v1 − v0) − h f(x1, v1, t1; θ) = 0 with
-x1 = x0 + h v1. Its derivative with respect to v1 is the step's own matrix A = M − h D − h² K at the
-solution (the exact Jacobians, ``definite=False``), so with λx, λv the loss's total derivatives with
-respect to x1, v1, one transposed solve per step,
+The Theory page "Implicit Euler" (docs/theory/implicit.rst), section "Gradients: the discrete adjoint",
+derives what follows. A converged step (:mod:`potentia.integrators.newton`) solves, on the free degrees
+of freedom F, G = M (v1 − v0) − h f(x1, v1, t1; θ) = 0 with x1 = x0 + h v1. Its derivative with
+respect to v1 is the step's own matrix A = M − h D − h² K at the solution (the exact Jacobians,
+``definite=False``), so with λx, λv the loss's total derivatives with respect to x1, v1, one
+transposed solve per step,
 
     Aᵀ μ = λv + h λx    (on F; μ = 0 on fixed and driven particles),
 

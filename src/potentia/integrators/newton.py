@@ -1,7 +1,8 @@
 """Converged backward Euler: Newton's method on the step's own equations.
 
-The linearised step of :class:`~.implicit.ImplicitEuler` (NOTES.md, "Baraff & Witkin 1998, linearised
-backward Euler") solves the backward-Euler equations once, linearised at the step's start. With
+The linearised step of :class:`~.implicit.ImplicitEuler` (Baraff & Witkin 1998; the Theory page
+"Implicit Euler", docs/theory/implicit.rst, whose "Converged steps" section this module implements)
+solves the backward-Euler equations once, linearised at the step's start. With
 ``newton_tol`` set, the step solves them exactly instead. For the free degrees of freedom F::
 
     R(v1) = M (v1 − v0) − h f(x1, v1, t1) = 0,    x1 = x0 + h v1
