@@ -28,6 +28,7 @@ sys.path.insert(0, str(HERE))
 
 import hair_interaction as hair_interaction_bench  # noqa: E402
 import lj as lj_bench  # noqa: E402
+import strand_kernels as strand_kernels_bench  # noqa: E402
 import strands as strand_bench  # noqa: E402
 import sweep as sweep_bench  # noqa: E402
 import yardsticks  # noqa: E402
@@ -292,7 +293,29 @@ def table(results: dict) -> str:
 
 STRAND_CASES = ("hair-100k", "hair-16", "hair-scene", "strand-scaling", "rod-100k", "curly-scene")
 ALL = ("cloth-100", "cloth-1000", "hair-10k", "sheet-100k", "scaling", "nbody", "memory", "startup", *STRAND_CASES,
-       "hair-interaction", "sweep", "lj-32k")  # fmt: skip
+       "hair-interaction", "sweep", "lj-32k", "strand-kernels")  # fmt: skip
+
+
+#: Issue 24's lj-32k targets: 1 thread against LAMMPS on 1 core, 2 threads against 1, the builds' share of the step.
+LJ_TARGETS = {"ratio_1_thread_to_lammps": 1.2, "speedup_2_threads": 1.8}
+LJ_BUILD_SHARE = 0.15
+
+
+def lj_targets(r: dict) -> str:
+    """lj-32k against issue 24's targets: each met, or by how much it falls short."""
+    lines = []
+    for key, goal in LJ_TARGETS.items():
+        if key not in r:
+            lines.append(f"  {key}: not measured ({r.get('lammps_error', 'one thread only')})")
+            continue
+        got = r[key]
+        verdict = "met" if got >= goal else f"short by {100 * (1 - got / goal):.0f} %"
+        lines.append(f"  {key} >= {goal}: {got:.2f}, {verdict}")
+    share = r.get("potentia_1_thread", {}).get("build_share")
+    if share is not None:
+        verdict = "met" if share <= LJ_BUILD_SHARE else "not met"
+        lines.append(f"  neighbour builds <= {100 * LJ_BUILD_SHARE:.0f} % of the step: {100 * share:.1f} %, {verdict}")
+    return "\n".join(lines)
 
 
 def hair_interaction_table(r: dict) -> str:
@@ -307,7 +330,13 @@ def main(argv=None) -> int:
     ap.add_argument("--cases", nargs="+", choices=ALL, default=list(ALL))
     ap.add_argument("--repeats", type=int, default=5)
     ap.add_argument("--out", type=Path, default=HERE / "results.json")
+    ap.add_argument("--yardstick", default=strand_bench.yardstick_tree.BASELINE,
+                    help="commit whose strand solver runs beside this tree's (issue 24's yardstick), or none")  # fmt: skip
     args = ap.parse_args(argv)
+    if any(c in args.cases for c in ("hair-16", "hair-100k", "hair-scene")):
+        why = strand_bench.use_yardstick(args.yardstick)
+        if why:
+            print(f"no yardstick: {why}")
     results = {}
     for case in args.cases:
         t = time.perf_counter()
@@ -345,14 +374,18 @@ def main(argv=None) -> int:
             results[case] = sweep_bench.case_sweep()
         elif case == "lj-32k":  # the lj scene's atoms, side by side with LAMMPS; and 10⁶ atoms' memory
             results[case] = {"lj": lj_bench.speed(20, 100, 5, 20), "memory": lj_bench.memory(63, 3)}
+        elif case == "strand-kernels":  # what bounds hair-16: its pieces timed alone, per particle
+            results[case] = strand_kernels_bench.profile(10_000, 16)
         if case in STRAND_CASES:
             text = strand_bench.table(case, results[case])
+        elif case == "strand-kernels":
+            text = strand_kernels_bench.table(results[case])
         elif case == "hair-interaction":
             text = hair_interaction_table(results[case])
         elif case == "sweep":
             text = sweep_bench.table(results[case])
         elif case == "lj-32k":
-            text = "lj-32k: " + json.dumps(results[case])
+            text = "lj-32k: " + json.dumps(results[case]) + "\n" + lj_targets(results[case]["lj"])
         else:
             text = table({case: results[case]})
         print(text, f"\n  [{time.perf_counter() - t:.0f} s]", flush=True)

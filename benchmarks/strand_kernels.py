@@ -82,12 +82,8 @@ def best(fn, repeats=7) -> float:
     return min(times)
 
 
-def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--strands", type=int, default=10_000)
-    ap.add_argument("--points", type=int, default=32)
-    args = ap.parse_args(argv)
-    S, P = args.strands, args.points
+def profile(S: int, P: int) -> dict:
+    """Nanoseconds per particle of each piece of a step of S strands x P points (see the module docstring)."""
     st = generators.hair(strands=S, points=P, curl=0.004)
     s = st.system()
     s.add(pt.Gravity())
@@ -103,6 +99,7 @@ def main(argv=None) -> int:
         A[p, :2] = 0.1 * rng.standard_normal((2, 3, 3))
     L, y, inv = A.copy(), np.ones(3 * P), np.zeros(3 * P)
     vflat = v.reshape(-1)
+    threads = numba.get_num_threads()
     numba.set_num_threads(1)
     rows = {
         "spring: frame, force and blocks": best(
@@ -117,11 +114,24 @@ def main(argv=None) -> int:
     }
     plan = StrandPlan(s, True)
     rows["the whole pass, 1 thread"] = best(lambda: plan.step(s, 1 / 240))
-    numba.set_num_threads(numba.config.NUMBA_NUM_THREADS)
-    rows[f"the whole pass, {numba.config.NUMBA_NUM_THREADS} threads"] = best(lambda: plan.step(s, 1 / 240))
-    print(f"{S} strands x {P} points ({n} particles), ns per particle:")
-    for label, t in rows.items():
-        print(f"  {label:<44} {t / n * 1e9:7.0f}")
+    numba.set_num_threads(threads)
+    rows[f"the whole pass, {threads} threads"] = best(lambda: plan.step(s, 1 / 240))
+    return {"strands": S, "points": P, "particles": n, "ns_per_particle": {k: t / n * 1e9 for k, t in rows.items()}}
+
+
+def table(r: dict) -> str:
+    lines = [f"strand-kernels: {r['strands']} strands x {r['points']} points ({r['particles']} particles), "
+             "ns per particle:"]  # fmt: skip
+    lines += [f"  {label:<44} {t:7.0f}" for label, t in r["ns_per_particle"].items()]
+    return "\n".join(lines)
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--strands", type=int, default=10_000)
+    ap.add_argument("--points", type=int, default=32)
+    args = ap.parse_args(argv)
+    print(table(profile(args.strands, args.points)))
     return 0
 
 

@@ -2,6 +2,7 @@
 
     .venv/bin/python benchmarks/strands.py                    # every case, as JSON
     .venv/bin/python benchmarks/bench.py --cases hair-100k hair-16 hair-scene strand-scaling
+    .venv/bin/python benchmarks/strands.py --yardstick none    # without the yardstick's runs
 
 Each hair-system measurement runs in a fresh process, so that its peak
 resident set (VmHWM) is its own: hair strands of P points from
@@ -11,6 +12,10 @@ strand solver; ``solver="general"`` is the path every implicit step took
 before it (sparse assembly, then banded Cholesky, SuperLU or CG as "auto"
 chose them). The first step (plan, compilation from the cache, sparsity
 pattern) is timed apart; the step time is the median of the steps after it.
+
+``hair-16``, ``hair-100k`` and ``hair-scene`` also run the strand solver of the yardstick
+commit (``yardstick_tree.BASELINE``: today's kernels, before issue 24) in the same run, and
+report the ratio; each case is held against its target of issue 24 (:data:`TARGETS`).
 """
 
 from __future__ import annotations
@@ -25,7 +30,28 @@ from pathlib import Path
 import numpy as np
 
 HERE = Path(__file__).resolve().parent
+sys.path.insert(0, str(HERE))
 DT = 1.0 / 240.0
+
+import yardstick_tree  # noqa: E402
+
+#: Issue 24's targets: steps per second of the strand solver (and, for hair-100k, KiB per particle at most).
+TARGETS = {"hair-16": 40.0, "hair-100k": 2.5, "hair-scene": 1000.0}
+HAIR_100K_KIB = 0.6
+#: The yardstick's ``src`` (a commit's, or None for no yardstick runs), set by :func:`use_yardstick`.
+YARDSTICK: list[Path | None] = [None]
+
+
+def use_yardstick(rev: str | None) -> str | None:
+    """Run the yardstick of commit ``rev`` beside each strand case (None or "none": no yardstick); why not, or None."""
+    YARDSTICK[0] = None
+    if rev is None or rev == "none":
+        return None
+    try:
+        YARDSTICK[0] = yardstick_tree.tree(rev)
+    except (RuntimeError, OSError) as e:
+        return str(e)
+    return None
 
 
 def _peak_kib() -> int:
@@ -72,19 +98,27 @@ def child(strands: int, points: int, solver: str, steps: int, model: str = "per-
             "us_per_particle_step": step / s.n * 1e6, "peak_kib_per_particle": _peak_kib() / s.n}  # fmt: skip
 
 
-def measure(strands: int, points: int, solver: str, steps: int, model: str = "per-element") -> dict:
-    """:func:`child` in a fresh process."""
+def measure(strands: int, points: int, solver: str, steps: int, model: str = "per-element",
+            src: Path | None = None) -> dict:  # fmt: skip
+    """:func:`child` in a fresh process (importing potentia from ``src`` when given: the yardstick's)."""
     cmd = [sys.executable, str(Path(__file__).resolve()), "--child", str(strands), str(points), solver, str(steps),
            model]  # fmt: skip
-    res = subprocess.run(cmd, capture_output=True, text=True, check=True)
+    res = subprocess.run(cmd, capture_output=True, text=True, check=True, env=yardstick_tree.environment(src))
     return json.loads(res.stdout.strip().splitlines()[-1])
 
 
 def side_by_side(strands: int, points: int, steps: int, general_steps: int | None = None) -> dict:
     fast = measure(strands, points, "strands", steps)
     general = measure(strands, points, "general", steps if general_steps is None else general_steps)
-    return {"strands": fast, "general": general, "speedup": general["step_s"] / fast["step_s"],
-            "memory_ratio": general["peak_kib_per_particle"] / fast["peak_kib_per_particle"]}  # fmt: skip
+    out = {"strands": fast, "general": general, "speedup": general["step_s"] / fast["step_s"],
+           "memory_ratio": general["peak_kib_per_particle"] / fast["peak_kib_per_particle"]}  # fmt: skip
+    if YARDSTICK[0] is not None:  # today's kernels in the same run, alternating with this tree's, best of two each
+        yard = [measure(strands, points, "strands", steps, src=YARDSTICK[0])]
+        ours = [fast, measure(strands, points, "strands", steps)]
+        yard.append(measure(strands, points, "strands", steps, src=YARDSTICK[0]))
+        best, yard_best = (min(rs, key=lambda r: r["step_s"]) for rs in (ours, yard))
+        out.update(strands=best, yardstick=yard_best, ratio_to_yardstick=yard_best["step_s"] / best["step_s"])
+    return out
 
 
 def case_hair_100k() -> dict:
@@ -97,21 +131,40 @@ def case_hair_16() -> dict:
     return side_by_side(10_000, 16, steps=10)
 
 
-def case_hair_scene(steps: int = 600) -> dict:
-    """The built-in ``hair`` scene (300 strands x 16 points), steps per second, warm."""
+def scene_child(solver: str, steps: int) -> dict:
+    """The built-in ``hair`` scene (300 strands x 16 points) on ``solver``, warm, in this process: steps per second
+    in the best of ten windows of ``steps`` / 10 steps (and their median)."""
     import potentia as pt
     from potentia.scenes import load_scene
 
-    out = {}
-    for solver in ("strands", "general"):
-        scene = load_scene("hair")
-        sim = pt.Simulator(scene.system, scene.dt, integrator=scene.integrator, solver=solver)
-        sim.step(20)  # warm: compilation from the cache, the plan or the sparsity pattern
+    scene = load_scene("hair")
+    sim = pt.Simulator(scene.system, scene.dt, integrator=scene.integrator, solver=solver)
+    sim.step(20)  # warm: compilation from the cache, the plan or the sparsity pattern
+    rates = []  # in ten windows: on a shared machine a burst of other work spoils a window, not the figure
+    for _ in range(10):
         t = time.perf_counter()
-        sim.step(steps)
-        out[solver] = {"particles": scene.system.n, "steps_per_s": steps / (time.perf_counter() - t),
-                       "solver": sim.integrator.last_solver}  # fmt: skip
+        sim.step(max(1, steps // 10))
+        rates.append(max(1, steps // 10) / (time.perf_counter() - t))
+    return {"particles": scene.system.n, "steps_per_s": float(max(rates)), "median_steps_per_s": float(np.median(rates)),
+            "solver": sim.integrator.last_solver}  # fmt: skip
+
+
+def _scene(solver: str, steps: int, src: Path | None = None) -> dict:
+    cmd = [sys.executable, str(Path(__file__).resolve()), "--scene-child", solver, str(steps)]
+    res = subprocess.run(cmd, capture_output=True, text=True, check=True, env=yardstick_tree.environment(src))
+    return json.loads(res.stdout.strip().splitlines()[-1])
+
+
+def case_hair_scene(steps: int = 600) -> dict:
+    """The built-in ``hair`` scene, warm, on the strand solver and the general path (and the yardstick's)."""
+    out = {solver: _scene(solver, steps) for solver in ("strands", "general")}
     out["speedup"] = out["strands"]["steps_per_s"] / out["general"]["steps_per_s"]
+    if YARDSTICK[0] is not None:  # alternating with this tree's, best of two each
+        yard = [_scene("strands", steps, YARDSTICK[0])]
+        ours = [out["strands"], _scene("strands", steps)]
+        yard.append(_scene("strands", steps, YARDSTICK[0]))
+        out["strands"], out["yardstick"] = (max(rs, key=lambda r: r["steps_per_s"]) for rs in (ours, yard))
+        out["ratio_to_yardstick"] = out["strands"]["steps_per_s"] / out["yardstick"]["steps_per_s"]
     return out
 
 
@@ -170,6 +223,16 @@ def case_scaling(largest: dict | None = None) -> dict:
     return {"rows": rows, "fitted_exponent": fit}
 
 
+def target_line(name: str, steps_per_s: float, kib: float | None = None) -> str:
+    """The case against its issue-24 target: met, or by how much it falls short."""
+    goal = TARGETS[name]
+    verdict = "met" if steps_per_s >= goal else f"short by {100 * (1 - steps_per_s / goal):.0f} %"
+    text = f"  target >= {goal:g} steps/s: {steps_per_s:.2f} steps/s, {verdict}"
+    if name == "hair-100k" and kib is not None:
+        text += f"; memory {kib:.2f} KiB/particle (target <= {HAIR_100K_KIB}: {'met' if kib <= HAIR_100K_KIB else 'not met'})"
+    return text
+
+
 def table(name: str, r: dict) -> str:
     def row(label, m):
         return (f"  {label:<8} {m['step_s'] * 1e3:9.1f} ms/step  {m['steps_per_s']:8.2f} steps/s  "
@@ -184,6 +247,10 @@ def table(name: str, r: dict) -> str:
         lines.append(
             f"  strand solver / general path: {r['speedup']:.1f}x faster, {r['memory_ratio']:.1f}x less memory"
         )
+        if "yardstick" in r:
+            lines.append(row("yardstk", r["yardstick"]))
+            lines.append(f"  strand solver / yardstick ({yardstick_tree.BASELINE}): {r['ratio_to_yardstick']:.2f}x")
+        lines.append(target_line(name, s["steps_per_s"], s["peak_kib_per_particle"]))
         return "\n".join(lines)
     if name == "rod-100k":
         b, e = r["bend-spring"], r["elastic-rod"]
@@ -194,9 +261,12 @@ def table(name: str, r: dict) -> str:
     if name == "curly-scene":
         return f"curly-scene: built-in curly ({r['particles']} particles), warm: {r['steps_per_s']:.1f} steps/s"
     if name == "hair-scene":
-        return (f"hair-scene: built-in hair ({r['strands']['particles']} particles), warm: strands "
+        text = (f"hair-scene: built-in hair ({r['strands']['particles']} particles), warm: strands "
                 f"{r['strands']['steps_per_s']:.0f} steps/s, general {r['general']['steps_per_s']:.0f} steps/s "
                 f"({r['speedup']:.1f}x)")  # fmt: skip
+        if "yardstick" in r:
+            text += f", yardstick {r['yardstick']['steps_per_s']:.0f} steps/s ({r['ratio_to_yardstick']:.2f}x)"
+        return text + "\n" + target_line(name, r["strands"]["steps_per_s"])
     if name == "strand-scaling":
         lines = ["strand-scaling: strands of 32 points, implicit Euler"]
         for solver, rs in r["rows"].items():
@@ -212,11 +282,19 @@ def table(name: str, r: dict) -> str:
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--child", nargs=5, metavar=("STRANDS", "POINTS", "SOLVER", "STEPS", "MODEL"))
+    ap.add_argument("--scene-child", nargs=2, metavar=("SOLVER", "STEPS"))
+    ap.add_argument("--yardstick", default=yardstick_tree.BASELINE, help="commit of the yardstick, or none")
     args = ap.parse_args(argv)
     if args.child:
         strands, points, solver, steps, model = args.child
         print(json.dumps(child(int(strands), int(points), solver, int(steps), model)))
         return 0
+    if args.scene_child:
+        print(json.dumps(scene_child(args.scene_child[0], int(args.scene_child[1]))))
+        return 0
+    why = use_yardstick(args.yardstick)
+    if why:
+        print(f"no yardstick: {why}")
     results = {"hair-16": case_hair_16(), "hair-scene": case_hair_scene()}
     results["hair-100k"] = case_hair_100k()
     results["strand-scaling"] = case_scaling(results["hair-100k"])
