@@ -17,7 +17,9 @@ CASES = {
                             ("sphere_rotations", 1e-6), ("bend_stiffness", 1e-4), ("sphere_stiffness", 1e-4)]),
     "cluster": (cluster, 20, 5, [("positions", 1e-6), ("velocities", 1e-6), ("masses", 1e-6), ("epsilon", 1e-6),
                                  ("sigma", 1e-6)]),
-    "material": (material, 20, 10, [("young_modulus", 1e-4), ("radius", 1e-4), ("damping_ratio", 1e-4),
+    # young_modulus and damping_ratio at 1e-3: at 1e-4 the converged steps' rounding left their differences
+    # within 1e-6 of the gradient by a factor of 1.1 only (9.6e-7; 1.8e-6 once on another thread count).
+    "material": (material, 20, 10, [("young_modulus", 1e-3), ("radius", 1e-4), ("damping_ratio", 1e-3),
                                     ("bend_damping", 1e-3), ("density", 1e-4)]),
 }  # fmt: skip
 
