@@ -9,6 +9,7 @@ from .assembly import JacobianAccumulator
 from .conformance import TermReport, check_term
 from .diagnostics import DerivativeReport, check_derivatives
 from .errors import SimulationError
+from .fit import FitResult, fit
 from .integrators import INTEGRATORS, Integrator
 from .io import load
 from .io.exports import export
@@ -58,6 +59,7 @@ __all__ = [
     "DistanceSquared",
     "Drag",
     "ElasticRod",
+    "FitResult",
     "Gravity",
     "Gust",
     "HairInteraction",
@@ -84,6 +86,7 @@ __all__ = [
     "check_derivatives",
     "check_term",
     "export",
+    "fit",
     "load",
     "sag_free",
     "strands",

@@ -1,7 +1,7 @@
-"""The ``potentia`` command: run scenes, resume, render, inspect and check them.
+"""The ``potentia`` command: run scenes, resume, render, inspect and check them, and fit them to recordings.
 
 One module per command (:mod:`.run`, :mod:`.resume`, :mod:`.render`, :mod:`.export`, :mod:`.view`,
-:mod:`.info`, :mod:`.check`, :mod:`.scenes`, :mod:`.scene`, :mod:`.sweep`), each with its
+:mod:`.info`, :mod:`.check`, :mod:`.scenes`, :mod:`.scene`, :mod:`.sweep`, :mod:`.fit`), each with its
 ``add_parser`` and its ``cmd_*``; here, the parser of them all and :func:`main`, which turns every
 error into one line and an exit code. The commands parse and print: a run's lock, writer and
 simulator belong to :mod:`potentia.runs`.
@@ -21,7 +21,7 @@ from .._compile import watch_compilation
 from .._text import one_line
 from ..io import TrajectoryFileError
 from ..scenes import SceneError
-from . import check, export, info, render, resume, run, scene, scenes, sweep, view
+from . import check, export, fit, info, render, resume, run, scene, scenes, sweep, view
 from .common import (
     EXIT_BAD_INPUT,
     EXIT_BUG,
@@ -39,13 +39,13 @@ __all__ = ["COMMANDS", "EXIT_BAD_INPUT", "EXIT_BUG", "EXIT_DONE", "EXIT_FAILED",
            "UsageError", "build_parser", "main"]  # fmt: skip
 
 #: The command modules, in the order ``potentia --help`` lists them.
-_MODULES = (run, resume, render, export, view, info, check, scenes, scene, sweep)
+_MODULES = (run, resume, render, export, view, info, check, scenes, scene, sweep, fit)
 
 #: What each command runs: ``COMMANDS[name](args)`` returns the exit code.
 COMMANDS = {
     "run": run.cmd_run, "resume": resume.cmd_resume, "render": render.cmd_render, "export": export.cmd_export,
     "view": view.cmd_view, "info": info.cmd_info, "check": check.cmd_check, "scenes": scenes.cmd_scenes,
-    "scene": scene.cmd_scene, "sweep": sweep.cmd_sweep,
+    "scene": scene.cmd_scene, "sweep": sweep.cmd_sweep, "fit": fit.cmd_fit,
 }  # fmt: skip
 
 

@@ -1,0 +1,91 @@
+"""``potentia fit``: the material keys of a scene fitted to a recorded motion, printed as a table."""
+
+from __future__ import annotations
+
+import sys
+import tomllib
+from pathlib import Path
+
+from .common import Command, Failure, UsageError
+
+EPILOG = (
+    "  potentia fit strand.toml --data recorded.h5 --vary material.young_modulus --vary material.damping_ratio\n"
+    "  potentia fit strand.toml --data recorded.h5 --vary material.young_modulus=1e9 --max-simulations 50\n"
+    "  potentia fit hair --data out/hair.h5 --vary hair.material.bend_damping=0.01 --frames 20\n"
+)
+
+
+def add_parser(command: Command) -> None:
+    """Add the ``fit`` command; ``command(name, help, epilog)`` makes a subparser as the other commands do."""
+    p = command("fit", "fit material keys of a scene to a recorded motion (L-BFGS-B on exact adjoint gradients)",
+                EPILOG)  # fmt: skip
+    p.add_argument("scene", help="a built-in scene name or a .toml file; its [simulation] dt is the fit's step")
+    p.add_argument("--data", type=Path, metavar="FILE", help="the recorded trajectory (H5MD, as potentia run "
+                   "writes it) whose first frame is the scene's initial state (required)")  # fmt: skip
+    p.add_argument("--vary", action="append", default=[], metavar="KEY[=START]",
+                   help="a material key to fit: material.young_modulus, material.damping_ratio, ... (or "
+                   "hair.material.FIELD, rope.material.FIELD), starting from START (default: the scene's "
+                   "value)")  # fmt: skip
+    p.add_argument("--frames", type=int, metavar="N", help="fit the first N recorded frames (default: all)")
+    p.add_argument("--max-simulations", type=int, default=100, metavar="N",
+                   help="the most simulations (forward run and adjoint) the fit may take (default: 100)")  # fmt: skip
+    p.add_argument("--newton-tol", type=float, default=1e-10, metavar="TOL",
+                   help="relative residual of each converged backward-Euler step (default: 1e-10)")  # fmt: skip
+    p.add_argument("--quiet", action="store_true", help="no line per simulation on stderr")
+
+
+def _vary(text: str) -> tuple[str, float | None]:
+    key, sep, value = text.partition("=")
+    key = key.strip()
+    if not key:
+        raise UsageError(f"--vary {text!r}: expected KEY or KEY=START (for example --vary material.young_modulus=1e9)")
+    if not sep:
+        return key, None
+    try:
+        start = tomllib.loads(f"v = {value.strip()}")["v"] if value.strip() else None
+    except tomllib.TOMLDecodeError:
+        start = None
+    if isinstance(start, bool) or not isinstance(start, int | float):
+        raise UsageError(f"--vary {key}: the starting value {value!r} is not a number")
+    return key, float(start)
+
+
+def cmd_fit(args) -> int:
+    """Run the fit and print its table; exit 0 when it converged, 1 when it stopped before."""
+    from ..errors import SimulationError
+    from ..fit.scene import SceneFitError, fit_scene
+
+    if args.data is None:
+        raise UsageError("--data FILE is required: the recorded trajectory to fit")
+    if not args.vary:
+        raise UsageError("--vary KEY is required: the material key(s) to fit, e.g. --vary material.young_modulus")
+    if args.frames is not None and args.frames < 1:
+        raise UsageError(f"--frames must be >= 1, got {args.frames}")
+    if args.max_simulations < 2:
+        raise UsageError(f"--max-simulations must be >= 2, got {args.max_simulations}")
+    if not 0 < args.newton_tol < 1:
+        raise UsageError(f"--newton-tol must be in (0, 1), got {args.newton_tol:g}")
+    vary: dict[str, float | None] = {}
+    for text in args.vary:
+        key, start = _vary(text)
+        if key in vary:
+            raise UsageError(f"--vary {key} is given twice")
+        vary[key] = start
+
+    def echo(simulation: int, values: dict, loss: float) -> None:
+        shown = ", ".join(f"{k.rsplit('.', 1)[1]} = {v:.6g}" for k, v in values.items())
+        print(f"  simulation {simulation}: {shown}: loss {loss:.6g} m²", file=sys.stderr, flush=True)
+
+    try:
+        result, units = fit_scene(args.scene, args.data, vary, frames=args.frames, newton_tol=args.newton_tol,
+                                  max_simulations=args.max_simulations,
+                                  callback=None if args.quiet else echo)  # fmt: skip
+    except SimulationError as exc:
+        raise Failure(f"potentia fit: {exc}") from None
+    except SceneFitError as exc:
+        where = {"data": f"--data {args.data}", "vary": "--vary", "frames": "--frames"}.get(exc.argument, args.scene)
+        raise UsageError(f"potentia fit: {where}: {exc}") from None
+    print(result.table(units))
+    if not result.converged:
+        raise Failure(f"the fit stopped before converging ({result.message}); the table shows where it was")
+    return 0

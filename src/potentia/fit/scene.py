@@ -1,0 +1,234 @@
+"""Fitting the keys of a scene: what ``potentia fit SCENE --data FILE --vary KEY`` runs.
+
+A key is a dotted path of the scene format (:mod:`potentia.scenes.schema`), as ``potentia sweep --vary``
+names them: ``rope.material.young_modulus``, ``hair.material.damping_ratio``. ``material.FIELD`` is short
+for the material of the scene's strands (its ``[hair]`` or ``[rope]``). The keys a fit varies are the
+fields of a strand material that :func:`potentia.gradients` differentiates through (:data:`FIELDS`);
+each trial rebuilds the scene with the trial values written into its TOML, as a sweep's member is built.
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+import tomllib
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass
+from pathlib import Path
+
+from ..scenes import load_scene, scene_from_text
+from ..scenes.schema import MATERIAL, PER_ELEMENT
+from ..scenes.strands import MAX_DAMPING_RATIO
+from ..sweep import toml_text
+from ..sweep.members import SweepError, apply, check_key, normalise
+from .driver import fit
+from .recording import read_recording
+from .result import FitResult
+
+#: The fields of a strand material a fit may vary: those whose derivatives reach the terms it builds.
+FIELDS = ("young_modulus", "shear_modulus", "damping_ratio", "bend_damping", "density", "radius")
+#: The tables whose strands are made of a material.
+STRAND_TABLES = ("hair", "rope")
+
+
+class SceneFitError(ValueError):
+    """A ``potentia fit`` that cannot run as asked; ``argument`` is what is wrong: "vary", "data" or "scene"."""
+
+    def __init__(self, argument: str, message: str) -> None:
+        super().__init__(message)
+        self.argument = argument
+
+
+@dataclass(frozen=True)
+class Varied:
+    """One key a fit varies: its dotted path, material field, starting value, bounds and unit."""
+
+    key: str
+    field: str
+    start: float
+    bounds: tuple[float | None, float | None]
+    unit: str
+
+
+def _material_table(data: dict) -> str | None:
+    """The table of the scene's strands of a material (``hair`` or ``rope``), or None."""
+    for name in STRAND_TABLES:
+        table = data.get(name)
+        if not isinstance(table, dict):
+            continue
+        if name == "rope" and "material" in table:
+            return name
+        if name == "hair" and not any(key in table for key in PER_ELEMENT["hair"]):
+            return name  # hair without per-element keys is of a material: human hair's, unless given
+    return None
+
+
+def resolve(key: str, data: dict, label: str, start: float | None = None) -> Varied:
+    """The key ``key`` of the (normalised) scene ``data`` as a :class:`Varied`, with its start and bounds.
+
+    Parameters
+    ----------
+    key : str
+        ``TABLE.material.FIELD`` or ``material.FIELD`` (the material of the scene's strands).
+    data : dict
+        The scene's parsed TOML (:func:`potentia.sweep.members.normalise`).
+    label : str
+        The scene, for messages.
+    start : float, optional
+        The starting value, in the field's unit; default: the scene's value (or the material's default).
+
+    Returns
+    -------
+    Varied
+
+    Raises
+    ------
+    SceneFitError
+        For a key that names nothing in the scene, one that is not a material field a fit can vary,
+        a table whose strands are not of a material, or a starting value the field cannot take.
+    """
+    parts = key.split(".")
+    strands = _material_table(data)
+    if parts[0] == "material":
+        if strands is None:
+            raise SceneFitError("vary", f"{key}: {label} has no strands of a material ([hair], or [rope] with "
+                                "material = {...}) for it to name")  # fmt: skip
+        parts = [strands, *parts]
+    full = ".".join(parts)
+    try:
+        check_key(full, data, label)
+    except SweepError as exc:
+        raise SceneFitError("vary", f"{key}: {exc}") from None
+    if len(parts) != 3 or parts[1] != "material" or parts[0] not in STRAND_TABLES or parts[2] not in FIELDS:
+        raise SceneFitError("vary", f"{key} cannot be varied by a fit: it varies the fields of a strand material "
+                            f"({', '.join(f'material.{f}' for f in FIELDS)}), whose gradients it has")  # fmt: skip
+    if parts[0] != strands:
+        why = ("is built from per-element keys, not a material" if parts[0] in data
+               else "is not in the scene")  # fmt: skip
+        raise SceneFitError("vary", f"{key}: the scene's [{parts[0]}] {why}, so it has no {parts[2]} to vary")
+    fld = MATERIAL[parts[2]]
+    if start is None:
+        start = data[parts[0]].get("material", {}).get(parts[2], fld.default)
+    if isinstance(start, bool) or not isinstance(start, int | float) or not math.isfinite(start):
+        raise SceneFitError("vary", f"{key}: the starting value must be a finite number, got {start!r}")
+    start = float(start)
+    high = MAX_DAMPING_RATIO if parts[2] == "damping_ratio" else None
+    low = 0.0 if fld.positive else fld.minimum
+    if start <= 0 or (high is not None and start > high):
+        limits = f"in (0, {high:g}]" if high is not None else "> 0"
+        raise SceneFitError("vary", f"{key} = {start:g}: a fit starts from a value {limits} (it varies the "
+                            "logarithm)")  # fmt: skip
+    return Varied(full, parts[2], start, (low, high), fld.unit)
+
+
+def scene_builder(text: str, label: str, base_dir: Path, keys: list[str]) -> Callable[[dict], tuple]:
+    """``build(values)`` for :func:`potentia.fit`: the scene with each key set to its value, and its targets.
+
+    Parameters
+    ----------
+    text : str
+        The scene's TOML.
+    label : str
+        The scene, for messages.
+    base_dir : Path
+        Where its relative files are found.
+    keys : list of str
+        Full dotted keys ``TABLE.material.FIELD`` (:func:`resolve`), the names of the values.
+
+    Returns
+    -------
+    callable
+        ``build(values) -> (system, targets)``, ``targets[key] = (material, FIELD)``, the material that
+        built the scene's strands.
+    """
+    data = normalise(tomllib.loads(text))
+
+    def build(values: dict) -> tuple:
+        trial = copy.deepcopy(data)
+        for key, value in values.items():
+            apply(trial, key, float(value))
+        scene = scene_from_text(toml_text.dumps(trial), label=label, base_dir=base_dir)
+        material = strand_material(scene.system)
+        return scene.system, {key: (material, key.rsplit(".", 1)[1]) for key in keys}
+
+    return build
+
+
+def strand_material(system):
+    """The :class:`~potentia.StrandMaterial` that built the strands of ``system``."""
+    raise NotImplementedError  # settled with the material chain rule of potentia.gradients
+
+
+def fit_scene(scene: str | Path, data: str | Path, vary: Mapping[str, float | None], *,
+              frames: int | None = None, newton_tol: float = 1e-10, max_simulations: int = 100,
+              callback=None) -> tuple[FitResult, dict[str, str]]:  # fmt: skip
+    """Fit the material keys ``vary`` of ``scene`` to the motion recorded in ``data``.
+
+    Parameters
+    ----------
+    scene : str or Path
+        A scene file or a built-in scene's name (:func:`potentia.scenes.load_scene`); its ``[simulation] dt``
+        is the fit's time step, and its ``steps`` and ``duration`` are not used (the recording's frames are).
+    data : str or Path
+        An H5MD trajectory recorded from a motion of the scene's particles, frame 0 its initial state.
+    vary : mapping of str -> float or None
+        The keys to fit (:func:`resolve`) and their starting values (None: the scene's).
+    frames : int, optional
+        Fit the first ``frames`` recorded frames only (default: all).
+    newton_tol : float
+        The relative residual of each converged backward-Euler step (default 1e-10).
+    max_simulations : int
+        The most simulations the fit may take (default 100).
+    callback : callable, optional
+        As :func:`potentia.fit`'s.
+
+    Returns
+    -------
+    result : FitResult
+        Named by the full keys.
+    units : dict of str -> str
+        The unit of each key ("Pa", "" for a ratio).
+
+    Raises
+    ------
+    SceneFitError
+        For keys that cannot be varied, a data file that cannot be read or does not match the scene,
+        or a scene whose integrator is not implicit Euler.
+    SceneError
+        For a scene that cannot be built.
+    """
+    built = load_scene(scene)
+    if built.integrator != "implicit_euler":
+        raise SceneFitError("scene", f"{built.label}: [simulation] integrator = {built.integrator}; a fit "
+                            "differentiates converged implicit Euler steps (integrator = "
+                            '"implicit_euler")')  # fmt: skip
+    parsed = normalise(tomllib.loads(built.text))
+    varied: dict[str, Varied] = {}
+    for key, start in vary.items():
+        v = resolve(key, parsed, built.label, start)
+        if v.key in varied:
+            raise SceneFitError("vary", f"{key}: {v.key} is varied twice")
+        varied[v.key] = v
+    if not varied:
+        raise SceneFitError("vary", "name at least one key to vary (--vary material.young_modulus, say)")
+    try:
+        recording = read_recording(data)
+        recording.on_grid(built.dt)
+    except ValueError as exc:  # TrajectoryFileError included
+        raise SceneFitError("data", str(exc).removeprefix("trajectory: ")) from None
+    if recording.particles != built.system.n:
+        raise SceneFitError("data", f"{data}: holds {recording.particles} particles; {built.label} builds "
+                            f"{built.system.n}")  # fmt: skip
+    build = scene_builder(built.text, built.label, built.base_dir, list(varied))
+    try:
+        result = fit(build, recording, {k: v.start for k, v in varied.items()},
+                     {k: v.bounds for k, v in varied.items()}, dt=built.dt, frames=frames, newton_tol=newton_tol,
+                     max_simulations=max_simulations, callback=callback)  # fmt: skip
+    except ValueError as exc:
+        text = str(exc)
+        if text.startswith("trajectory: "):
+            raise SceneFitError("data", text.removeprefix("trajectory: ")) from None
+        if text.startswith("frames"):
+            raise SceneFitError("frames", text) from None
+        raise
+    return result, {k: v.unit for k, v in varied.items()}

@@ -1,0 +1,168 @@
+"""One simulation of a fit: the system at trial values, run over the recording, its loss and exact gradient."""
+
+from __future__ import annotations
+
+import numbers
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..errors import SimulationError
+from ..simulator import Simulator
+from ..system import ParticleSystem
+from .recording import Recording
+
+#: The recorded initial positions may differ from the built system's by this fraction of its extent (a float32
+#: file rounds them to 6e-8 of their size).
+INITIAL_TOLERANCE = 1e-6
+
+
+@dataclass(frozen=True)
+class Evaluation:
+    """The loss L (m²) of one simulation and ∂L/∂θ per parameter name."""
+
+    loss: float
+    gradient: dict
+
+
+def _describe(target) -> str:
+    if isinstance(target, tuple) and len(target) == 2:
+        owner, name = target
+        label = getattr(owner, "label", None) or type(owner).__name__
+        return f"({label}, {name!r})"
+    return repr(target)
+
+
+class Simulation:
+    """Runs ``build(values)`` over a recording and gets L and ∂L/∂θ (:func:`potentia.gradients`).
+
+    The first run settles the time step and frame interval and checks the recording against the system:
+    the same particles, the recorded initial positions, frames a whole number of steps apart.
+    """
+
+    def __init__(self, build: Callable, recording: Recording, *, dt=None, every=None, frames=None, weights=None,
+                 newton_tol: float = 1e-10, checkpoint_every=None) -> None:  # fmt: skip
+        self.build, self.recording = build, recording
+        self._dt, self._every = dt, every
+        if frames is not None and (isinstance(frames, bool) or not isinstance(frames, numbers.Integral)
+                                   or frames < 1):  # fmt: skip
+            raise ValueError(f"frames must be an integer >= 1 (recorded frames to fit), got {frames!r}")
+        self._frames = frames
+        if isinstance(newton_tol, bool) or not isinstance(newton_tol, numbers.Real) or not 0 < newton_tol < 1:
+            raise ValueError(f"newton_tol must be a number in (0, 1), got {newton_tol!r}")
+        self.newton_tol = float(newton_tol)
+        self.checkpoint_every = checkpoint_every
+        self._weights = weights
+        self.weights: np.ndarray | None = None
+        self.dt: float = 0.0
+        self.every: int = 0
+        self.frames: int = 0
+        self.targets: np.ndarray | None = None
+        self._moving = 0.0
+
+    def _settle(self, system: ParticleSystem, simulator: Simulator | None, names: list[str]) -> None:
+        """On the first run: dt, every, the frames to fit, the weights, and the recording's checks."""
+        rec = self.recording
+        dt = self._dt
+        if dt is not None:
+            if isinstance(dt, bool) or not isinstance(dt, numbers.Real) or not dt > 0:
+                raise ValueError(f"dt must be a number > 0 (s), got {dt!r}")
+            dt = float(dt)
+        if simulator is not None:
+            if dt is not None and dt != simulator.dt:
+                raise ValueError(f"dt = {dt:g} s, but build returns a Simulator of dt = {simulator.dt:g} s")
+            dt = simulator.dt
+        if dt is None:
+            dt = rec.dt
+        if dt is None:
+            raise ValueError(f"dt: {rec.label} does not say its time step; give dt= (s)")
+        rec = rec.on_grid(dt, self._every)
+        if rec.particles != system.n:
+            raise ValueError(f"trajectory: {rec.label} holds {rec.particles} particles, build makes {system.n}")
+        if self._frames is not None:
+            if self._frames > rec.frames:
+                raise ValueError(f"frames = {self._frames}, but {rec.label} holds {rec.frames} frames after its "
+                                 f"initial state (at {rec.every} steps of dt = {dt:g} s)")  # fmt: skip
+            rec = Recording(rec.positions[: self._frames + 1], rec.dt, rec.every, None, rec.label)
+        if "positions" not in names:
+            x0 = rec.positions[0]
+            extent = float(np.ptp(system.x, axis=0).max()) or float(np.abs(system.x).max()) or 1.0
+            gap = float(np.abs(system.x - x0).max())
+            if gap > INITIAL_TOLERANCE * extent:
+                i = int(np.argmax(np.abs(system.x - x0).max(axis=1)))
+                raise ValueError(f"trajectory: the first frame of {rec.label} is not the initial state build makes "
+                                 f"(particle {i} is {gap:.3g} m from it)")  # fmt: skip
+        w = np.ones(system.n) if self._weights is None else np.asarray(self._weights, dtype=np.float64)
+        if w.shape != (system.n,) or not np.all(np.isfinite(w)) or np.any(w < 0):
+            raise ValueError(f"weights must be {system.n} finite numbers >= 0, one per particle, got shape {w.shape}")
+        self.weights = None if self._weights is None else w
+        moving = ~system.fixed
+        self._moving = float(w[moving].sum())
+        self.dt, self.every, self.frames, self.recording = dt, rec.every, rec.frames, rec
+        self.targets = rec.positions[1:]
+
+    def rms(self, loss: float) -> float:
+        """√(L / (K Σ w_i)) over the particles that move (m)."""
+        count = self.frames * self._moving
+        return float(np.sqrt(loss / count)) if count > 0 else 0.0
+
+    def run(self, values: dict, number: int) -> Evaluation:
+        """The loss and gradient at ``values``; ``number`` counts the simulations, for messages."""
+        from ..adjoint import PositionLoss, gradients
+        from ..integrators import ImplicitEuler
+
+        built = self.build(dict(values))
+        if not (isinstance(built, tuple) and len(built) == 2):
+            raise ValueError(f"build must return (system, targets), got {type(built).__name__}")
+        made, targets = built
+        if isinstance(made, Simulator):
+            simulator, system = made, made.system
+            if simulator.step_count != 0:
+                raise ValueError(f"build returned a Simulator at step {simulator.step_count}; a fit starts at step 0")
+        elif isinstance(made, ParticleSystem):
+            simulator, system = None, made
+        else:
+            raise ValueError(f"build must return a potentia.ParticleSystem or Simulator and the targets, got "
+                             f"{type(made).__name__}")  # fmt: skip
+        if not isinstance(targets, Mapping):
+            raise ValueError(f"build must return the targets as a mapping of parameter names to what each sets, "
+                             f"got {type(targets).__name__}")  # fmt: skip
+        missing = [name for name in values if name not in targets]
+        if missing:
+            raise ValueError(f"build returned no target for the parameter {missing[0]!r} (the targets name "
+                             f"{', '.join(map(repr, targets)) or 'nothing'})")  # fmt: skip
+        flat, owners = [], []
+        for name in values:
+            given = targets[name]
+            for target in given if isinstance(given, list) else [given]:
+                flat.append(target)
+                owners.append(name)
+        if not self.frames:
+            self._settle(system, simulator, [t for t in flat if isinstance(t, str)])
+        if simulator is None:
+            simulator = Simulator(system, self.dt, integrator=ImplicitEuler(newton_tol=self.newton_tol))
+        elif simulator.dt != self.dt:
+            raise ValueError(f"build returned a Simulator of dt = {simulator.dt:g} s; the fit steps dt = {self.dt:g} s")
+        if system.n != self.recording.particles:
+            raise ValueError(f"build made {system.n} particles at {values}; the recording holds "
+                             f"{self.recording.particles}")  # fmt: skip
+        loss = PositionLoss(self.targets, self.every, self.weights)
+        try:
+            grads = gradients(simulator, self.frames * self.every, loss, flat, checkpoint_every=self.checkpoint_every)
+        except SimulationError as exc:
+            shown = ", ".join(f"{k} = {np.asarray(v).tolist()!r}" for k, v in values.items())
+            raise SimulationError(f"fit: simulation {number} ({shown}) failed: {exc}", exc.step, exc.time,
+                                  exc.cause) from None  # fmt: skip
+        out: dict[str, np.ndarray] = {}
+        for name, target, g in zip(owners, flat, grads, strict=True):
+            g = np.asarray(g, dtype=np.float64)
+            shape = np.shape(values[name])
+            if g.shape != shape:
+                raise ValueError(f"parameters[{name!r}] has shape {shape}, but its target {_describe(target)} has "
+                                 f"shape {g.shape}")  # fmt: skip
+            out[name] = out[name] + g if name in out else g
+        return Evaluation(self._loss(loss, simulator), {k: float(v) if v.ndim == 0 else v for k, v in out.items()})
+
+    def _loss(self, loss, simulator: Simulator) -> float:
+        raise NotImplementedError("the loss value of pt.gradients' run")  # settled when potentia.adjoint lands
