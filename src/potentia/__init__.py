@@ -5,12 +5,13 @@ Physical Simulation" (2019); each term's docstring names the section it
 implements.
 """
 
+from .adjoint import Loss, PositionLoss, gradients
 from .assembly import JacobianAccumulator
 from .conformance import TermReport, check_term
 from .diagnostics import DerivativeReport, check_derivatives
 from .errors import SimulationError
 from .fit import FitResult, fit
-from .integrators import INTEGRATORS, Integrator
+from .integrators import INTEGRATORS, ImplicitEuler, Integrator
 from .io import load
 from .io.exports import export
 from .motion import RigidMotion
@@ -63,12 +64,15 @@ __all__ = [
     "Gravity",
     "Gust",
     "HairInteraction",
+    "ImplicitEuler",
     "Integrator",
     "JacobianAccumulator",
     "LennardJones",
+    "Loss",
     "MeshCollider",
     "ParticleSystem",
     "Plane",
+    "PositionLoss",
     "PowerLaw",
     "RadialPair",
     "RigidMotion",
@@ -87,6 +91,7 @@ __all__ = [
     "check_term",
     "export",
     "fit",
+    "gradients",
     "load",
     "sag_free",
     "strands",
