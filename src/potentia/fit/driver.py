@@ -143,7 +143,9 @@ def fit(
         steps: ``ImplicitEuler(newton_tol=...)``). ``targets`` maps each name to what the value sets, as
         :func:`potentia.gradients` names it: ``(material, "young_modulus")`` for a
         :class:`~potentia.StrandMaterial` that built the strands, ``(term, "stiffness")``, ``"masses"``, ...;
-        or a list of those, when one value sets several (their gradients add up).
+        or a list of those, when one value sets several (their gradients add up). A value is shaped as its
+        target, or is a scalar that sets every entry of it (the entries' gradients add up; a target that
+        can be read, masses or a term's parameter, is checked to hold the value everywhere).
     trajectory : str, os.PathLike, Trajectory or (F, n, 3) array_like
         The recorded motion: an H5MD file (``potentia run``, :class:`~potentia.io.TrajectoryWriter`), a
         :class:`~potentia.Trajectory`, or the positions (m) of F frames; frame 0 is the initial state at
@@ -257,12 +259,12 @@ def fit(
             callback(len(history), values, done.loss)
         if not reference:
             reference.append(done.loss)
-        scale_by = 1.0 / reference[0]
+        scale_by = 1.0 / reference[0] if reference[0] > 0 else 1.0
         du = np.concatenate([p.chain(values[p.name], done.gradient[p.name]) for p in specs])
         return done.loss * scale_by, du * scale_by
 
     u0 = np.zeros(int(offsets[-1]))
-    first = objective(u0)
+    objective(u0)
     if reference[0] == 0.0:  # the initial values reproduce the recording exactly
         res_x, message, converged, iterations = u0, "the initial values reproduce the recording exactly", True, 0
     else:
@@ -270,17 +272,16 @@ def fit(
                        options={"maxfun": max_simulations - 1, "ftol": ftol, "gtol": gtol, "maxiter": max_simulations,
                                 "maxls": 20})  # fmt: skip
         res_x, message, converged, iterations = res.x, str(res.message), bool(res.success), int(res.nit)
-    del first
     best = evaluations.get(res_x.tobytes())
     if best is None:  # L-BFGS-B returned a point it did not evaluate last: evaluate it
         objective(res_x)
         best = evaluations[res_x.tobytes()]
     values = values_at(res_x)
     du = np.concatenate([p.chain(values[p.name], best.gradient[p.name]) for p in specs])
+    du = du / reference[0] if reference[0] > 0 else du
     lower = np.array([-np.inf if b[0] is None else b[0] for p in specs for b in p.bounds])
     upper = np.array([np.inf if b[1] is None else b[1] for p in specs for b in p.bounds])
-    projected = np.clip(res_x - du, lower, upper) - res_x  # L-BFGS-B's projected gradient
-    norm = float(np.linalg.norm(projected)) / (reference[0] or 1.0)
+    norm = float(np.linalg.norm(np.clip(res_x - du, lower, upper) - res_x))  # L-BFGS-B's projected gradient
     return FitResult(
         values=values,
         initial={p.name: p.value(np.zeros(p.size)) for p in specs},

@@ -8,7 +8,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..adjoint import PositionLoss, value_and_gradients
 from ..errors import SimulationError
+from ..integrators import ImplicitEuler
 from ..simulator import Simulator
 from ..system import ParticleSystem
 from .recording import Recording
@@ -109,9 +111,6 @@ class Simulation:
 
     def run(self, values: dict, number: int) -> Evaluation:
         """The loss and gradient at ``values``; ``number`` counts the simulations, for messages."""
-        from ..adjoint import PositionLoss, gradients
-        from ..integrators import ImplicitEuler
-
         built = self.build(dict(values))
         if not (isinstance(built, tuple) and len(built) == 2):
             raise ValueError(f"build must return (system, targets), got {type(built).__name__}")
@@ -149,20 +148,39 @@ class Simulation:
                              f"{self.recording.particles}")  # fmt: skip
         loss = PositionLoss(self.targets, self.every, self.weights)
         try:
-            grads = gradients(simulator, self.frames * self.every, loss, flat, checkpoint_every=self.checkpoint_every)
+            value, grads = value_and_gradients(simulator, self.frames * self.every, loss, flat,
+                                               checkpoint_every=self.checkpoint_every)  # fmt: skip
         except SimulationError as exc:
             shown = ", ".join(f"{k} = {np.asarray(v).tolist()!r}" for k, v in values.items())
             raise SimulationError(f"fit: simulation {number} ({shown}) failed: {exc}", exc.step, exc.time,
                                   exc.cause) from None  # fmt: skip
         out: dict[str, np.ndarray] = {}
         for name, target, g in zip(owners, flat, grads, strict=True):
-            g = np.asarray(g, dtype=np.float64)
-            shape = np.shape(values[name])
-            if g.shape != shape:
-                raise ValueError(f"parameters[{name!r}] has shape {shape}, but its target {_describe(target)} has "
-                                 f"shape {g.shape}")  # fmt: skip
+            g = _chained(name, values[name], target, np.asarray(g, dtype=np.float64), system)
             out[name] = out[name] + g if name in out else g
-        return Evaluation(self._loss(loss, simulator), {k: float(v) if v.ndim == 0 else v for k, v in out.items()})
+        return Evaluation(float(value), {k: float(v) if v.ndim == 0 else v for k, v in out.items()})
 
-    def _loss(self, loss, simulator: Simulator) -> float:
-        raise NotImplementedError("the loss value of pt.gradients' run")  # settled when potentia.adjoint lands
+
+def _chained(name: str, value, target, gradient: np.ndarray, system: ParticleSystem) -> np.ndarray:
+    """∂L/∂value from the target's gradient: the same array, or its sum for a scalar that sets every entry."""
+    shape = np.shape(value)
+    if gradient.shape == shape:
+        return gradient
+    if shape == ():
+        held = _held(target, system)
+        if held is not None and np.all(held == value):
+            return np.asarray(gradient.sum())
+        if held is not None:
+            raise ValueError(f"parameters[{name!r}] is a scalar, but its target {_describe(target)} holds other "
+                             f"values than {value!r}; give the value shaped {gradient.shape}")  # fmt: skip
+    raise ValueError(f"parameters[{name!r}] has shape {shape}, but its target {_describe(target)} has shape "
+                     f"{gradient.shape}")  # fmt: skip
+
+
+def _held(target, system: ParticleSystem) -> np.ndarray | None:
+    """The values a target holds now, where they can be read: the masses, a term's parameter."""
+    if target == "masses":
+        return system.masses
+    if isinstance(target, tuple) and len(target) == 2 and hasattr(target[0], "get_parameter"):
+        return target[0].get_parameter(target[1])
+    return None
