@@ -91,6 +91,10 @@ def _bound(name: str, bound) -> tuple[float, float]:
     return out[0], out[1]
 
 
+class _Budget(Exception):
+    """Raised inside the objective when ``max_simulations`` simulations have run."""
+
+
 def _count(value, name: str, minimum: int = 1) -> int:
     if isinstance(value, bool) or not isinstance(value, numbers.Integral) or value < minimum:
         raise ValueError(f"{name} must be an integer >= {minimum}, got {value!r}")
@@ -251,12 +255,16 @@ def fit(
         return {p.name: p.value(u[a:b]) for p, a, b in zip(specs, offsets[:-1], offsets[1:], strict=True)}
 
     def objective(u: np.ndarray) -> tuple[float, np.ndarray]:
+        done = evaluations.get(u.tobytes())
         values = values_at(u)
-        done = simulation.run(values, len(history) + 1)
-        evaluations[u.tobytes()] = done
-        history.append(done.loss)
-        if callback is not None:
-            callback(len(history), values, done.loss)
+        if done is None:  # L-BFGS-B asks again for the point it starts from: that simulation is done already
+            if len(history) >= max_simulations:
+                raise _Budget
+            done = simulation.run(values, len(history) + 1)
+            evaluations[u.tobytes()] = done
+            history.append(done.loss)
+            if callback is not None:
+                callback(len(history), values, done.loss)
         if not reference:
             reference.append(done.loss)
         scale_by = 1.0 / reference[0] if reference[0] > 0 else 1.0
@@ -265,17 +273,27 @@ def fit(
 
     u0 = np.zeros(int(offsets[-1]))
     objective(u0)
+    iterations = 0
     if reference[0] == 0.0:  # the initial values reproduce the recording exactly
-        res_x, message, converged, iterations = u0, "the initial values reproduce the recording exactly", True, 0
+        res_x, message, converged = u0, "the initial values reproduce the recording exactly", True
     else:
-        res = minimize(objective, u0, jac=True, method="L-BFGS-B", bounds=[b for p in specs for b in p.bounds],
-                       options={"maxfun": max_simulations - 1, "ftol": ftol, "gtol": gtol, "maxiter": max_simulations,
-                                "maxls": 20})  # fmt: skip
-        res_x, message, converged, iterations = res.x, str(res.message), bool(res.success), int(res.nit)
-    best = evaluations.get(res_x.tobytes())
-    if best is None:  # L-BFGS-B returned a point it did not evaluate last: evaluate it
-        objective(res_x)
-        best = evaluations[res_x.tobytes()]
+        box = [b for p in specs for b in p.bounds]
+
+        def count(_):
+            nonlocal iterations
+            iterations += 1
+
+        try:
+            res = minimize(objective, u0, jac=True, method="L-BFGS-B", bounds=box, callback=count,
+                           options={"maxfun": max_simulations, "ftol": ftol, "gtol": gtol,
+                                    "maxiter": max_simulations, "maxls": 20})  # fmt: skip
+            res_x, message, converged = res.x, str(res.message), bool(res.success)
+            if res_x.tobytes() not in evaluations:  # not expected of L-BFGS-B: then the best point it ran
+                res_x = np.frombuffer(min(evaluations, key=lambda k: evaluations[k].loss)).copy()
+        except _Budget:
+            res_x = np.frombuffer(min(evaluations, key=lambda k: evaluations[k].loss)).copy()
+            message, converged = f"STOP: max_simulations = {max_simulations} simulations reached", False
+    best = evaluations[res_x.tobytes()]
     values = values_at(res_x)
     du = np.concatenate([p.chain(values[p.name], best.gradient[p.name]) for p in specs])
     du = du / reference[0] if reference[0] > 0 else du

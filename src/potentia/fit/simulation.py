@@ -90,9 +90,10 @@ class Simulation:
         if "positions" not in names:
             x0 = rec.positions[0]
             extent = float(np.ptp(system.x, axis=0).max()) or float(np.abs(system.x).max()) or 1.0
-            gap = float(np.abs(system.x - x0).max())
+            distance = np.linalg.norm(system.x - x0, axis=1)
+            i = int(np.argmax(distance))
+            gap = float(distance[i])
             if gap > INITIAL_TOLERANCE * extent:
-                i = int(np.argmax(np.abs(system.x - x0).max(axis=1)))
                 raise ValueError(f"trajectory: the first frame of {rec.label} is not the initial state build makes "
                                  f"(particle {i} is {gap:.3g} m from it)")  # fmt: skip
         w = np.ones(system.n) if self._weights is None else np.asarray(self._weights, dtype=np.float64)
