@@ -38,7 +38,7 @@ def _vary(text: str) -> tuple[str, float | None]:
     key, sep, value = text.partition("=")
     key = key.strip()
     if not key:
-        raise UsageError(f"--vary {text!r}: expected KEY or KEY=START (for example --vary material.young_modulus=1e9)")
+        raise UsageError(f"potentia fit: --vary {text!r}: expected KEY or KEY=START (for example --vary material.young_modulus=1e9)")
     if not sep:
         return key, None
     try:
@@ -46,7 +46,7 @@ def _vary(text: str) -> tuple[str, float | None]:
     except tomllib.TOMLDecodeError:
         start = None
     if isinstance(start, bool) or not isinstance(start, int | float):
-        raise UsageError(f"--vary {key}: the starting value {value!r} is not a number")
+        raise UsageError(f"potentia fit: --vary {key}: the starting value {value!r} is not a number")
     return key, float(start)
 
 
@@ -56,20 +56,20 @@ def cmd_fit(args) -> int:
     from ..fit.scene import SceneFitError, fit_scene
 
     if args.data is None:
-        raise UsageError("--data FILE is required: the recorded trajectory to fit")
+        raise UsageError("potentia fit: --data FILE is required: the recorded trajectory to fit")
     if not args.vary:
-        raise UsageError("--vary KEY is required: the material key(s) to fit, e.g. --vary material.young_modulus")
+        raise UsageError("potentia fit: --vary KEY is required: the material key(s) to fit, e.g. --vary material.young_modulus")
     if args.frames is not None and args.frames < 1:
-        raise UsageError(f"--frames must be >= 1, got {args.frames}")
+        raise UsageError(f"potentia fit: --frames must be >= 1, got {args.frames}")
     if args.max_simulations < 2:
-        raise UsageError(f"--max-simulations must be >= 2, got {args.max_simulations}")
+        raise UsageError(f"potentia fit: --max-simulations must be >= 2, got {args.max_simulations}")
     if not 0 < args.newton_tol < 1:
-        raise UsageError(f"--newton-tol must be in (0, 1), got {args.newton_tol:g}")
+        raise UsageError(f"potentia fit: --newton-tol must be in (0, 1), got {args.newton_tol:g}")
     vary: dict[str, float | None] = {}
     for text in args.vary:
         key, start = _vary(text)
         if key in vary:
-            raise UsageError(f"--vary {key} is given twice")
+            raise UsageError(f"potentia fit: --vary {key} is given twice")
         vary[key] = start
 
     def echo(simulation: int, values: dict, loss: float) -> None:
@@ -83,8 +83,8 @@ def cmd_fit(args) -> int:
     except SimulationError as exc:
         raise Failure(f"potentia fit: {exc}") from None
     except SceneFitError as exc:
-        where = {"data": f"--data {args.data}", "vary": "--vary", "frames": "--frames"}.get(exc.argument, args.scene)
-        raise UsageError(f"potentia fit: {where}: {exc}") from None
+        where = {"data": "--data: ", "vary": "--vary ", "frames": "--frames: "}.get(exc.argument, "")
+        raise UsageError(f"potentia fit: {where}{exc}") from None
     print(result.table(units))
     if not result.converged:
         raise Failure(f"the fit stopped before converging ({result.message}); the table shows where it was")

@@ -213,12 +213,12 @@ def fit_scene(scene: str | Path, data: str | Path, vary: Mapping[str, float | No
         raise SceneFitError("vary", "name at least one key to vary (--vary material.young_modulus, say)")
     try:
         recording = read_recording(data)
+        if recording.particles != built.system.n:
+            raise SceneFitError("data", f"{data} holds {recording.particles} particles; {built.label} builds "
+                                f"{built.system.n}")  # fmt: skip
         recording.on_grid(built.dt)
     except ValueError as exc:  # TrajectoryFileError included
         raise SceneFitError("data", str(exc).removeprefix("trajectory: ")) from None
-    if recording.particles != built.system.n:
-        raise SceneFitError("data", f"{data}: holds {recording.particles} particles; {built.label} builds "
-                            f"{built.system.n}")  # fmt: skip
     build = scene_builder(built.text, built.label, built.base_dir, list(varied))
     try:
         result = fit(build, recording, {k: v.start for k, v in varied.items()},
