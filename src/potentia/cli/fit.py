@@ -38,7 +38,8 @@ def _vary(text: str) -> tuple[str, float | None]:
     key, sep, value = text.partition("=")
     key = key.strip()
     if not key:
-        raise UsageError(f"potentia fit: --vary {text!r}: expected KEY or KEY=START (for example --vary material.young_modulus=1e9)")
+        raise UsageError(f"potentia fit: --vary {text!r}: expected KEY or KEY=START (for example --vary "
+                         "material.young_modulus=1e9)")  # fmt: skip
     if not sep:
         return key, None
     try:
@@ -58,7 +59,8 @@ def cmd_fit(args) -> int:
     if args.data is None:
         raise UsageError("potentia fit: --data FILE is required: the recorded trajectory to fit")
     if not args.vary:
-        raise UsageError("potentia fit: --vary KEY is required: the material key(s) to fit, e.g. --vary material.young_modulus")
+        raise UsageError("potentia fit: --vary KEY is required: the key(s) to fit, e.g. --vary "
+                         "material.young_modulus")  # fmt: skip
     if args.frames is not None and args.frames < 1:
         raise UsageError(f"potentia fit: --frames must be >= 1, got {args.frames}")
     if args.max_simulations < 2:

@@ -1,10 +1,12 @@
 """Fitting the keys of a scene: what ``potentia fit SCENE --data FILE --vary KEY`` runs.
 
 A key is a dotted path of the scene format (:mod:`potentia.scenes.schema`), as ``potentia sweep --vary``
-names them: ``rope.material.young_modulus``, ``hair.material.damping_ratio``. ``material.FIELD`` is short
-for the material of the scene's strands (its ``[hair]`` or ``[rope]``). The keys a fit varies are the
-fields of a strand material that :func:`potentia.gradients` differentiates through (:data:`FIELDS`);
-each trial rebuilds the scene with the trial values written into its TOML, as a sweep's member is built.
+names them: ``rope.material.young_modulus``, ``hair.material.damping_ratio``, ``terms.0.stiffness``.
+``material.FIELD`` is short for the material of the scene's strands (its ``[hair]`` or ``[rope]``). The
+keys a fit varies are those :func:`potentia.gradients` differentiates through: the fields of a strand
+material (:data:`FIELDS`) and the parameters of a ``[[terms]]`` entry that its class lists in
+:attr:`~potentia.Term.parameters`, when the scene gives them as numbers. Each trial rebuilds the scene
+with the trial values written into its TOML, as a sweep's member is built.
 """
 
 from __future__ import annotations
@@ -16,8 +18,9 @@ from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
 
+from .. import terms as term_classes
 from ..scenes import load_scene, scene_from_text
-from ..scenes.schema import MATERIAL, PER_ELEMENT
+from ..scenes.schema import MATERIAL, PER_ELEMENT, SCHEMA
 from ..scenes.strands import MAX_DAMPING_RATIO
 from ..sweep import toml_text
 from ..sweep.members import SweepError, apply, check_key, normalise
@@ -41,13 +44,14 @@ class SceneFitError(ValueError):
 
 @dataclass(frozen=True)
 class Varied:
-    """One key a fit varies: its dotted path, material field, starting value, bounds and unit."""
+    """One key a fit varies: its dotted path, material field or term parameter, starting value, bounds and unit."""
 
     key: str
     field: str
     start: float
     bounds: tuple[float | None, float | None]
     unit: str
+    term: int | None = None  # the index of the [[terms]] entry, for terms.N.NAME
 
 
 def _material_table(data: dict) -> str | None:
@@ -69,13 +73,14 @@ def resolve(key: str, data: dict, label: str, start: float | None = None) -> Var
     Parameters
     ----------
     key : str
-        ``TABLE.material.FIELD`` or ``material.FIELD`` (the material of the scene's strands).
+        ``TABLE.material.FIELD`` or ``material.FIELD`` (the material of the scene's strands), or
+        ``terms.N.NAME`` (a parameter of the scene's [[terms]] #N+1 that :attr:`Term.parameters` lists).
     data : dict
         The scene's parsed TOML (:func:`potentia.sweep.members.normalise`).
     label : str
         The scene, for messages.
     start : float, optional
-        The starting value, in the field's unit; default: the scene's value (or the material's default).
+        The starting value, in the key's unit; default: the scene's value (or the material's default).
 
     Returns
     -------
@@ -84,8 +89,9 @@ def resolve(key: str, data: dict, label: str, start: float | None = None) -> Var
     Raises
     ------
     SceneFitError
-        For a key that names nothing in the scene, one that is not a material field a fit can vary,
-        a table whose strands are not of a material, or a starting value the field cannot take.
+        For a key that names nothing in the scene, one that a fit cannot vary (not a material field or a
+        term's parameter, or not a number), a table whose strands are not of a material, or a starting
+        value the key cannot take.
     """
     parts = key.split(".")
     strands = _material_table(data)
@@ -99,9 +105,12 @@ def resolve(key: str, data: dict, label: str, start: float | None = None) -> Var
         check_key(full, data, label)
     except SweepError as exc:
         raise SceneFitError("vary", f"{key}: {exc}") from None
+    if parts[0] == "terms" and len(parts) == 3:
+        return _term_key(key, full, parts, data, start)
     if len(parts) != 3 or parts[1] != "material" or parts[0] not in STRAND_TABLES or parts[2] not in FIELDS:
         raise SceneFitError("vary", f"{key} cannot be varied by a fit: it varies the fields of a strand material "
-                            f"({', '.join(f'material.{f}' for f in FIELDS)}), whose gradients it has")  # fmt: skip
+                            f"({', '.join(f'material.{f}' for f in FIELDS)}) and the parameters of [[terms]] "
+                            "(terms.N.NAME), whose gradients it has")  # fmt: skip
     if parts[0] != strands:
         why = ("is built from per-element keys, not a material" if parts[0] in data
                else "is not in the scene")  # fmt: skip
@@ -109,9 +118,7 @@ def resolve(key: str, data: dict, label: str, start: float | None = None) -> Var
     fld = MATERIAL[parts[2]]
     if start is None:
         start = data[parts[0]].get("material", {}).get(parts[2], fld.default)
-    if isinstance(start, bool) or not isinstance(start, int | float) or not math.isfinite(start):
-        raise SceneFitError("vary", f"{key}: the starting value must be a finite number, got {start!r}")
-    start = float(start)
+    start = _number(key, start)
     high = MAX_DAMPING_RATIO if parts[2] == "damping_ratio" else None
     low = 0.0 if fld.positive else fld.minimum
     if start <= 0 or (high is not None and start > high):
@@ -121,7 +128,42 @@ def resolve(key: str, data: dict, label: str, start: float | None = None) -> Var
     return Varied(full, parts[2], start, (low, high), fld.unit)
 
 
-def scene_builder(text: str, label: str, base_dir: Path, keys: list[str]) -> Callable[[dict], tuple]:
+def _number(key: str, value) -> float:
+    if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
+        raise SceneFitError("vary", f"{key}: a fit varies a number, and the starting value is {value!r}")
+    return float(value)
+
+
+def _term_key(key: str, full: str, parts: list[str], data: dict, start) -> Varied:
+    """``terms.N.NAME``: a parameter that the class of [[terms]] #N+1 differentiates, with a number to start from."""
+    index, name = int(parts[1]), parts[2]
+    spec = data["terms"][index]
+    cls = getattr(term_classes, spec["type"])
+    if name not in cls.parameters:
+        has = ", ".join(cls.parameters) or "none"
+        raise SceneFitError("vary", f"{key} cannot be varied by a fit: {spec['type']} has no parameter {name!r} to "
+                            f"differentiate (it has {has})")  # fmt: skip
+    if start is None:
+        if name not in spec:
+            raise SceneFitError("vary", f"{key}: the scene does not set it; give a starting value ({key}=START)")
+        start = spec[name]
+    return Varied(full, name, _number(key, start), (None, None), "", term=index)
+
+
+def _scene_terms(system, data: dict) -> list:
+    """The terms of ``system`` that the scene's [[terms]] made, in their order."""
+    specs = data.get("terms", [])
+    sim = data.get("simulation", {})
+    gravity = sim.get("gravity", SCHEMA["simulation"]["gravity"].default)
+    auto = int(any(g != 0 for g in gravity)) + int(sim.get("drag", SCHEMA["simulation"]["drag"].default) > 0)
+    first = len(system.terms) - len(specs) - auto
+    made = list(system.terms[first : first + len(specs)])
+    if [type(t).__name__ for t in made] != [spec["type"] for spec in specs]:
+        raise AssertionError("the scene's [[terms]] are not where the scene puts them in its system")
+    return made
+
+
+def scene_builder(text: str, label: str, base_dir: Path, varied: list[Varied]) -> Callable[[dict], tuple]:
     """``build(values)`` for :func:`potentia.fit`: the scene with each key set to its value, and its targets.
 
     Parameters
@@ -132,14 +174,14 @@ def scene_builder(text: str, label: str, base_dir: Path, keys: list[str]) -> Cal
         The scene, for messages.
     base_dir : Path
         Where its relative files are found.
-    keys : list of str
-        Full dotted keys ``TABLE.material.FIELD`` (:func:`resolve`), the names of the values.
+    varied : list of Varied
+        The keys (:func:`resolve`); their full keys name the values.
 
     Returns
     -------
     callable
-        ``build(values) -> (system, targets)``, ``targets[key] = (material, FIELD)``, the material that
-        built the scene's strands.
+        ``build(values) -> (system, targets)``: ``targets[key]`` is ``(material, FIELD)`` for a material key,
+        the material that built the scene's strands, and ``(term, NAME)`` for a key of [[terms]].
     """
     data = normalise(tomllib.loads(text))
 
@@ -148,8 +190,14 @@ def scene_builder(text: str, label: str, base_dir: Path, keys: list[str]) -> Cal
         for key, value in values.items():
             apply(trial, key, float(value))
         scene = scene_from_text(toml_text.dumps(trial), label=label, base_dir=base_dir)
-        material = strand_material(scene.system)
-        return scene.system, {key: (material, key.rsplit(".", 1)[1]) for key in keys}
+        system = scene.system
+        targets = {}
+        for v in varied:
+            if v.term is None:
+                targets[v.key] = (strand_material(system), v.field)
+            else:
+                targets[v.key] = (_scene_terms(system, trial)[v.term], v.field)
+        return system, targets
 
     return build
 
@@ -219,7 +267,7 @@ def fit_scene(scene: str | Path, data: str | Path, vary: Mapping[str, float | No
         recording.on_grid(built.dt)
     except ValueError as exc:  # TrajectoryFileError included
         raise SceneFitError("data", str(exc).removeprefix("trajectory: ")) from None
-    build = scene_builder(built.text, built.label, built.base_dir, list(varied))
+    build = scene_builder(built.text, built.label, built.base_dir, list(varied.values()))
     try:
         result = fit(build, recording, {k: v.start for k, v in varied.items()},
                      {k: v.bounds for k, v in varied.items()}, dt=built.dt, frames=frames, newton_tol=newton_tol,
