@@ -3,7 +3,8 @@
 Its weight stretches it, and it bounces along its length: the frequency and the amplitude of the bounce
 follow from E (through the segments' stiffness E A / ℓ), its decay from the damping ratio ζ of the
 segments. The time step, 10 µs, resolves the bounce (about 9,000 rad/s), so that the damping is not
-drowned in implicit Euler's own; 100 steps (1 ms) are about one period of it.
+drowned in implicit Euler's own; 60 steps (0.6 ms) are most of one period of it, so that a trial E that
+is 4 times too small (a bounce half as fast) is still on the same slope of the loss.
 """
 
 from __future__ import annotations
@@ -14,8 +15,8 @@ import potentia as pt
 from potentia.io import TrajectoryWriter
 
 POINTS, LENGTH = 16, 0.3  # m
-DT, STEPS, EVERY = 1e-5, 100, 5  # s, steps, steps between frames
-NEWTON_TOL = 1e-6
+DT, STEPS, EVERY = 1e-5, 60, 5  # s, steps, steps between frames
+NEWTON_TOL = 1e-6  # pt.fit's default
 TRUE = {"young_modulus": 3.9e9, "damping_ratio": 0.1}
 START = {"young_modulus": 1e9, "damping_ratio": 0.5}
 

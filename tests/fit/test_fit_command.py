@@ -70,7 +70,7 @@ CASES = {
     ),
     "frames beyond the recording": (
         [*D, "--vary", "material.young_modulus", "--frames", "50"],
-        r"--frames: frames = 50, but .*strand.h5 holds 20 frames after its initial state",
+        r"--frames: frames = 50, but .*strand.h5 holds 12 frames after its initial state",
     ),
     "a bad newton tolerance": (
         [*D, "--vary", "material.young_modulus", "--newton-tol", "2"],

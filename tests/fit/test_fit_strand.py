@@ -54,8 +54,7 @@ def test_potentia_fit_prints_the_same_values(fitted, recorded, tmp_path, capsys)
     path, _ = recorded
     scene = tmp_path / "strand.toml"
     scene.write_text(SCENE)
-    code = main(["fit", str(scene), "--data", str(path), "--quiet", "--newton-tol", repr(NEWTON_TOL),
-                 "--max-simulations", "30", "--vary", f"material.young_modulus={START['young_modulus']!r}",
+    code = main(["fit", str(scene), "--data", str(path), "--quiet", "--max-simulations", "30", "--vary", f"material.young_modulus={START['young_modulus']!r}",
                  "--vary", f"material.damping_ratio={START['damping_ratio']!r}"])  # fmt: skip
     out = capsys.readouterr().out
     assert code == 0, out

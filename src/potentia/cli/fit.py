@@ -6,6 +6,7 @@ import sys
 import tomllib
 from pathlib import Path
 
+from ..fit.simulation import NEWTON_TOL
 from .common import Command, Failure, UsageError
 
 EPILOG = (
@@ -29,8 +30,9 @@ def add_parser(command: Command) -> None:
     p.add_argument("--frames", type=int, metavar="N", help="fit the first N recorded frames (default: all)")
     p.add_argument("--max-simulations", type=int, default=100, metavar="N",
                    help="the most simulations (forward run and adjoint) the fit may take (default: 100)")  # fmt: skip
-    p.add_argument("--newton-tol", type=float, default=1e-10, metavar="TOL",
-                   help="relative residual of each converged backward-Euler step (default: 1e-10)")  # fmt: skip
+    p.add_argument("--newton-tol", type=float, default=NEWTON_TOL, metavar="TOL",
+                   help=f"relative residual of each converged backward-Euler step (default: "
+                   f"{NEWTON_TOL:g})")  # fmt: skip
     p.add_argument("--quiet", action="store_true", help="no line per simulation on stderr")
 
 

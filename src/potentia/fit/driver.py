@@ -14,7 +14,7 @@ from ..simulator import Simulator
 from ..system import ParticleSystem
 from .recording import read_recording
 from .result import FitResult
-from .simulation import Evaluation, Simulation
+from .simulation import NEWTON_TOL, Evaluation, Simulation
 
 #: The scalings of :func:`fit`'s ``scale``.
 SCALES = ("log", "linear")
@@ -112,7 +112,7 @@ def fit(
     frames: int | None = None,
     weights=None,
     scale: str | Mapping[str, str] | None = None,
-    newton_tol: float = 1e-10,
+    newton_tol: float = NEWTON_TOL,
     checkpoint_every: int | None = None,
     max_simulations: int = 100,
     ftol: float = 1e-12,
@@ -172,8 +172,8 @@ def fit(
     scale : {"log", "linear"} or mapping of str -> {"log", "linear"}, optional
         The scaling of every parameter, or of some by name (default: see above).
     newton_tol : float
-        The relative residual each backward-Euler step converges to (default 1e-10), when ``build``
-        returns a system.
+        The relative residual each backward-Euler step converges to, when ``build`` returns a system
+        (default 1e-6, :data:`~potentia.fit.simulation.NEWTON_TOL`, which says why).
     checkpoint_every : int, optional
         Store every this many states of the forward run and recompute the rest in the adjoint
         (:func:`potentia.gradients`), to bound its memory on long recordings.
@@ -218,7 +218,7 @@ def fit(
     ...     system.x[:] = 1.01 * curve  # stretched by 1 %, then let go
     ...     return system, {"E": (material, "young_modulus")}
     >>> system, _ = build({"E": 3.9e9})
-    >>> recorded = pt.Simulator(system, 1e-5, integrator=pt.ImplicitEuler(newton_tol=1e-10)).run(60, 10)
+    >>> recorded = pt.Simulator(system, 1e-5, integrator=pt.ImplicitEuler(newton_tol=1e-6)).run(60, 10)
     >>> result = pt.fit(build, recorded, {"E": 2e9})
     >>> abs(result.values["E"] / 3.9e9 - 1) < 1e-3
     True

@@ -21,12 +21,13 @@ from pathlib import Path
 from .. import terms as term_classes
 from ..scenes import load_scene, scene_from_text
 from ..scenes.schema import MATERIAL, PER_ELEMENT, SCHEMA
-from ..scenes.strands import MAX_DAMPING_RATIO
+from ..scenes.strands import MAX_DAMPING_RATIO, StrandMaterial
 from ..sweep import toml_text
 from ..sweep.members import SweepError, apply, check_key, normalise
 from .driver import fit
 from .recording import read_recording
 from .result import FitResult
+from .simulation import NEWTON_TOL
 
 #: The fields of a strand material a fit may vary: those whose derivatives reach the terms it builds.
 FIELDS = ("young_modulus", "shear_modulus", "damping_ratio", "bend_damping", "density", "radius")
@@ -194,7 +195,7 @@ def scene_builder(text: str, label: str, base_dir: Path, varied: list[Varied]) -
         targets = {}
         for v in varied:
             if v.term is None:
-                targets[v.key] = (strand_material(system), v.field)
+                targets[v.key] = (strand_material(trial, v.key.split(".")[0]), v.field)
             else:
                 targets[v.key] = (_scene_terms(system, trial)[v.term], v.field)
         return system, targets
@@ -202,13 +203,30 @@ def scene_builder(text: str, label: str, base_dir: Path, varied: list[Varied]) -
     return build
 
 
-def strand_material(system):
-    """The :class:`~potentia.StrandMaterial` that built the strands of ``system``."""
-    raise NotImplementedError  # settled with the material chain rule of potentia.gradients
+def strand_material(data: dict, table: str) -> StrandMaterial:
+    """The :class:`~potentia.StrandMaterial` of the scene's ``[table]`` (``hair`` or ``rope``), as the scene makes it.
+
+    The scene builds its own from the same keys; this one is equal to it, which is how
+    :meth:`~potentia.ParticleSystem.derived_parameters` finds the terms it built.
+
+    Parameters
+    ----------
+    data : dict
+        The scene's parsed TOML, normalised.
+    table : str
+        The table whose strands are of the material.
+
+    Returns
+    -------
+    StrandMaterial
+        Of the table's ``material`` keys, the defaults (human hair) for the others.
+    """
+    given = data[table].get("material", {})
+    return StrandMaterial(**{k: float(v) if isinstance(v, int | float) else v for k, v in given.items()})
 
 
 def fit_scene(scene: str | Path, data: str | Path, vary: Mapping[str, float | None], *,
-              frames: int | None = None, newton_tol: float = 1e-10, max_simulations: int = 100,
+              frames: int | None = None, newton_tol: float = NEWTON_TOL, max_simulations: int = 100,
               callback=None) -> tuple[FitResult, dict[str, str]]:  # fmt: skip
     """Fit the material keys ``vary`` of ``scene`` to the motion recorded in ``data``.
 
@@ -224,7 +242,8 @@ def fit_scene(scene: str | Path, data: str | Path, vary: Mapping[str, float | No
     frames : int, optional
         Fit the first ``frames`` recorded frames only (default: all).
     newton_tol : float
-        The relative residual of each converged backward-Euler step (default 1e-10).
+        The relative residual of each converged backward-Euler step (default 1e-6,
+        :data:`~potentia.fit.simulation.NEWTON_TOL`).
     max_simulations : int
         The most simulations the fit may take (default 100).
     callback : callable, optional

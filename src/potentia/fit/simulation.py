@@ -16,6 +16,12 @@ from ..simulator import Simulator
 from ..system import ParticleSystem
 from .recording import Recording
 
+#: The relative residual a fit's backward-Euler steps converge to by default. Newton's residual is measured against
+#: the step's momentum scale, ‖M v0‖ + h ‖f0‖ (:mod:`potentia.integrators.newton`), which is small for a stiff
+#: strand at rest, whose large internal forces cancel: a hair strand hanging still reaches only about 2e-8 in
+#: float64, so a tighter default would refuse the first step of such a fit. 1e-6 leaves the gradients accurate to
+#: about that, well within what L-BFGS-B needs (the strand of the tests refits to 1e-7).
+NEWTON_TOL = 1e-6
 #: The recorded initial positions may differ from the built system's by this fraction of its extent (a float32
 #: file rounds them to 6e-8 of their size).
 INITIAL_TOLERANCE = 1e-6
@@ -45,7 +51,7 @@ class Simulation:
     """
 
     def __init__(self, build: Callable, recording: Recording, *, dt=None, every=None, frames=None, weights=None,
-                 newton_tol: float = 1e-10, checkpoint_every=None) -> None:  # fmt: skip
+                 newton_tol: float = NEWTON_TOL, checkpoint_every=None) -> None:  # fmt: skip
         self.build, self.recording = build, recording
         self._dt, self._every = dt, every
         if frames is not None and (isinstance(frames, bool) or not isinstance(frames, numbers.Integral)
