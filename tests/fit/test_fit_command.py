@@ -158,3 +158,19 @@ def test_a_term_parameter_that_cannot_be_varied(tmp_path, capsys, monkeypatch):
                          ("terms.1.stiffness", r"'terms.1.stiffness' names no key of bob.toml")):  # fmt: skip
         assert main(["fit", "bob.toml", "--data", "bob.h5", "--vary", key]) == 2
         assert re.search(pattern, capsys.readouterr().err)
+
+
+def test_a_fit_that_stops_before_converging_prints_its_table_and_fails(tmp_path, capsys, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "bob.toml").write_text(BOB)
+    assert main(["run", "bob.toml", "--out", ".", "--no-preview", "--quiet"]) == 0
+    capsys.readouterr()
+    code = main(["fit", "bob.toml", "--data", "bob.h5", "--vary", "terms.0.stiffness=10", "--max-simulations", "2",
+                 "--quiet"])  # fmt: skip
+    captured = capsys.readouterr()
+    assert code == 1
+    assert captured.out.startswith("fit did not converge after 2 simulations")
+    assert re.search(r"^\s+terms\.0\.stiffness\s+10\s+\S+", captured.out, re.MULTILINE)
+    assert (
+        captured.err.count("\n") == 1 and "the fit stopped before converging (STOP: max_simulations = 2" in captured.err
+    )

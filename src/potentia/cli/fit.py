@@ -17,7 +17,13 @@ EPILOG = (
 
 
 def add_parser(command: Command) -> None:
-    """Add the ``fit`` command; ``command(name, help, epilog)`` makes a subparser as the other commands do."""
+    """Add the ``fit`` command.
+
+    Parameters
+    ----------
+    command : callable
+        ``command(name, help, epilog)``: a subparser, as :func:`potentia.cli.build_parser` makes them.
+    """
     p = command("fit", "fit material keys of a scene to a recorded motion (L-BFGS-B on exact adjoint gradients)",
                 EPILOG)  # fmt: skip
     p.add_argument("scene", help="a built-in scene name or a .toml file; its [simulation] dt is the fit's step")
@@ -54,7 +60,25 @@ def _vary(text: str) -> tuple[str, float | None]:
 
 
 def cmd_fit(args) -> int:
-    """Run the fit and print its table; exit 0 when it converged, 1 when it stopped before."""
+    """Run the fit and print its table.
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        The parsed command line.
+
+    Returns
+    -------
+    int
+        0 when the fit converged.
+
+    Raises
+    ------
+    UsageError
+        For bad input (exit code 2), naming the argument.
+    Failure
+        When a simulation fails or the fit stops before converging (exit code 1, after its table).
+    """
     from ..errors import SimulationError
     from ..fit.scene import SceneFitError, fit_scene
 

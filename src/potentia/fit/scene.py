@@ -36,7 +36,15 @@ STRAND_TABLES = ("hair", "rope")
 
 
 class SceneFitError(ValueError):
-    """A ``potentia fit`` that cannot run as asked; ``argument`` is what is wrong: "vary", "data" or "scene"."""
+    """A ``potentia fit`` that cannot run as asked.
+
+    Parameters
+    ----------
+    argument : str
+        What is wrong: ``"vary"``, ``"data"``, ``"frames"`` or ``"scene"``.
+    message : str
+        The one-line message.
+    """
 
     def __init__(self, argument: str, message: str) -> None:
         super().__init__(message)
@@ -45,7 +53,23 @@ class SceneFitError(ValueError):
 
 @dataclass(frozen=True)
 class Varied:
-    """One key a fit varies: its dotted path, material field or term parameter, starting value, bounds and unit."""
+    """One key a fit varies.
+
+    Attributes
+    ----------
+    key : str
+        Its full dotted path (``rope.material.young_modulus``, ``terms.0.stiffness``).
+    field : str
+        The material field or the term's parameter it sets.
+    start : float
+        The value the fit starts from, in the key's unit.
+    bounds : (float or None, float or None)
+        Its bounds (None: unbounded).
+    unit : str
+        Its unit ("Pa"; "" where the scene format gives none).
+    term : int or None
+        The index of the [[terms]] entry, for ``terms.N.NAME``; None for a material's field.
+    """
 
     key: str
     field: str
@@ -86,6 +110,7 @@ def resolve(key: str, data: dict, label: str, start: float | None = None) -> Var
     Returns
     -------
     Varied
+        The full key, its field, start, bounds and unit.
 
     Raises
     ------

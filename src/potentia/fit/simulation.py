@@ -29,7 +29,15 @@ INITIAL_TOLERANCE = 1e-6
 
 @dataclass(frozen=True)
 class Evaluation:
-    """The loss L (m²) of one simulation and ∂L/∂θ per parameter name."""
+    """What one simulation found.
+
+    Attributes
+    ----------
+    loss : float
+        L (m²), the :class:`~potentia.PositionLoss` of the run against the recording.
+    gradient : dict of str -> float or ndarray
+        ∂L/∂θ per parameter name (m² per unit of the parameter).
+    """
 
     loss: float
     gradient: dict
@@ -48,6 +56,30 @@ class Simulation:
 
     The first run settles the time step and frame interval and checks the recording against the system:
     the same particles, the recorded initial positions, frames a whole number of steps apart.
+
+    Parameters
+    ----------
+    build : callable
+        ``build(values) -> (system or simulator, targets)``, as :func:`potentia.fit` takes it.
+    recording : Recording
+        The recorded motion.
+    dt : float, optional
+        Time step (s); default the simulator's, else the recording's.
+    every : int, optional
+        Steps between frames; default from the frame times.
+    frames : int, optional
+        Fit the first ``frames`` frames after the initial state only.
+    weights : (n,) array_like, optional
+        w_i >= 0 per particle (default 1 each).
+    newton_tol : float
+        The relative residual of each converged step, for a system that build returns.
+    checkpoint_every : int, optional
+        As for :func:`potentia.gradients`.
+
+    Raises
+    ------
+    ValueError
+        For ``frames`` or ``newton_tol`` that cannot be used.
     """
 
     def __init__(self, build: Callable, recording: Recording, *, dt=None, every=None, frames=None, weights=None,
@@ -113,12 +145,44 @@ class Simulation:
         self.targets = rec.positions[1:]
 
     def rms(self, loss: float) -> float:
-        """√(L / (K Σ w_i)) over the particles that move (m)."""
+        """The root-mean-square distance of a loss.
+
+        Parameters
+        ----------
+        loss : float
+            L (m²).
+
+        Returns
+        -------
+        float
+            √(L / (K Σ w_i)) over the K frames and the particles that move (m).
+        """
         count = self.frames * self._moving
         return float(np.sqrt(loss / count)) if count > 0 else 0.0
 
     def run(self, values: dict, number: int) -> Evaluation:
-        """The loss and gradient at ``values``; ``number`` counts the simulations, for messages."""
+        """The loss and its gradient at ``values``: one forward run over the recording and its adjoint.
+
+        Parameters
+        ----------
+        values : dict of str -> float or ndarray
+            The trial value of each parameter.
+        number : int
+            Which simulation of the fit this is (1-based), for messages.
+
+        Returns
+        -------
+        Evaluation
+            L (m²) and ∂L/∂θ per parameter.
+
+        Raises
+        ------
+        ValueError
+            For a build that does not return a system and a target per parameter, a target that cannot be
+            differentiated, or a recording that does not match the system.
+        SimulationError
+            When a step of the run fails, naming the simulation and its values.
+        """
         built = self.build(dict(values))
         if not (isinstance(built, tuple) and len(built) == 2):
             raise ValueError(f"build must return (system, targets), got {type(built).__name__}")
