@@ -21,6 +21,7 @@ def files(tmp_path_factory):
         'material = { young_modulus = 3900000000.0, damping_ratio = 0.1 }', "stiffness = 1000.0"))  # fmt: skip
     (folder / "moved.toml").write_text(SCENE.replace("end = [0.0, 0.0, -0.3]", "end = [0.0, 0.0, -0.31]"))
     (folder / "text.h5").write_text("not a trajectory")
+    (folder / "sag_free.toml").write_text("[hair]\nstrands = 2\npoints = 8\nsag_free = true\n")
     record(folder / "strand.h5")
     return folder
 
@@ -97,6 +98,8 @@ SCENES = {
     "per_element.toml": r"--vary material.young_modulus: .*per_element.toml has no strands of a material",
     "moved.toml": r"--data: the first frame of .*strand.h5 is not the initial state build makes \(particle 15 is ",
     "missing.toml": r"missing.toml: no such scene file",
+    "sag_free.toml": r"--vary material.young_modulus cannot be varied by a fit: the scene's \[hair\] sag_free rest "
+    r"shape depends on it",
 }
 
 

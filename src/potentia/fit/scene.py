@@ -21,7 +21,7 @@ from pathlib import Path
 from .. import terms as term_classes
 from ..scenes import load_scene, scene_from_text
 from ..scenes.schema import MATERIAL, PER_ELEMENT, SCHEMA
-from ..scenes.strands import MAX_DAMPING_RATIO, StrandMaterial
+from ..scenes.strands import BALANCED_FIELDS, MAX_DAMPING_RATIO, StrandMaterial
 from ..sweep import toml_text
 from ..sweep.members import SweepError, apply, check_key, normalise
 from .driver import fit
@@ -116,8 +116,8 @@ def resolve(key: str, data: dict, label: str, start: float | None = None) -> Var
     ------
     SceneFitError
         For a key that names nothing in the scene, one that a fit cannot vary (not a material field or a
-        term's parameter, or not a number), a table whose strands are not of a material, or a starting
-        value the key cannot take.
+        term's parameter, not a number, or a field a sag_free rest shape depends on), a table whose strands
+        are not of a material, or a starting value the key cannot take.
     """
     parts = key.split(".")
     strands = _material_table(data)
@@ -141,6 +141,9 @@ def resolve(key: str, data: dict, label: str, start: float | None = None) -> Var
         why = ("is built from per-element keys, not a material" if parts[0] in data
                else "is not in the scene")  # fmt: skip
         raise SceneFitError("vary", f"{key}: the scene's [{parts[0]}] {why}, so it has no {parts[2]} to vary")
+    if data[parts[0]].get("sag_free") is True and parts[2] in BALANCED_FIELDS:
+        raise SceneFitError("vary", f"{key} cannot be varied by a fit: the scene's [{parts[0]}] sag_free rest shape "
+                            "depends on it through a static balance whose derivative is not provided")  # fmt: skip
     fld = MATERIAL[parts[2]]
     if start is None:
         start = data[parts[0]].get("material", {}).get(parts[2], fld.default)
@@ -322,5 +325,5 @@ def fit_scene(scene: str | Path, data: str | Path, vary: Mapping[str, float | No
             raise SceneFitError("data", text.removeprefix("trajectory: ")) from None
         if text.startswith("frames"):
             raise SceneFitError("frames", text) from None
-        raise
+        raise SceneFitError("vary", text) from None  # a key whose target cannot be differentiated, say
     return result, {k: v.unit for k, v in varied.items()}
