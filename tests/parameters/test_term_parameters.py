@@ -7,7 +7,7 @@ import pytest
 import trimesh
 
 import potentia as pt
-from potentia.terms.parameters import contract, parameter_jacobian
+from potentia.terms.parameters import contract, contract_masses, parameter_jacobian
 
 S, P = 3, 7  # strands x points
 ROOTS = np.arange(0, S * P, P)
@@ -57,6 +57,13 @@ TERMS = {
     "MeshCollider": lambda x, p, t, s: pt.MeshCollider(_ball(), 200.0, 0.3, cell_size=0.004),
     "LennardJones": lambda x, p, t, s: pt.LennardJones(1e-6, 0.01, cutoff=0.03, exclude=p),
     "shifted LennardJones": lambda x, p, t, s: pt.LennardJones(1e-6, 0.012, cutoff=0.03, shift=True, skin=0.01),
+    "Wind": lambda x, p, t, s: pt.Wind([0.5, 0.2, 0.0], np.linspace(1e-5, 3e-5, len(x))),
+    "gusty Wind": lambda x, p, t, s: pt.Wind([0.5, 0.2, 0.0], 2e-5, gust=pt.Gust(1.0, 0.05, 0.5, seed=3)),
+    "HairInteraction": lambda x, p, t, s: pt.HairInteraction(0.02, 0.1, 1e-3),
+    "AllPairsPowerLaw": lambda x, p, t, s: pt.AllPairsPowerLaw(-1.0, -1e-6, np.linspace(1.0, 2.0, len(x))),
+    "Constraint": lambda x, p, t, s: pt.Constraint(
+        p[:4], lambda q: np.sqrt(np.sum((q[:, 0] - q[:, 1]) ** 2, axis=-1)) - 0.015, np.linspace(3, 5, 4), 0.01
+    ),
     "ElasticRod": lambda x, p, t, s: pt.ElasticRod(
         s, pt.StrandMaterial(radius=1e-3), rest=_bent(x), straight_radius=1.0
     ),
@@ -113,7 +120,7 @@ def test_set_parameter_round_trip(name):
 
 
 #: Terms that couple the strands to each other: the strand solver declines them.
-ACROSS_STRANDS = {"LennardJones", "shifted LennardJones"}
+ACROSS_STRANDS = {"LennardJones", "shifted LennardJones", "AllPairsPowerLaw"}
 
 
 @pytest.mark.parametrize(
@@ -197,6 +204,13 @@ def test_gravity_mass_derivatives_match_rebuilt_systems():
         np.testing.assert_allclose(exact, numeric, rtol=1e-8, atol=1e-8)
 
 
+def test_the_masses_contraction_sums_the_terms_that_read_them():
+    s, gravity = _system("Gravity", 1)
+    s.add(pt.Gravity((0.0, 1.0, 0.0)))
+    w = np.random.default_rng(1).normal(size=s.x.shape)
+    np.testing.assert_allclose(contract_masses(s.terms, s.x, s.v, w), w @ np.array([0.3, 0.8, -9.81]), rtol=1e-14)
+
+
 def test_terms_that_do_not_read_masses_have_no_mass_derivatives():
     s, term = _system("Spring", 1)
     assert not term.uses_masses
@@ -233,7 +247,18 @@ def test_bad_values_are_refused_in_one_line(values, message):
     np.testing.assert_array_equal(term.get_parameter("stiffness"), before)  # nothing changed
 
 
-def test_a_scalar_parameter_takes_a_number():
+def test_a_scalar_parameter_is_named_without_an_index():
+    s, term = _system("LennardJones", 1)
+    with pytest.raises(ValueError, match=r"^LennardJones: sigma = 0 must be > 0$"):
+        term.set_parameter("sigma", 0.0)
+    with pytest.raises(ValueError, match=r"^LennardJones: epsilon = inf is not finite$"):
+        term.set_parameter("epsilon", np.inf)
+    s, term = _system("Sphere", 1)
+    with pytest.raises(ValueError, match=r"^Sphere: damping = -1 must be >= 0$"):
+        term.set_parameter("damping", -1.0)
+
+
+def test_a_vector_parameter_takes_no_number():
     s, term = _system("Gravity", 1)
     with pytest.raises(ValueError, match=r"^Gravity: acceleration must have shape \(3,\)"):
         term.set_parameter("acceleration", 9.81)
@@ -262,3 +287,17 @@ def test_a_user_term_listing_a_parameter_is_told_what_to_override():
 def test_a_parameter_unknown_before_the_system_is_said_so():
     with pytest.raises(ValueError, match=r"^Drag: coefficient is not known until the term is added to a system$"):
         pt.Drag(0.1).get_parameter("coefficient")
+
+
+def test_mass_derivatives_that_are_not_provided_are_refused_in_one_line():
+    s, term = _system("HairInteraction", 1)
+    assert term.uses_masses
+    with pytest.raises(NotImplementedError, match=r"^HairInteraction: the derivatives of its forces with respect to the "
+                                                  r"masses .* are not provided; [^\n]*$"):  # fmt: skip
+        term.mass_derivatives(s.x, s.v)
+
+    class Heavy(pt.Term):
+        uses_masses = True
+
+    with pytest.raises(NotImplementedError, match="declares uses_masses but does not override mass_derivatives"):
+        Heavy().mass_derivatives(s.x, s.v)

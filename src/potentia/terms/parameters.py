@@ -38,12 +38,14 @@ __all__ = [
     "Derivation",
     "PenaltyCoefficients",
     "contract",
+    "contract_masses",
     "derived_parameters",
     "derivatives_doc",
     "element_forces",
     "parameter_jacobian",
     "per_particle",
     "setter_doc",
+    "componentwise",
     "validated",
     "whole",
 ]
@@ -58,7 +60,7 @@ class Derivation:
     collects them, so that a gradient with respect to ``(material, "young_modulus")`` follows by the chain rule
     from the gradients with respect to the terms' parameters and the masses.
 
-    Attributes
+    Parameters
     ----------
     source : object
         The object whose field it is (a :class:`~potentia.StrandMaterial`).
@@ -78,6 +80,10 @@ class Derivation:
     name: str
     derivative: np.ndarray | None
     refused: str = ""
+
+
+#: The layout of a scalar parameter's elements, for :func:`derivatives_doc`: one row, every particle (:func:`whole`).
+SCALAR = ("(1, n) int64", "Every particle (the parameter is a scalar).")
 
 
 def derived_parameters(terms, source, field: str) -> list[tuple[Term | None, str, np.ndarray]]:
@@ -216,7 +222,7 @@ def element_forces(elements: np.ndarray, x: np.ndarray, v: np.ndarray, add: Call
     Returns
     -------
     (m, q, 3) float64
-        out[e, α] = the force (N) of element e on its particle elements[e, α].
+        The force (N) of element e on its particle elements[e, α], at [e, α].
     """
     elements = np.asarray(elements, dtype=np.int64)
     m, q = elements.shape
@@ -250,6 +256,28 @@ def whole(f: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """
     n = f.shape[0]
     return np.arange(n, dtype=np.int64)[None], np.ascontiguousarray(f, dtype=np.float64)[None]
+
+
+def componentwise(scale: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The layout of a uniform vector parameter g (3,) whose force is f_i = s_i g + ...: ∂f_i/∂g_a = s_i e_a.
+
+    Parameters
+    ----------
+    scale : (n,) float64
+        s_i of every particle (a mass for gravity's g, a drag coefficient for the wind's w0).
+
+    Returns
+    -------
+    elements : (3, n) int64
+        Every particle, for each component of g.
+    D : (3, n, 3) float64
+        D[a, i] = s_i e_a.
+    """
+    n = scale.shape[0]
+    D = np.zeros((3, n, 3))
+    for a in range(3):
+        D[a, :, a] = scale
+    return np.broadcast_to(np.arange(n, dtype=np.int64), (3, n)).copy(), D
 
 
 def per_particle(f: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -306,7 +334,9 @@ def validated(term: Term, name: str, values, *, signed: bool = False, positive: 
         raise ValueError(f"{what} must be numbers of shape {shape}: {' '.join(str(exc).split())}") from None
     if arr.shape != shape:
         raise ValueError(f"{what} must have shape {shape} (as get_parameter gives it), got {arr.shape}")
-    flat = check.coefficient(arr.reshape(-1), what, arr.size, signed=signed, positive=positive)
+    flat = check.coefficient(
+        arr if arr.ndim == 0 else arr.reshape(-1), what, arr.size, signed=signed, positive=positive
+    )  # a scalar is named without an index
     return flat.reshape(shape).copy()  # C-contiguous (np.ascontiguousarray would make a scalar 1-d)
 
 
@@ -372,10 +402,50 @@ def contract(term: Term, name: str, x: np.ndarray, v: np.ndarray, w: np.ndarray)
         If the term has no parameter ``name``, or its derivatives are not shaped as the protocol says.
     """
     elements, D = _checked(term, name, x, v)
+    return _contracted(elements, D, w).reshape(term.get_parameter(name).shape)
+
+
+def contract_masses(terms, x: np.ndarray, v: np.ndarray, w: np.ndarray) -> np.ndarray:
+    """wᵀ ∂f/∂m: the forces' part of a gradient with respect to the masses, summed over the terms that read them.
+
+    The terms with ``uses_masses`` (:class:`~potentia.Gravity`: ∂f_i/∂m_i = g) through their
+    :meth:`~potentia.Term.mass_derivatives`; the masses' part in the equations of motion (M a = f) is the
+    caller's.
+
+    Parameters
+    ----------
+    terms : list of Term
+        The terms (a system's ``terms``).
+    x : (n, 3) float64
+        Positions (m).
+    v : (n, 3) float64
+        Velocities (m/s).
+    w : (n, 3) float64
+        The vector to contract with.
+
+    Returns
+    -------
+    (n,) float64
+        Σ_terms wᵀ ∂f/∂m_j for every particle j.
+
+    Raises
+    ------
+    NotImplementedError
+        If a term reads the masses and does not provide their derivatives (:class:`~potentia.HairInteraction`).
+    """
+    out = np.zeros(x.shape[0])
+    for t in terms:
+        if t.uses_masses:
+            out += _contracted(*t.mass_derivatives(x, v), w)
+    return out
+
+
+def _contracted(elements: np.ndarray, D: np.ndarray, w) -> np.ndarray:
+    """Σ_α w[elements[e, α]] · D[e, α] for every row e, (p,); negative indices add nothing."""
     w = np.asarray(w, dtype=np.float64).reshape(-1, 3)
+    elements = np.asarray(elements, dtype=np.int64)
     wg = np.where((elements >= 0)[..., None], w[np.maximum(elements, 0)], 0.0)
-    out = np.einsum("eqa,eqa->e", wg, D)
-    return out.reshape(term.get_parameter(name).shape)
+    return np.einsum("eqa,eqa->e", wg, np.asarray(D, dtype=np.float64))
 
 
 def _checked(term: Term, name: str, x: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -407,7 +477,7 @@ class PenaltyCoefficients:
         While C < 0, ∂f/∂ks = −C ∇C and ∂f/∂kd = −Ċ ∇C (Ċ the normal velocity relative to the surface);
         zero elsewhere (note §5, one-sided).""",
         ('name : {"stiffness", "damping"}', "ks (N/m) or kd (N s/m), scalars."),
-        ("(1, n) int64", "Every particle (the parameter is a scalar)."),
+        SCALAR,
         ("(1, n, 3) float64", "∂f_i/∂θ (m or m/s)."),
     )
     def parameter_derivatives(self, name: str, x: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
