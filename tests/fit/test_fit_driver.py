@@ -113,7 +113,14 @@ def _bad_build(returned):
         ({"build": lambda v: chain(v["m"])[0]}, r"build must return \(system, targets\), got ParticleSystem"),
         ({"build": lambda v: (None, {})}, r"build must return a potentia.ParticleSystem or Simulator"),
         ({"build": lambda v: (chain(v["m"])[0], {})}, r"build returned no target for the parameter 'm'"),
-        ({"build": lambda v: (chain(v["m"])[0], {"m": "mass"})}, r'a name must be "positions", "velocities"'),
+        (
+            {"build": lambda v: (chain(v["m"])[0], {"m": "mass"})},
+            r"parameters\['m'\]: its target 'mass': a name must be \"positions\", \"velocities\"",
+        ),
+        (
+            {"build": lambda v: (chain(v["m"])[0], {"m": (pt.StrandMaterial(), "young_modulus")})},
+            r"parameters\['m'\]: its target \(StrandMaterial, 'young_modulus'\): .*no term of the system was made ",
+        ),
         (
             {"build": lambda v: (chain(1.0)[0], {"m": "masses"})},
             r"parameters\['m'\] is a scalar, but its target "

@@ -9,9 +9,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..adjoint import PositionLoss, value_and_gradients
+from ..adjoint.parameters import resolve
 from ..errors import SimulationError
 from ..integrators import ImplicitEuler
-from ..scenes.strands import StrandMaterial
 from ..simulator import Simulator
 from ..system import ParticleSystem
 from .recording import Recording
@@ -211,6 +211,12 @@ class Simulation:
                 owners.append(name)
         if not self.frames:
             self._settle(system, simulator, [t for t in flat if isinstance(t, str)])
+            for name, target in zip(owners, flat, strict=True):  # each refusal names the fit's parameter
+                try:
+                    resolve(system, [target])
+                except ValueError as exc:
+                    raise ValueError(f"parameters[{name!r}]: its target " + str(exc).removeprefix(
+                        "gradients: parameters[0] = ")) from None  # fmt: skip
         if simulator is None:
             simulator = Simulator(system, self.dt, integrator=ImplicitEuler(newton_tol=self.newton_tol))
         elif simulator.dt != self.dt:
@@ -218,58 +224,19 @@ class Simulation:
         if system.n != self.recording.particles:
             raise ValueError(f"build made {system.n} particles at {values}; the recording holds "
                              f"{self.recording.particles}")  # fmt: skip
-        specs, uses = _expanded(owners, flat, system)
         loss = PositionLoss(self.targets, self.every, self.weights)
         try:
-            value, grads = value_and_gradients(simulator, self.frames * self.every, loss, specs,
+            value, grads = value_and_gradients(simulator, self.frames * self.every, loss, flat,
                                                checkpoint_every=self.checkpoint_every)  # fmt: skip
         except SimulationError as exc:
             shown = ", ".join(f"{k} = {np.asarray(v).tolist()!r}" for k, v in values.items())
             raise SimulationError(f"fit: simulation {number} ({shown}) failed: {exc}", exc.step, exc.time,
                                   exc.cause) from None  # fmt: skip
-        grads = [np.asarray(g, dtype=np.float64) for g in grads]
         out: dict[str, np.ndarray] = {}
-        for name, target, use in zip(owners, flat, uses, strict=True):
-            if isinstance(use, int):
-                g = _chained(name, values[name], target, grads[use], system)
-            else:  # a material's field: Σ ⟨∂L/∂θ, dθ/d(field)⟩ over the parameters it sets
-                g = np.asarray(sum(float(np.sum(grads[j] * d)) for j, d in use))
-                g = _chained(name, values[name], target, g, system)
+        for name, target, g in zip(owners, flat, grads, strict=True):
+            g = _chained(name, values[name], target, np.asarray(g, dtype=np.float64), system)
             out[name] = out[name] + g if name in out else g
         return Evaluation(float(value), {k: float(v) if v.ndim == 0 else v for k, v in out.items()})
-
-
-def _expanded(owners: list[str], targets: list, system: ParticleSystem) -> tuple[list, list]:
-    """The parameters to ask :func:`potentia.gradients` for, each once, and how each target reads its gradient.
-
-    A target that gradients takes as it is reads entry ``use`` (an int) of the list; a material's field,
-    ``(material, field)``, reads a list of (entry, dθ/d(field)) over the terms' parameters and the masses
-    that the field sets (:meth:`~potentia.ParticleSystem.derived_parameters`), by the chain rule.
-    """
-    specs: list = []
-    index: dict = {}
-
-    def entry(spec) -> int:
-        key = spec if isinstance(spec, str) else (id(spec[0]), spec[1]) if isinstance(spec, tuple) else id(spec)
-        if key not in index:
-            index[key] = len(specs)
-            specs.append(spec)
-        return index[key]
-
-    uses: list = []
-    for name, target in zip(owners, targets, strict=True):
-        if isinstance(target, tuple) and len(target) == 2 and isinstance(target[0], StrandMaterial):
-            material, field = target
-            try:
-                derived = system.derived_parameters(material, field)
-            except ValueError as exc:
-                raise ValueError(f"parameters[{name!r}]: its target {_describe(target)}: "
-                                 f"{str(exc).removeprefix('derived_parameters: ')}") from None  # fmt: skip
-            uses.append([(entry("masses" if term is None else (term, pname)), np.asarray(d, dtype=np.float64))
-                         for term, pname, d in derived])  # fmt: skip
-        else:
-            uses.append(entry(target))
-    return specs, uses
 
 
 def _chained(name: str, value, target, gradient: np.ndarray, system: ParticleSystem) -> np.ndarray:
