@@ -1,4 +1,4 @@
-"""``potentia fit``: the material keys of a scene fitted to a recorded motion, printed as a table."""
+"""``potentia fit``: the material fields and term parameters of a scene fitted to a recorded motion, as a table."""
 
 from __future__ import annotations
 
@@ -13,6 +13,7 @@ EPILOG = (
     "  potentia fit strand.toml --data recorded.h5 --vary material.young_modulus --vary material.damping_ratio\n"
     "  potentia fit strand.toml --data recorded.h5 --vary material.young_modulus=1e9 --max-simulations 50\n"
     "  potentia fit hair --data out/hair.h5 --vary hair.material.bend_damping=0.01 --frames 20\n"
+    "  potentia fit bob.toml --data out/bob.h5 --vary terms.0.stiffness=10 --vary terms.0.damping=1\n"
 )
 
 
@@ -24,15 +25,15 @@ def add_parser(command: Command) -> None:
     command : callable
         ``command(name, help, epilog)``: a subparser, as :func:`potentia.cli.build_parser` makes them.
     """
-    p = command("fit", "fit material keys of a scene to a recorded motion (L-BFGS-B on exact adjoint gradients)",
+    p = command("fit", "fit a scene's material and term parameters to a recorded motion (L-BFGS-B, exact gradients)",
                 EPILOG)  # fmt: skip
     p.add_argument("scene", help="a built-in scene name or a .toml file; its [simulation] dt is the fit's step")
     p.add_argument("--data", type=Path, metavar="FILE", help="the recorded trajectory (H5MD, as potentia run "
                    "writes it) whose first frame is the scene's initial state (required)")  # fmt: skip
     p.add_argument("--vary", action="append", default=[], metavar="KEY[=START]",
-                   help="a material key to fit: material.young_modulus, material.damping_ratio, ... (or "
-                   "hair.material.FIELD, rope.material.FIELD), starting from START (default: the scene's "
-                   "value)")  # fmt: skip
+                   help="a key to fit: material.young_modulus, material.damping_ratio, ... (or "
+                   "hair.material.FIELD, rope.material.FIELD), or terms.N.NAME (a parameter of [[terms]] #N+1), "
+                   "starting from START (default: the scene's value)")  # fmt: skip
     p.add_argument("--frames", type=int, metavar="N", help="fit the first N recorded frames (default: all)")
     p.add_argument("--max-simulations", type=int, default=100, metavar="N",
                    help="the most simulations (forward run and adjoint) the fit may take (default: 100)")  # fmt: skip
