@@ -143,11 +143,43 @@ def test_bad_input_is_one_line_naming_it(recorded, kwargs, message):
     assert "\n" not in str(info.value)
 
 
-def test_a_failing_simulation_names_its_values(recorded):
-    def stiff(values):
-        s = pt.ParticleSystem(X0, masses=values["m"], fixed=[0])
-        s.add(pt.Spring([[0, 1], [1, 2]], stiffness=40.0, damping=0.5, rest_length=1.0))
-        return pt.Simulator(s, DT, integrator=pt.ImplicitEuler(newton_tol=1e-15, max_newton=1)), {"m": "masses"}
+class _Poison(pt.Term):
+    """Forces that are not numbers: a step of a system with it fails."""
 
-    with pytest.raises(pt.SimulationError, match=r"fit: simulation \d+ \(m = [0-9.e-]+\) failed: step \d+ .*Newton"):
-        pt.fit(stiff, recorded, {"m": 0.5})
+    has_potential = False
+
+    def energy(self, x, v):
+        return 0.0
+
+    def add_forces(self, x, v, f):
+        f += np.nan
+
+
+def test_a_trial_simulation_that_fails_is_stepped_back_from(recorded):
+    """The second simulation fails (whatever its value): L-BFGS-B backs off it and the fit still converges."""
+    calls = []
+
+    def build_failing_once(values):
+        calls.append(values["m"])
+        s, _ = chain(values["m"])
+        if len(calls) == 2:
+            s.add(_Poison())
+        return s, {"m": "masses"}
+
+    seen = []
+    result = pt.fit(build_failing_once, recorded, {"m": 0.5}, callback=lambda k, v, loss: seen.append(loss))
+    assert result.converged, result.message
+    assert result.values["m"] == pytest.approx(0.2, rel=1e-6)
+    assert len(result.failed) == 1 and result.failed[0].startswith("fit: simulation 2 (m = ")
+    assert np.isnan(result.history[1]) and np.isnan(seen[1]) and result.simulations == len(calls)
+    assert "1 trial simulation(s) failed and were stepped back from; the first: fit: simulation 2" in str(result)
+
+
+def test_a_failing_first_simulation_is_raised(recorded):
+    def poisoned(values):
+        s, _ = chain(values["m"])
+        s.add(_Poison())
+        return s, {"m": "masses"}
+
+    with pytest.raises(pt.SimulationError, match=r"fit: simulation 1 \(m = 0.5\) failed: step 1 "):
+        pt.fit(poisoned, recorded, {"m": 0.5})

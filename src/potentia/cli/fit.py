@@ -103,7 +103,8 @@ def cmd_fit(args) -> int:
 
     def echo(simulation: int, values: dict, loss: float) -> None:
         shown = ", ".join(f"{k.rsplit('.', 1)[1]} = {v:.6g}" for k, v in values.items())
-        print(f"  simulation {simulation}: {shown}: loss {loss:.6g} m²", file=sys.stderr, flush=True)
+        outcome = "failed" if loss != loss else f"loss {loss:.6g} m²"  # NaN: the simulation failed
+        print(f"  simulation {simulation}: {shown}: {outcome}", file=sys.stderr, flush=True)
 
     try:
         result, units = fit_scene(args.scene, args.data, vary, frames=args.frames, newton_tol=args.newton_tol,

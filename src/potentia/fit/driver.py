@@ -10,6 +10,7 @@ from typing import Any
 
 import numpy as np
 
+from ..errors import SimulationError
 from ..simulator import Simulator
 from ..system import ParticleSystem
 from .recording import read_recording
@@ -185,7 +186,7 @@ def fit(
         L-BFGS-B stops when every projected component of ∂(L/L₀)/∂u is below this (default 1e-8).
     callback : callable, optional
         ``callback(simulation, values, loss)`` after each simulation (1-based count, the values it ran
-        with, its loss L in m²).
+        with, its loss L in m², NaN for one that failed).
 
     Returns
     -------
@@ -201,7 +202,10 @@ def fit(
         value whose shape is not its target's; for a recording whose particles, initial state or frame
         interval do not match the system (each naming the argument).
     SimulationError
-        When a simulation fails (a step that does not converge at some trial values), naming the values.
+        When the simulation at the initial values fails, naming them. A trial simulation that fails later
+        (a step that does not converge at values the line search tried) is stepped back from: L-BFGS-B sees
+        a loss above every one seen, rising away from the best point, and the failure is kept in
+        :attr:`FitResult.failed`.
     TrajectoryFileError
         When ``trajectory`` is a file that cannot be read.
 
@@ -260,7 +264,16 @@ def fit(
         if done is None:  # L-BFGS-B asks again for the point it starts from: that simulation is done already
             if len(history) >= max_simulations:
                 raise _Budget
-            done = simulation.run(values, len(history) + 1)
+            try:
+                done = simulation.run(values, len(history) + 1)
+            except SimulationError as exc:
+                if not evaluations:  # the initial values themselves: nothing to step back to
+                    raise
+                failed.append(str(exc))
+                history.append(math.nan)
+                if callback is not None:
+                    callback(len(history), values, math.nan)
+                return _wall(u)
             evaluations[u.tobytes()] = done
             history.append(done.loss)
             if callback is not None:
@@ -271,6 +284,16 @@ def fit(
         du = np.concatenate([p.chain(values[p.name], done.gradient[p.name]) for p in specs])
         return done.loss * scale_by, du * scale_by
 
+    def _wall(u: np.ndarray) -> tuple[float, np.ndarray]:
+        """A trial whose simulation failed: a value above every one seen, rising away from the best point."""
+        best = min(evaluations, key=lambda k: evaluations[k].loss)
+        scale_by = 1.0 / reference[0] if reference[0] > 0 else 1.0
+        high = 10.0 * max(1.0, max(e.loss for e in evaluations.values()) * scale_by)
+        d = u - np.frombuffer(best)
+        r2 = float(d @ d)
+        return high, (2.0 * high / r2) * d if r2 > 0 else np.zeros_like(u)
+
+    failed: list[str] = []
     u0 = np.zeros(int(offsets[-1]))
     objective(u0)
     iterations = 0
@@ -318,6 +341,7 @@ def fit(
         dt=simulation.dt,
         scales={p.name: p.scale for p in specs},
         history=history,
+        failed=failed,
     )
 
 

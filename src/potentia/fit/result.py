@@ -62,7 +62,10 @@ class FitResult:
     scales : dict of str -> str
         How each parameter was scaled for the optimiser: ``"log"`` or ``"linear"``.
     history : list of float
-        The loss L of each simulation in order (m²).
+        The loss L of each simulation in order (m²; NaN for one that failed).
+    failed : list of str
+        Why each trial simulation that failed did (a step whose Newton iteration did not converge at the
+        values tried, say); the fit stepped back from those values.
     """
 
     values: dict
@@ -82,6 +85,7 @@ class FitResult:
     dt: float
     scales: dict = field(default_factory=dict)
     history: list = field(default_factory=list)
+    failed: list = field(default_factory=list)
 
     def table(self, units: Mapping[str, str] | None = None) -> str:
         """The fit as text: a line on how it ended, a row per parameter, and the loss.
@@ -109,7 +113,11 @@ class FitResult:
         tail = (f"  loss {self.loss:.6g} m² (from {self.initial_loss:.6g} m²), rms distance {self.rms:.3g} m over "
                 f"{self.frames} frames {self.every} steps of {self.dt:.6g} s apart; gradient norm "
                 f"{self.gradient_norm:.3g}")  # fmt: skip
-        return "\n".join([head, *rows, tail])
+        lines = [head, *rows, tail]
+        if self.failed:
+            lines.append(f"  {len(self.failed)} trial simulation(s) failed and were stepped back from; the first: "
+                         f"{self.failed[0]}")  # fmt: skip
+        return "\n".join(lines)
 
     def __str__(self) -> str:
         return self.table()
