@@ -284,12 +284,15 @@ def fit(
         du = np.concatenate([p.chain(values[p.name], done.gradient[p.name]) for p in specs])
         return done.loss * scale_by, du * scale_by
 
+    def best_point() -> np.ndarray:
+        """The u of the lowest loss among the simulations that ran."""
+        return np.frombuffer(min(evaluations, key=lambda k: evaluations[k].loss)).copy()
+
     def _wall(u: np.ndarray) -> tuple[float, np.ndarray]:
         """A trial whose simulation failed: a value above every one seen, rising away from the best point."""
-        best = min(evaluations, key=lambda k: evaluations[k].loss)
         scale_by = 1.0 / reference[0] if reference[0] > 0 else 1.0
         high = 10.0 * max(1.0, max(e.loss for e in evaluations.values()) * scale_by)
-        d = u - np.frombuffer(best)
+        d = u - best_point()
         r2 = float(d @ d)
         return high, (2.0 * high / r2) * d if r2 > 0 else np.zeros_like(u)
 
@@ -312,9 +315,9 @@ def fit(
                                     "maxiter": max_simulations, "maxls": 20})  # fmt: skip
             res_x, message, converged = res.x, str(res.message), bool(res.success)
             if res_x.tobytes() not in evaluations:  # not expected of L-BFGS-B: then the best point it ran
-                res_x = np.frombuffer(min(evaluations, key=lambda k: evaluations[k].loss)).copy()
+                res_x = best_point()
         except _Budget:
-            res_x = np.frombuffer(min(evaluations, key=lambda k: evaluations[k].loss)).copy()
+            res_x = best_point()
             message, converged = f"STOP: max_simulations = {max_simulations} simulations reached", False
     best = evaluations[res_x.tobytes()]
     values = values_at(res_x)
