@@ -183,3 +183,13 @@ def test_a_failing_first_simulation_is_raised(recorded):
 
     with pytest.raises(pt.SimulationError, match=r"fit: simulation 1 \(m = 0.5\) failed: step 1 "):
         pt.fit(poisoned, recorded, {"m": 0.5})
+
+
+def test_weights_and_checkpoints(recorded):
+    """Only the last particle weighed, and the adjoint's states recomputed from checkpoints: the same mass."""
+    plain = pt.fit(build, recorded, {"m": 0.5}, weights=[0.0, 0.0, 1.0])
+    checkpointed = pt.fit(build, recorded, {"m": 0.5}, weights=[0.0, 0.0, 1.0], checkpoint_every=4)
+    assert plain.values["m"] == pytest.approx(0.2, rel=1e-6)
+    assert checkpointed.values["m"] == pytest.approx(plain.values["m"], rel=1e-9)
+    assert checkpointed.history == pytest.approx(plain.history, rel=1e-9)
+    assert plain.rms == pytest.approx(np.sqrt(plain.loss / plain.frames))  # one particle of weight 1 moves
