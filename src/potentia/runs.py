@@ -102,7 +102,7 @@ def start(scene: Scene, path: Path, parameters: dict, lock: WriterLock,
                                   author=author)  # fmt: skip
     except DiskFullError as exc:
         raise Failure(f"{exc}; nothing was written") from None
-    sim = Simulator(s, scene.dt, scene.integrator)
+    sim = Simulator(s, scene.dt, scene.integrator, **scene.integrator_options())
     try:
         append(writer, sim)
     except OSError as exc:  # DiskFullError included
@@ -194,7 +194,7 @@ class Checkpoint:
         s.set_state(self.x, self.v)  # the frame's positions are in the box already
         if self.images is not None:
             s.images[...] = self.images
-        sim = Simulator(s, scene.dt, scene.integrator)
+        sim = Simulator(s, scene.dt, scene.integrator, **scene.integrator_options())
         sim.step_count, sim.time = self.step, self.step * scene.dt
         return sim
 

@@ -37,9 +37,9 @@ def add_parser(command: Command) -> None:
     p.add_argument("--frames", type=int, metavar="N", help="fit the first N recorded frames (default: all)")
     p.add_argument("--max-simulations", type=int, default=100, metavar="N",
                    help="the most simulations (forward run and adjoint) the fit may take (default: 100)")  # fmt: skip
-    p.add_argument("--newton-tol", type=float, default=NEWTON_TOL, metavar="TOL",
-                   help=f"relative residual of each converged backward-Euler step (default: "
-                   f"{NEWTON_TOL:g})")  # fmt: skip
+    p.add_argument("--newton-tol", type=float, metavar="TOL",
+                   help="relative residual of each converged backward-Euler step (default: the scene's "
+                   f"[simulation] newton_tol, else {NEWTON_TOL:g})")  # fmt: skip
     p.add_argument("--quiet", action="store_true", help="no line per simulation on stderr")
 
 
@@ -92,7 +92,7 @@ def cmd_fit(args) -> int:
         raise UsageError(f"potentia fit: --frames must be >= 1, got {args.frames}")
     if args.max_simulations < 2:
         raise UsageError(f"potentia fit: --max-simulations must be >= 2, got {args.max_simulations}")
-    if not 0 < args.newton_tol < 1:
+    if args.newton_tol is not None and not 0 < args.newton_tol < 1:
         raise UsageError(f"potentia fit: --newton-tol must be in (0, 1), got {args.newton_tol:g}")
     vary: dict[str, float | None] = {}
     for text in args.vary:

@@ -254,7 +254,7 @@ def strand_material(data: dict, table: str) -> StrandMaterial:
 
 
 def fit_scene(scene: str | Path, data: str | Path, vary: Mapping[str, float | None], *,
-              frames: int | None = None, newton_tol: float = NEWTON_TOL, max_simulations: int = 100,
+              frames: int | None = None, newton_tol: float | None = None, max_simulations: int = 100,
               callback=None) -> tuple[FitResult, dict[str, str]]:  # fmt: skip
     """Fit the material keys ``vary`` of ``scene`` to the motion recorded in ``data``.
 
@@ -269,9 +269,9 @@ def fit_scene(scene: str | Path, data: str | Path, vary: Mapping[str, float | No
         The keys to fit (:func:`resolve`) and their starting values (None: the scene's).
     frames : int, optional
         Fit the first ``frames`` recorded frames only (default: all).
-    newton_tol : float
-        The relative residual of each converged backward-Euler step (default 1e-6,
-        :data:`~potentia.fit.simulation.NEWTON_TOL`).
+    newton_tol : float, optional
+        The relative residual of each converged backward-Euler step; default: the scene's ``[simulation]
+        newton_tol``, else 1e-6 (:data:`~potentia.fit.simulation.NEWTON_TOL`).
     max_simulations : int
         The most simulations the fit may take (default 100).
     callback : callable, optional
@@ -317,7 +317,8 @@ def fit_scene(scene: str | Path, data: str | Path, vary: Mapping[str, float | No
     build = scene_builder(built.text, built.label, built.base_dir, list(varied.values()))
     try:
         result = fit(build, recording, {k: v.start for k, v in varied.items()},
-                     {k: v.bounds for k, v in varied.items()}, dt=built.dt, frames=frames, newton_tol=newton_tol,
+                     {k: v.bounds for k, v in varied.items()}, dt=built.dt, frames=frames,
+                     newton_tol=newton_tol or built.newton_tol or NEWTON_TOL,
                      max_simulations=max_simulations, callback=callback)  # fmt: skip
     except ValueError as exc:
         text = str(exc)

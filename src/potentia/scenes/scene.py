@@ -79,6 +79,11 @@ class Scene:
     base_dir: Path = field(default_factory=Path.cwd)  # where relative array files are found
     label: str = ""  # the file, or "built-in scene NAME", for messages
     sag_free: SagFreeReport | None = None  # what [hair] sag_free = true balanced
+    newton_tol: float | None = None  # [simulation] newton_tol: converged implicit Euler steps; None: linearised
+
+    def integrator_options(self) -> dict:
+        """The options of the scene's integrator (``Simulator(system, dt, integrator, **options)``): its newton_tol."""
+        return {} if self.newton_tol is None else {"newton_tol": self.newton_tol}
 
     def connectivity(self) -> dict[str, np.ndarray]:
         """Index arrays to store with a trajectory: springs, bends, and the drawing."""
@@ -206,13 +211,19 @@ def scene_from_text(text: str, label: str, base_dir: Path, overrides: dict | Non
         raise ctx.error("[simulation] steps", f"steps = {steps} is more than {MAX_STEPS:.3g}")
     name = _name(ctx, info, label)
     record_every = ctx.value(sim, "simulation", "record_every")
+    integrator = ctx.value(sim, "simulation", "integrator")
+    newton_tol = ctx.value(sim, "simulation", "newton_tol")
+    if newton_tol is not None and integrator != "implicit_euler":
+        raise ctx.error("[simulation] newton_tol", f'applies to integrator = "implicit_euler" only, not {integrator}')
+    if newton_tol is not None and newton_tol >= 1:
+        raise ctx.error("[simulation] newton_tol", f"must be below 1 (a relative residual), got {newton_tol!r}")
     return Scene(
         name=name,
         description=ctx.value(info, "scene", "description"),
         system=system,
         dt=dt,
         steps=steps,
-        integrator=ctx.value(sim, "simulation", "integrator"),
+        integrator=integrator,
         record_every=record_interval(dt) if record_every is None else record_every,
         seed=seed,
         precision=ctx.value(sim, "simulation", "precision"),
@@ -222,6 +233,7 @@ def scene_from_text(text: str, label: str, base_dir: Path, overrides: dict | Non
         base_dir=base_dir,
         label=label,
         sag_free=report,
+        newton_tol=newton_tol,
     )
 
 

@@ -108,6 +108,14 @@ SCHEMA: dict[str, dict[str, Field]] = {
         "duration": _f(1.0, "s", "simulated time (ignored when steps is given)", positive=True),
         "steps": _i(None, "number of steps (overrides duration)", minimum=0),
         "integrator": Field("choice", "implicit_euler", "", "time integrator", choices=tuple(INTEGRATORS)),
+        "newton_tol": _f(
+            None,
+            "",
+            "implicit_euler only: iterate each step's Newton method on the full backward-Euler equations to this "
+            "relative residual (potentia.ImplicitEuler(newton_tol=...), the steps potentia fit differentiates)",
+            positive=True,
+            shown_default="none: the linearised step",
+        ),
         "record_every": _i(
             None,
             "record a frame every this many steps",
