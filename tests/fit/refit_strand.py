@@ -1,4 +1,6 @@
-"""The strand the fit tests refit: a hair strand hanging from its root, let go unstretched under gravity.
+"""The scenes the fit tests refit: a hair strand, and a bob on a spring (its [[terms]] entry).
+
+The strand: a hair strand hanging from its root, let go unstretched under gravity.
 
 Its weight stretches it, and it bounces along its length: the frequency and the amplitude of the bounce
 follow from E (through the segments' stiffness E A / ℓ), its decay from the damping ratio ζ of the
@@ -63,3 +65,23 @@ def record(path) -> pt.Trajectory:
             writer.append(int(traj.steps[k]), float(traj.times[k]), traj.positions[k], traj.velocities[k],
                           float(traj.kinetic_energy[k]), float(traj.potential_energy[k]))  # fmt: skip
     return traj
+
+
+#: A bob on a vertical spring, a scene with a [[terms]] entry to fit (its stiffness and damping).
+BOB = """
+[simulation]
+dt = 0.01
+steps = 60
+record_every = 5
+
+[particles]
+positions = [[0.0, 0.0, 0.0], [0.0, 0.0, -1.0]]
+masses = 0.2
+fixed = [0]
+
+[[terms]]
+type = "Spring"
+pairs = [[0, 1]]
+stiffness = 40.0
+damping = 0.3
+"""

@@ -5,7 +5,7 @@ from __future__ import annotations
 import re
 
 import pytest
-from refit_strand import SCENE, record
+from refit_strand import BOB, SCENE, record
 
 from potentia.cli import main
 
@@ -111,25 +111,6 @@ def test_a_data_file_that_does_not_match_the_scene(files, scene, capsys, monkeyp
     assert code == 2, err
     assert err.count("\n") == 1 and err.startswith("potentia: error: "), err
     assert re.search(SCENES[scene], err), err
-
-
-BOB = """
-[simulation]
-dt = 0.01
-steps = 60
-record_every = 5
-
-[particles]
-positions = [[0.0, 0.0, 0.0], [0.0, 0.0, -1.0]]
-masses = 0.2
-fixed = [0]
-
-[[terms]]
-type = "Spring"
-pairs = [[0, 1]]
-stiffness = 40.0
-damping = 0.3
-"""
 
 
 def test_potentia_fit_refits_the_parameters_of_a_scene_term(tmp_path, capsys, monkeypatch):

@@ -11,28 +11,14 @@ import re
 
 import numpy as np
 import pytest
+from refit_strand import BOB
 
 import potentia as pt
 from potentia.cli import main
 
-PENDULUM = """
-[simulation]
-dt = 0.01
-steps = 60
-record_every = 5
-newton_tol = 1e-10
-
-[particles]
-positions = [[0.0, 0.0, 0.0], [1.0, 0.0, 0.0]]
-masses = 0.2
-fixed = [0]
-
-[[terms]]
-type = "Spring"
-pairs = [[0, 1]]
-stiffness = 40.0
-damping = 0.3
-"""
+PENDULUM = BOB.replace("[0.0, 0.0, -1.0]", "[1.0, 0.0, 0.0]").replace(
+    "record_every = 5\n", "record_every = 5\nnewton_tol = 1e-10\n"
+)
 FIT = ["--vary", "terms.0.stiffness=10", "--vary", "terms.0.damping=1", "--quiet"]
 
 
