@@ -10,6 +10,7 @@ from .assembly import JacobianAccumulator
 from .conformance import TermReport, check_term
 from .diagnostics import DerivativeReport, check_derivatives
 from .errors import SimulationError
+from .fit import FitResult, fit
 from .integrators import INTEGRATORS, ImplicitEuler, Integrator
 from .io import load
 from .io.exports import export
@@ -59,6 +60,7 @@ __all__ = [
     "DistanceSquared",
     "Drag",
     "ElasticRod",
+    "FitResult",
     "Gravity",
     "Gust",
     "HairInteraction",
@@ -88,6 +90,7 @@ __all__ = [
     "check_derivatives",
     "check_term",
     "export",
+    "fit",
     "gradients",
     "load",
     "sag_free",
