@@ -10,7 +10,7 @@ from .assembly import JacobianAccumulator
 from .conformance import TermReport, check_term
 from .diagnostics import DerivativeReport, check_derivatives
 from .errors import SimulationError
-from .fit import FitResult, fit
+from .fitting import FitResult, fit
 from .integrators import INTEGRATORS, ImplicitEuler, Integrator
 from .io import load
 from .io.exports import export

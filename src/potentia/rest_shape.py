@@ -33,6 +33,7 @@ import scipy.sparse.linalg
 
 from .integrators.strands import find_strands
 from .system import ParticleSystem
+from .terms.parameters import Derivation
 
 #: The relative weight λ of the distance to the groom's own rest parameters.
 REGULARISATION = 1e-6
@@ -179,7 +180,30 @@ def sag_free(system: ParticleSystem, *, gravity=None, tolerance: float = 1e-6, m
     force = np.linalg.norm(F, axis=1) * free
     res = _per_strand(force, offsets)
     ok = bool(np.all(res <= tolerance * np.where(wt > 0, wt, scale)))
+    _refuse_balanced_fields(system.terms)
     return SagFreeReport(res, wt, len(theta0), evaluations, ok, tolerance)
+
+
+#: Why a gradient with respect to a field that the balanced rest shape depends on is refused.
+BALANCED = "the rest shape that sag_free balanced depends on it through a static solve that is not differentiated"
+
+
+def _refuse_balanced_fields(terms) -> None:
+    """Mark the fields the balanced rest shape depends on as not differentiable (:func:`potentia.gradients`).
+
+    The balance is of the forces at rest, so it depends on every parameter but the dampers' (their forces
+    vanish at zero velocity): on every field from which the terms' recorded derivations (``Term.derivations``,
+    which :func:`potentia.strands` writes) derive a mass, stiffness or rest parameter. Those fields' gradients
+    would miss the rest shape's own dependence on them, so they are refused in one line instead.
+    """
+    for term in terms:
+        rows = getattr(term, "derivations", None)
+        if not rows:
+            continue
+        refused = {(id(d.source), d.field) for d in rows if d.refused}
+        static = {(id(d.source), d.field): d for d in rows if not d.refused and d.name != "damping"}
+        rows += [Derivation(d.source, d.field, "", None, refused=BALANCED)
+                 for key, d in static.items() if key not in refused]  # fmt: skip
 
 
 def _per_strand(values: np.ndarray, offsets: np.ndarray) -> np.ndarray:

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 import potentia as pt
-from potentia.fit import Recording, read_recording
+from potentia.fitting import Recording, read_recording
 from potentia.io import TrajectoryFileError, TrajectoryWriter
 
 

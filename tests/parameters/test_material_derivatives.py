@@ -95,6 +95,19 @@ def test_undifferentiable_dependences_are_refused_in_one_line():
     assert material_derivatives(balanced, MATERIAL, "damping_ratio")  # statics do not depend on it
 
 
+def test_a_system_balanced_after_it_was_built_refuses_the_fields_of_its_rest_shape():
+    """A scene's ``[hair] sag_free = true`` balances the system after the strands were built: the same refusals."""
+    system = pt.strands(_curves(), MATERIAL, fixed_root_points=3).system()
+    system.add(pt.Gravity())
+    assert system.derived_parameters(MATERIAL, "young_modulus")  # differentiable before the balance
+    pt.sag_free(system)
+    for field in ("young_modulus", "density", "radius", "shear_modulus"):
+        with pytest.raises(ValueError, match=rf"StrandMaterial.{field}: the rest shape that sag_free balanced"):
+            system.derived_parameters(MATERIAL, field)
+    assert system.derived_parameters(MATERIAL, "damping_ratio")
+    assert system.derived_parameters(MATERIAL, "bend_damping")
+
+
 def test_replace_names_a_field_that_is_not():
     with pytest.raises(ValueError, match=r"^StrandMaterial.replace: no field 'E'; the fields are density, "):
         MATERIAL.replace(E=1.0)

@@ -6,7 +6,7 @@ import sys
 import tomllib
 from pathlib import Path
 
-from ..fit.simulation import NEWTON_TOL
+from ..fitting.simulation import NEWTON_TOL
 from .common import Command, Failure, UsageError
 
 EPILOG = (
@@ -81,7 +81,7 @@ def cmd_fit(args) -> int:
         When a simulation fails or the fit stops before converging (exit code 1, after its table).
     """
     from ..errors import SimulationError
-    from ..fit.scene import SceneFitError, fit_scene
+    from ..fitting.scene import SceneFitError, fit_scene
 
     if args.data is None:
         raise UsageError("potentia fit: --data FILE is required: the recorded trajectory to fit")

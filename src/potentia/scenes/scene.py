@@ -96,6 +96,9 @@ class Scene:
         The file, or "built-in scene NAME", for messages.
     sag_free : SagFreeReport or None
         What ``[hair] sag_free = true`` balanced, or None.
+    newton_tol : float or None
+        ``[simulation] newton_tol`` (dimensionless): implicit Euler's steps are converged to this relative
+        residual (:class:`potentia.ImplicitEuler`); None: linearised steps.
     """
 
     name: str
@@ -116,7 +119,13 @@ class Scene:
     newton_tol: float | None = None  # [simulation] newton_tol: converged implicit Euler steps; None: linearised
 
     def integrator_options(self) -> dict:
-        """The options of the scene's integrator (``Simulator(system, dt, integrator, **options)``): its newton_tol."""
+        """The options of the scene's integrator (``Simulator(system, dt, integrator, **options)``).
+
+        Returns
+        -------
+        dict of str -> float
+            ``{"newton_tol": ...}`` when the scene converges its steps, else empty.
+        """
         return {} if self.newton_tol is None else {"newton_tol": self.newton_tol}
 
     def connectivity(self) -> dict[str, np.ndarray]:

@@ -265,19 +265,19 @@ def strands(
         terms.append(BendSpring.at_rest(triples, 2.0 * material.bending_rigidity / mean_length, x))
     if material.bend_damping:
         terms.append(BendDamper(triples, material.bending_rigidity * material.bend_damping / mean_length))
-    _record_derivations(material, terms, masses, critical, sag_free)
+    _record_derivations(material, terms, masses, critical)
     out = Structure(x, np.zeros_like(x), masses, fixed, terms, {"strands": strand_table(counts)})
     if sag_free:
         out.sag_free_report = balance(out.system(), gravity=gravity)
     return out
 
 
-#: The fields that the static balance of ``sag_free`` depends on (through the masses and the stiffnesses).
+#: The fields that the static balance of ``sag_free`` depends on (through the masses and the stiffnesses);
+#: :func:`potentia.sag_free` refuses their gradients (``rest_shape._refuse_balanced_fields``).
 BALANCED_FIELDS = ("density", "radius", "young_modulus", "shear_modulus")
 
 
-def _record_derivations(material: StrandMaterial, terms: list[Term], masses: np.ndarray, critical: np.ndarray,
-                        sag_free: bool) -> None:  # fmt: skip
+def _record_derivations(material: StrandMaterial, terms: list[Term], masses: np.ndarray, critical: np.ndarray) -> None:
     """Give each term of :func:`strands` its ``derivations``: d(parameter)/d(field) for every field it depends on.
 
     Every parameter is a power law in the fields, so that each derivative is the parameter times its exponent over
@@ -311,9 +311,6 @@ def _record_derivations(material: StrandMaterial, terms: list[Term], masses: np.
     if not material.bend_damping:
         refusals.append(("bend_damping", "it is 0, so the strands were built without a BendDamper to carry it; build "
                                          "them with bend_damping > 0 to differentiate it"))  # fmt: skip
-    if sag_free:
-        why = "the rest shape that sag_free balanced depends on it through a static solve that is not differentiated"
-        refusals += [(field, why) for field in BALANCED_FIELDS]
     spring.derivations += [Derivation(material, field, "", None, refused=why) for field, why in refusals]
 
 

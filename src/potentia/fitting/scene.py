@@ -271,7 +271,7 @@ def fit_scene(scene: str | Path, data: str | Path, vary: Mapping[str, float | No
         Fit the first ``frames`` recorded frames only (default: all).
     newton_tol : float, optional
         The relative residual of each converged backward-Euler step; default: the scene's ``[simulation]
-        newton_tol``, else 1e-6 (:data:`~potentia.fit.simulation.NEWTON_TOL`).
+        newton_tol``, else 1e-6 (:data:`~potentia.fitting.simulation.NEWTON_TOL`).
     max_simulations : int
         The most simulations the fit may take (default 100).
     callback : callable, optional

@@ -174,7 +174,7 @@ def fit(
         The scaling of every parameter, or of some by name (default: see above).
     newton_tol : float
         The relative residual each backward-Euler step converges to, when ``build`` returns a system
-        (default 1e-6, :data:`~potentia.fit.simulation.NEWTON_TOL`, which says why).
+        (default 1e-6, :data:`~potentia.fitting.simulation.NEWTON_TOL`, which says why).
     checkpoint_every : int, optional
         Store every this many states of the forward run and recompute the rest in the adjoint
         (:func:`potentia.gradients`), to bound its memory on long recordings.

@@ -3,11 +3,11 @@
 :func:`fit` finds the values (a Young's modulus, a damping ratio, a term's stiffness, ...) whose simulation
 best reproduces recorded positions, by L-BFGS-B on the gradients of :func:`potentia.gradients`, and returns
 a :class:`FitResult`; ``potentia fit SCENE --data FILE --vary KEY`` does it for the keys of a scene
-(:mod:`~potentia.fit.scene`).
+(:mod:`~potentia.fitting.scene`).
 
-Modules: :mod:`~potentia.fit.recording` (the recorded motion), :mod:`~potentia.fit.simulation` (one
-simulation: loss and gradient), :mod:`~potentia.fit.driver` (the optimisation), :mod:`~potentia.fit.result`
-(the result and its table), :mod:`~potentia.fit.scene` (the keys of a scene).
+Modules: :mod:`~potentia.fitting.recording` (the recorded motion), :mod:`~potentia.fitting.simulation` (one
+simulation: loss and gradient), :mod:`~potentia.fitting.driver` (the optimisation), :mod:`~potentia.fitting.result`
+(the result and its table), :mod:`~potentia.fitting.scene` (the keys of a scene).
 """
 
 from .driver import fit
