@@ -24,7 +24,7 @@ SCALES = ("log", "linear")
 class _Parameter:
     """One entry of ``parameters``: its initial value, shape, scaling and bounds, in the optimiser's variable u.
 
-    ``log``: θ = θ₀ · exp(u); ``linear``: θ = θ₀ + s · u, s = max |θ₀| (1 where θ₀ = 0). u starts at 0.
+    ``log``: θ = θ₀ · exp(u); ``linear``: θ = θ₀ + s · u, s = max ‖θ₀‖ (1 where θ₀ = 0). u starts at 0.
     """
 
     def __init__(self, name: str, value, scale: str | None, bound) -> None:
@@ -125,7 +125,7 @@ def fit(
     Each simulation builds the system at the trial values (``build``), runs it over the recording with
     converged backward Euler (:class:`~potentia.ImplicitEuler` with ``newton_tol``) and gets the loss
 
-        L(θ) = Σ_k Σ_i w_i |x_i(t_k; θ) − x̂_i(t_k)|²,   t_k = k · every · dt, k = 1 … K,
+        L(θ) = Σ_k Σ_i w_i ‖x_i(t_k; θ) − x̂_i(t_k)‖²,   t_k = k · every · dt, k = 1 … K,
 
     (a :class:`~potentia.PositionLoss` over the recorded frames x̂) and its exact gradient by the adjoint
     (:func:`potentia.gradients`), which :func:`scipy.optimize.minimize` (``method="L-BFGS-B"``,
@@ -133,7 +133,7 @@ def fit(
 
     **Scaling.** Parameters of very different sizes (E ~ 1e9 Pa, ζ ~ 0.1) are optimised in variables of
     order one: u = ln(θ / θ₀) for a ``"log"`` parameter (the default for a positive initial value θ₀;
-    it stays positive, and a factor of 2 is the same step at any size), u = (θ − θ₀) / max|θ₀| for a
+    it stays positive, and a factor of 2 is the same step at any size), u = (θ − θ₀) / max ‖θ₀‖ for a
     ``"linear"`` one (the default otherwise). The loss is divided by its initial value L₀, so that L-BFGS-B's
     tolerances are relative: ``ftol`` on the relative decrease of L, ``gtol`` on the largest projected
     component of ∂(L/L₀)/∂u.

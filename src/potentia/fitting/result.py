@@ -31,7 +31,7 @@ class FitResult:
     initial : dict of str -> float or ndarray
         The values the fit started from.
     loss : float
-        L = Σ_k Σ_i w_i |x_i(t_k) − x̂_i(t_k)|² at the fitted values (m², times the weights' unit): the
+        L = Σ_k Σ_i w_i ‖x_i(t_k) − x̂_i(t_k)‖² at the fitted values (m², times the weights' unit): the
         :class:`~potentia.PositionLoss` of the simulated against the recorded positions over the frames used.
     initial_loss : float
         L at the initial values (m²).
