@@ -165,8 +165,8 @@ class Term:
     #: is and turns the forces with it. :func:`potentia.check_term` checks what a term declares.
     rigid_invariant: bool = False
     #: The names of the term's rest parameters (arrays of one entry per element: rest lengths, angles,
-    #: twists) that :func:`potentia.sag_free` may change; a term that lists one also overrides
-    #: :meth:`rest_derivatives` and :meth:`set_rest`.
+    #: twists) that :func:`potentia.sag_free` may change; each is also one of :attr:`parameters`, which
+    #: :meth:`rest_derivatives` and :meth:`set_rest` go through.
     rest_parameters: tuple[str, ...] = ()
 
     def rest_derivatives(self, name: str, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -185,9 +185,18 @@ class Term:
             The particles of each element (entry e of the parameter belongs to element e).
         D : (m, q, 3) float64
             D[e, α] = ∂f_{elements[e, α]} / ∂name[e] (N per unit of the parameter).
+
+        Raises
+        ------
+        ValueError
+            If ``name`` is not a rest parameter of the term.
+
+        Notes
+        -----
+        :meth:`parameter_derivatives` at zero velocities.
         """
-        raise NotImplementedError(f"{type(self).__name__} lists rest parameters but does not override "
-                                  "rest_derivatives(name, x) (see potentia.Term)")  # fmt: skip
+        self._check_rest(name)
+        return self.parameter_derivatives(name, x, np.zeros_like(x))
 
     def set_rest(self, name: str, values: np.ndarray) -> None:
         """Set the rest parameter ``name`` (one of :attr:`rest_parameters`) to ``values``.
@@ -203,10 +212,19 @@ class Term:
         Raises
         ------
         ValueError
-            If ``name`` is not a rest parameter of the term or ``values`` is of the wrong shape.
+            If ``name`` is not a rest parameter of the term or ``values`` is of the wrong shape or range.
+
+        Notes
+        -----
+        :meth:`set_parameter` of the same name.
         """
-        raise NotImplementedError(f"{type(self).__name__} lists rest parameters but does not override "
-                                  "set_rest(name, values) (see potentia.Term)")  # fmt: skip
+        self._check_rest(name)
+        self.set_parameter(name, values)
+
+    def _check_rest(self, name: str) -> None:
+        if name not in self.rest_parameters:
+            has = f"it has {', '.join(self.rest_parameters)}" if self.rest_parameters else "it has none"
+            raise ValueError(f"{self.label}: no rest parameter {name!r}; {has}")
 
     #: The names of the term's parameters that :func:`potentia.gradients` can differentiate with respect to
     #: (``stiffness``, ``damping``, ``rest_length``, ``epsilon``, ...). A term that lists one also overrides

@@ -141,51 +141,6 @@ class BendSpring(TripleTerm):
         bk.bend_angles(x, *[np.ascontiguousarray(triples[:, a]) for a in range(3)], kern.OPEN_SPACE, c, s)
         return cls(triples, stiffness, np.arctan2(s, c))
 
-    def rest_derivatives(self, name: str, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """∂f/∂θ0 of every triple (``_bend_kernels.bend_rest_derivatives``; see :meth:`Term.rest_derivatives`).
-
-        Parameters
-        ----------
-        name : str
-            ``"rest_angles"``.
-        x : (n, 3) float64
-            Positions (m), at rest.
-
-        Returns
-        -------
-        elements : (m, 3) int64
-            The triples.
-        D : (m, 3, 3) float64
-            ∂f_α/∂θ0_e on each particle α of triple e (N/rad).
-
-        Raises
-        ------
-        ValueError
-            If ``name`` is not ``"rest_angles"``.
-        """
-        if name != "rest_angles":
-            raise ValueError(f"{self.label}: no rest parameter {name!r}; it has rest_angles")
-        return self.parameter_derivatives(name, x, np.zeros_like(x))
-
-    def set_rest(self, name: str, values) -> None:
-        """Set the rest angles θ0; every solver reads them afresh.
-
-        Parameters
-        ----------
-        name : str
-            ``"rest_angles"``.
-        values : float or (m,) array
-            θ0 in [0, π] (rad).
-
-        Raises
-        ------
-        ValueError
-            If ``name`` is not ``"rest_angles"`` or a value is outside [0, π].
-        """
-        if name != "rest_angles":
-            raise ValueError(f"{self.label}: no rest parameter {name!r}; it has rest_angles")
-        self._set_angles(values)
-
     @derivatives_doc(
         """∂f/∂k or ∂f/∂θ0 of every triple (note §6).
 

@@ -224,32 +224,6 @@ class ElasticRod(Term):
         """
         return (*self._bend.elements(x), TwistQuads(*self._q, self.twist_stiffness, self._cos0, self._sin0))
 
-    def rest_derivatives(self, name: str, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """∂f/∂θ0 of the bends or ∂f/∂ψ0 of the twists (see :meth:`Term.rest_derivatives`).
-
-        Parameters
-        ----------
-        name : str
-            ``"rest_angles"`` or ``"rest_twists"``.
-        x : (n, 3) float64
-            Positions (m), at rest.
-
-        Returns
-        -------
-        elements : (m, 3) or (q, 4) int64
-            The triples or the quadruples.
-        D : (m, 3, 3) or (q, 4, 3) float64
-            The derivative of the force on each particle of each element (N/rad).
-
-        Raises
-        ------
-        ValueError
-            If ``name`` is not a rest parameter of the rod, or its rest shape is not known yet.
-        """
-        if name not in self.rest_parameters:
-            raise ValueError(f"ElasticRod: no rest parameter {name!r}; it has rest_angles, rest_twists")
-        return self.parameter_derivatives(name, x, np.zeros_like(x))
-
     @derivatives_doc(
         """∂f/∂θ of the bends' k and θ0 or the twists' K and ψ0 (note §6 and ``_twist_kernels``).
 
@@ -292,25 +266,6 @@ class ElasticRod(Term):
             self.twist_stiffness = new
         else:
             setattr(self, name, new)
-
-    def set_rest(self, name: str, values) -> None:
-        """Set ``rest_angles`` θ0 or ``rest_twists`` ψ0; every solver reads them afresh.
-
-        Parameters
-        ----------
-        name : str
-            ``"rest_angles"`` or ``"rest_twists"``.
-        values : (m,) or (q,) array of float
-            θ0 in [0, π] (rad) of every bend, or ψ0 (rad) of every twist.
-
-        Raises
-        ------
-        ValueError
-            If ``name`` is not a rest parameter of the rod, or ``values`` is of the wrong length or range.
-        """
-        if name not in self.rest_parameters:
-            raise ValueError(f"ElasticRod: no rest parameter {name!r}; it has rest_angles, rest_twists")
-        setattr(self, name, values)
 
     def angles(self, x: np.ndarray) -> np.ndarray:
         """The turning angle θ between neighbouring segments, at every bend.

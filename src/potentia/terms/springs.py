@@ -114,49 +114,6 @@ class Spring(RadialPair):
             self.rest_length = self.lengths(system.x)
         self._p0, self._p1 = self.stiffness, self.rest_length
 
-    def rest_derivatives(self, name: str, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """∂f/∂L of every spring (see :meth:`Term.rest_derivatives`): +ks u on p_k, −ks u on p_l.
-
-        Parameters
-        ----------
-        name : str
-            ``"rest_length"``.
-        x : (n, 3) float64
-            Positions (m), at rest.
-
-        Returns
-        -------
-        elements : (m, 2) int64
-            The pairs (k, l).
-        D : (m, 2, 3) float64
-            ∂f_k/∂L_e and ∂f_l/∂L_e (N/m).
-
-        Raises
-        ------
-        ValueError
-            If ``name`` is not ``"rest_length"``.
-        """
-        _rest_name(self, name)
-        return self.parameter_derivatives(name, x, np.zeros_like(x))
-
-    def set_rest(self, name: str, values) -> None:
-        """Set the rest lengths L; every solver reads them afresh.
-
-        Parameters
-        ----------
-        name : str
-            ``"rest_length"``.
-        values : float or (m,) array
-            L >= 0 (m).
-
-        Raises
-        ------
-        ValueError
-            If ``name`` is not ``"rest_length"`` or ``values`` is negative, not finite or of the wrong length.
-        """
-        _rest_name(self, name)
-        self.rest_length = self._p1 = self._coefficient(values, "rest_length")
-
     @derivatives_doc(
         """∂f/∂ks, ∂f/∂kd or ∂f/∂L of every spring (note §5, C = l − L).
 
@@ -206,8 +163,3 @@ class Spring(RadialPair):
             The tensions (N).
         """
         return self.stiffness * (self.lengths(x) - self.rest_length)
-
-
-def _rest_name(term, name: str) -> None:
-    if name not in term.rest_parameters:
-        raise ValueError(f"{term.label}: no rest parameter {name!r}; it has {', '.join(term.rest_parameters)}")
