@@ -235,27 +235,46 @@ def block_band(P, q, rng):
     return A, L
 
 
+def lane_bands(P, q, seed):
+    """``_band.LANES`` random bands side by side, (P, q + 1, 3, 3, LANES), and their dense matrices."""
+    rng = np.random.default_rng(seed)
+    dense, bands = zip(*(block_band(P, q, rng) for _ in range(_band.LANES)), strict=True)
+    return dense, np.ascontiguousarray(np.stack(bands, axis=-1))
+
+
 @pytest.mark.parametrize("P,q", [(1, 1), (7, 1), (12, 2), (9, 3)])
 def test_block_band_cholesky_solves_like_dense_linear_algebra(P, q):
-    rng = np.random.default_rng(P + q)
-    A, L = block_band(P, q, rng)
-    x = rng.standard_normal(3 * P)
-    y = np.zeros(3 * P)
-    _band.symv(L, q, P, x, 0, y)
-    assert np.allclose(y, A @ x, rtol=0, atol=1e-12 * np.abs(A).max() * np.abs(x).max() * 3 * P)
-    inv = np.zeros(3 * P)
-    assert _band.cholesky(L, q, P, inv) == -1
-    b = rng.standard_normal(3 * P)
+    """Every lane of the band kernels is its own matrix: A_j x_j, and A_j y_j = b_j, as dense linear algebra."""
+    W = _band.LANES
+    dense, L = lane_bands(P, q, P + q)
+    rng = np.random.default_rng(7)
+    x = rng.standard_normal((3 * P, W))
+    y = np.zeros((3 * P, W))
+    _band.symv(L, q, P, x, y)
+    for j, A in enumerate(dense):
+        assert np.allclose(y[:, j], A @ x[:, j], rtol=0, atol=1e-12 * np.abs(A).max() * np.abs(x).max() * 3 * P)
+    inv, work, first = np.zeros((3 * P, W)), np.zeros((9, W)), np.zeros(W, dtype=np.int64)
+    _band.cholesky(L, q, P, inv, work, first)
+    assert (first == -1).all()
+    b = rng.standard_normal((3 * P, W))
     y = b.copy()
     _band.cholesky_solve(L, q, P, inv, y)
-    assert np.allclose(y, np.linalg.solve(A, b), rtol=1e-12, atol=1e-14)
+    for j, A in enumerate(dense):
+        assert np.allclose(y[:, j], np.linalg.solve(A, b[:, j]), rtol=1e-12, atol=1e-14)
 
 
-def test_block_band_cholesky_reports_the_first_bad_pivot():
-    rng = np.random.default_rng(1)
-    A, L = block_band(6, 2, rng)
-    L[4, 2] -= 1e6 * np.eye(3)  # particle 4's diagonal block made negative
-    assert _band.cholesky(L, 2, 6, np.zeros(18)) == 12
+def test_block_band_cholesky_reports_the_first_bad_pivot_of_its_lane_alone():
+    W = _band.LANES
+    dense, L = lane_bands(6, 2, 1)
+    L[4, 2, :, :, 3] -= 1e6 * np.eye(3)  # lane 3's particle 4 diagonal block made negative
+    b = np.random.default_rng(2).standard_normal((18, W))
+    inv, work, first = np.zeros((18, W)), np.zeros((9, W)), np.zeros(W, dtype=np.int64)
+    _band.cholesky(L, 2, 6, inv, work, first)
+    assert first[3] == 12 and (np.delete(first, 3) == -1).all()
+    y = b.copy()
+    _band.cholesky_solve(L, 2, 6, inv, y)
+    for j in set(range(W)) - {3}:  # the other lanes' solutions are untouched by lane 3's NaNs
+        assert np.allclose(y[:, j], np.linalg.solve(dense[j], b[:, j]), rtol=1e-12, atol=1e-14)
 
 
 def test_per_particle_blocks_of_a_user_term_are_laid_out_once(monkeypatch):

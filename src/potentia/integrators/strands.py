@@ -69,6 +69,7 @@ from ..terms.elements import (
     SphereContact,
     TwistQuads,
 )
+from ._band import LANES
 from ._strand_pass import (
     BendArgs,
     BlockArgs,
@@ -78,12 +79,12 @@ from ._strand_pass import (
     PairArgs,
     StrandState,
     TwistArgs,
-    Work,
     element_bounds,
     frozen,
     gather_elements,
     gather_pair,
     strand_step,
+    work_arrays,
 )
 
 #: An element joining particles at most this many places apart along the
@@ -146,6 +147,51 @@ def find_strands(n: int, bounds: list[tuple[np.ndarray, np.ndarray]]) -> np.ndar
     crossing = np.cumsum(cover[:-1])  # elements crossing the cut after particle i
     cuts = np.flatnonzero(crossing[:-1] == 0) + 1
     return np.concatenate([[0], cuts, [n]]).astype(np.int64)
+
+
+def strand_groups(offsets: np.ndarray, lanes: int) -> tuple[np.ndarray, np.ndarray]:
+    """(order (S,), groups (G + 1,)): the strands by length (stably), cut into groups of ``lanes`` (the last fewer).
+
+    Group g holds the strands order[groups[g]] … order[groups[g + 1] − 1], which the pass solves side by side,
+    one per lane, each padded to the group's longest (the last of the group, by the sort); strands of equal length
+    keep their order. Sorted by length, a group's strands are of one length but where lengths change.
+    """
+    lengths = np.diff(offsets)
+    order = np.argsort(lengths, kind="stable").astype(np.int64)
+    return order, np.append(np.arange(0, len(order), lanes), len(order)).astype(np.int64)
+
+
+def uniform_groups(offsets: np.ndarray, order: np.ndarray, groups: np.ndarray, families: list) -> np.ndarray:
+    """(G,) bool: whether each group's strands have one length and elements at the same places along each.
+
+    ``families`` holds, for the springs and the bends, (starts (S + 1,), index arrays in strand order, kinds
+    (the pairs' profiles, or None)). A group is uniform when every strand of it has its first's length, as
+    many elements of each family, each joining the same particles counted from the strand's first, and
+    every pair a spring (``_kernels.SPRING``): the pass then runs those elements on every lane at once
+    (:mod:`._strand_lanes`).
+    """
+    G = len(groups) - 1
+    lengths = np.diff(offsets)
+    group = np.repeat(np.arange(G), np.diff(groups))  # the group of each place in ``order``
+    lead = order[groups[:-1]][group]  # each place's group's first strand
+    ok = lengths[order] == lengths[lead]
+    for starts, indices, kinds in families:
+        counts = np.diff(starts)
+        ok &= counts[order] == counts[lead]
+        n = np.where(ok, counts[order], 0)
+        total = int(n.sum())
+        within = np.arange(total) - np.repeat(np.cumsum(n) - n, n)
+        mine = np.repeat(starts[order], n) + within
+        theirs = np.repeat(starts[lead], n) + within
+        same = np.ones(total, dtype=bool)
+        shift_mine, shift_theirs = np.repeat(offsets[order], n), np.repeat(offsets[lead], n)
+        for idx in indices:
+            same &= idx[mine] - shift_mine == idx[theirs] - shift_theirs
+        if kinds is not None:
+            same &= kinds[mine] == kern.SPRING
+        place = np.repeat(np.arange(len(order)), n)
+        ok[np.unique(place[~same])] = False
+    return np.logical_and.reduceat(ok, groups[:-1]) if G > 0 else np.zeros(0, dtype=bool)
 
 
 def _strand_of(offsets: np.ndarray, particles: np.ndarray) -> np.ndarray:
@@ -341,16 +387,25 @@ class StrandPlan:
         self._extra = BlockArgs(_EMPTY_I, _EMPTY_I, _EMPTY_I, np.zeros((0, 3, 3)), self._no_elements)
         if extra:
             self._layout_extra(extra)
-        # blocks of strands per thread, balanced by particle count
-        B = max(1, min(numba.config.NUMBA_NUM_THREADS, S))
-        cut = np.searchsorted(self.offsets, n * np.arange(1, B) / B, side="left")
-        self.blocks = np.unique(np.concatenate([[0], cut, [S]])).astype(np.int64)
-        B = len(self.blocks) - 1
+        # groups of LANES strands, by length, one per lane; blocks of groups per thread, balanced by padded size
         P = int(np.diff(self.offsets).max())
-        band = np.zeros((2, B, P, self.q + 1, 3, 3))
-        t3 = np.zeros((2, B, 3, 3))
-        self._work = Work(band[0], band[1], np.zeros((B, 2, 3 * P)), t3[0], t3[1], np.zeros((B, 3, 3, 3, 3)),
-                          np.zeros((B, 4, 4, 3, 3)))  # fmt: skip
+        self.order, self.groups = strand_groups(self.offsets, LANES)
+        G = len(self.groups) - 1
+        padded = np.diff(self.offsets)[self.order][self.groups[1:] - 1]  # each group's longest strand: its P
+        reach = np.concatenate([[0], np.cumsum(padded)])
+        n = int(reach[-1])
+        B = max(1, min(numba.config.NUMBA_NUM_THREADS, G))
+        cut = np.searchsorted(reach, n * np.arange(1, B) / B, side="left")
+        self.blocks = np.unique(np.concatenate([[0], cut, [G]])).astype(np.int64)
+        B = len(self.blocks) - 1
+        chain = []
+        for family, kind in ((self._pairs, RadialPairs), (self._bends, BendTriples)):
+            if family is not None:
+                indices = family.arrays([_indices(r) for _, r in records[kind]])
+                chain.append((family.starts, indices, family.kinds))
+        self.uniform = uniform_groups(self.offsets, self.order, self.groups, chain) if definite else np.zeros(G, bool)
+        self._work = work_arrays(B, P, self.q)
+        n = system.n
         self._out = Output(np.zeros((n, 3)), np.zeros((n, 3)), np.zeros((n, 3)), np.full(B, -1, dtype=np.int64))
         self.fext = np.zeros((n, 3)) if self.others else _EMPTY_V
         self._box = kern.image_box(system.box)
@@ -512,7 +567,7 @@ class StrandPlan:
                 self._vflat = v.reshape(-1)  # a view of the same buffer, made once
             vflat = self._vflat
         state = StrandState(x, v, vflat, system.masses, system.fixed, _EMPTY_V if dvp is None else dvp,
-                            self._box, self.offsets, self.blocks)  # fmt: skip
+                            self._box, self.offsets, self.order, self.groups, self.uniform, self.blocks)  # fmt: skip
         strand_step(float(h), self.definite, self.q, *(self._frozen(r) for r in (state, P, Bd, Tw, C, F, self._extra)),
                     self._work, self._out)  # fmt: skip
         failed = self._out.failed[self._out.failed >= 0]

@@ -31,6 +31,12 @@ def bend_frame(x, p, q, s, box):
     """
     a0, a1, a2 = separation(x, q, x, p, box)
     b0, b1, b2 = separation(x, s, x, q, box)
+    return bend_frame_of(a0, a1, a2, b0, b1, b2)
+
+
+@njit(cache=True, inline="always")
+def bend_frame_of(a0, a1, a2, b0, b1, b2):
+    """:func:`bend_frame` from the separations a and b: its one formula, for kernels that hold a and b themselves."""
     la = math.sqrt(a0 * a0 + a1 * a1 + a2 * a2)
     lb = math.sqrt(b0 * b0 + b1 * b1 + b2 * b2)
     if la <= COINCIDENT or lb <= COINCIDENT:
@@ -123,18 +129,28 @@ def bend_angles(x, i0, i1, i2, box, cos_out, sin_out):
 @njit(cache=True, inline="always")
 def bend_forces_at(frame, p, q, s, k, cos0, sin0, f):
     """Add the forces of the triple (p, q, s) of :func:`bend_forces`, at its :func:`bend_frame`, into f."""
-    la, lb, c, ah, bh = frame
-    if la == 0.0:
+    if frame[0] == 0.0:
         return
-    sn = bend_sine(ah, bh) if sin0 != 0.0 else 0.0
-    w1 = bend_weights(k, c, sn, cos0, sin0)[0]
-    for r in range(3):  # f0 = −w1 g_a, f2 = w1 g_b, one component at a time (inlined)
-        ga, gb = bend_gradient(la, lb, c, ah, bh, r)
-        f0 = -w1 * ga
-        f2 = w1 * gb
+    for r in range(3):
+        f0, f2 = bend_force_components(frame, k, cos0, sin0, r)
         f[p, r] += f0
         f[s, r] += f2
         f[q, r] -= f0 + f2
+
+
+@njit(cache=True, inline="always")
+def bend_force_components(frame, k, cos0, sin0, r):
+    """Component r of f0 = −w1 g_a and f2 = w1 g_b (f1 = −f0 − f2) of :func:`bend_forces`, at the triple's frame.
+
+    Zero for a degenerate triple (|a| = 0 in its :func:`bend_frame`).
+    """
+    la, lb, c, ah, bh = frame
+    if la == 0.0:
+        return 0.0, 0.0
+    sn = bend_sine(ah, bh) if sin0 != 0.0 else 0.0
+    w1 = bend_weights(k, c, sn, cos0, sin0)[0]
+    ga, gb = bend_gradient(la, lb, c, ah, bh, r)
+    return -w1 * ga, w1 * gb
 
 
 @njit(cache=True, inline="always")
@@ -265,50 +281,64 @@ def bend_blocks_gauss_newton_at(frame, k, cos0, sin0, K, e):
     semi-definite, 0 at the rest angle (exact there) and → k/2 far above it, as the straight form.
     Where s <= SINE_MIN the straight form is used.
     """
-    # The preamble is bend_blocks_at's (a degenerate triple has zero blocks): the two block kernels differ after it.
+    factors = bend_gauss_newton_factors(frame, k, cos0, sin0)
     sa, sb = BEND_SA, BEND_SB
+    for al in range(3):
+        for be in range(3):
+            for r in range(3):
+                for t in range(3):
+                    K[e, al, be, r, t] = bend_gauss_newton_entry(factors, sa[al], sb[al], sa[be], sb[be], r, t)
+
+
+@njit(cache=True, inline="always")
+def bend_gauss_newton_factors(frame, k, cos0, sin0):
+    """What the entries of :func:`bend_blocks_gauss_newton_at` are made of, at the triple's :func:`bend_frame`.
+
+    (bent, h, hw, 1/|a|, 1/|b|, c, â, b̂, g_a, g_b, n): ``bent`` is 1.0 where sin θ > SINE_MIN and the rest angle
+    is not straight (the in-plane and out-of-plane form, h = −(k/2)/s², hw = −(k/2) w), 0.0 for the straight
+    form (h = −k/2). A degenerate triple has h = hw = 0, so zero blocks.
+    """
     la, lb, c, ah, bh = frame
+    zero = (0.0, 0.0, 0.0)
     if la == 0.0:
-        K[e] = 0.0
-        return
+        return 0.0, 0.0, 0.0, 1.0, 1.0, c, ah, bh, zero, zero, zero
     sn = bend_sine(ah, bh) if sin0 != 0.0 else 0.0
+    ga = (bend_gradient(la, lb, c, ah, bh, 0)[0], bend_gradient(la, lb, c, ah, bh, 1)[0],
+          bend_gradient(la, lb, c, ah, bh, 2)[0])  # fmt: skip
+    gb = (bend_gradient(la, lb, c, ah, bh, 0)[1], bend_gradient(la, lb, c, ah, bh, 1)[1],
+          bend_gradient(la, lb, c, ah, bh, 2)[1])  # fmt: skip
     if sn > SINE_MIN:
         # in the bend's plane −(k/2) ∇θ ∇θᵀ, ∇θ = −∇c / s; out of it −(k/2) w ∇ξ ∇ξᵀ, with
         # w = sin(θ − θ0)/sin θ = cos θ0 − sin θ0 · c/s clipped to [0, 1], ∇ξ = (n/|a|, −n/|a| − n/|b|, n/|b|)
         w = min(1.0, max(0.0, bend_weights(2.0, c, sn, cos0, sin0)[0]))  # w1 of k = 2: cos θ0 − sin θ0 · c/s
-        h = -0.5 * k / (sn * sn)
-        hw = -0.5 * k * w
-        ga, gb = bend_gradients(la, lb, c, ah, bh)
-        n = bend_normal(ah, bh, sn)
-        for al in range(3):
-            for be in range(3):
-                for r in range(3):
-                    for t in range(3):
-                        gr = sa[al] * ga[r] + sb[al] * gb[r]
-                        gt = sa[be] * ga[t] + sb[be] * gb[t]
-                        xr = (sb[al] / lb - sa[al] / la) * n[r]
-                        xt = (sb[be] / lb - sa[be] / la) * n[t]
-                        K[e, al, be, r, t] = h * gr * gt + hw * xr * xt
-        return
-    h = -0.5 * k
-    iaa, ibb, iab = 1.0 / (la * la), 1.0 / (lb * lb), 1.0 / (la * lb)
-    for r in range(3):
-        for t in range(3):
-            delta = 1.0 if r == t else 0.0
-            A = (delta - ah[r] * ah[t]) * iaa
-            B = (delta - bh[r] * bh[t]) * ibb
-            # P_a P_b [r, t] = δ − â_r â_t − b̂_r b̂_t + c â_r b̂_t, and its transpose
-            X = (delta - ah[r] * ah[t] - bh[r] * bh[t] + c * ah[r] * bh[t]) * iab
-            Xt = (delta - ah[r] * ah[t] - bh[r] * bh[t] + c * bh[r] * ah[t]) * iab
-            K[e, 0, 0, r, t] = h * A
-            K[e, 0, 2, r, t] = h * X
-            K[e, 2, 0, r, t] = h * Xt
-            K[e, 2, 2, r, t] = h * B
-            K[e, 0, 1, r, t] = h * (-A - X)
-            K[e, 1, 0, r, t] = h * (-A - Xt)
-            K[e, 2, 1, r, t] = h * (-Xt - B)
-            K[e, 1, 2, r, t] = h * (-X - B)
-            K[e, 1, 1, r, t] = h * (A + X + Xt + B)
+        return 1.0, -0.5 * k / (sn * sn), -0.5 * k * w, 1.0 / la, 1.0 / lb, c, ah, bh, ga, gb, bend_normal(ah, bh, sn)
+    return 0.0, -0.5 * k, 0.0, 1.0 / la, 1.0 / lb, c, ah, bh, ga, gb, zero
+
+
+@njit(cache=True, inline="always")
+def bend_gauss_newton_entry(factors, saa, sba, sab, sbb, r, t):
+    """Entry (r, t) of the block K[α, β] of :func:`bend_blocks_gauss_newton_at`, from its factors.
+
+    saa, sba, sab, sbb are s_aα, s_bα, s_aβ, s_bβ (``BEND_SA``, ``BEND_SB``).
+
+    Bent: h (∇_α c)_r (∇_β c)_t + hw (∇_α ξ)_r (∇_β ξ)_t. Straight: h (G_αᵀ G_β)_rt with
+    G_α = s_aα P_a/|a| − s_bα P_b/|b| (∂C/∂p_α of C = â − b̂), that is
+    s_aα s_aβ A + s_bα s_bβ B − s_aα s_bβ X − s_bα s_aβ Xᵀ with A = P_a/|a|², B = P_b/|b|², X = P_a P_b/(|a||b|).
+    """
+    bent, h, hw, ia, ib, c, ah, bh, ga, gb, n = factors
+    if bent != 0.0:
+        gr = saa * ga[r] + sba * gb[r]
+        gt = sab * ga[t] + sbb * gb[t]
+        xr = (sba * ib - saa * ia) * n[r]
+        xt = (sbb * ib - sab * ia) * n[t]
+        return h * gr * gt + hw * xr * xt
+    delta = 1.0 if r == t else 0.0
+    A = (delta - ah[r] * ah[t]) * (ia * ia)
+    B = (delta - bh[r] * bh[t]) * (ib * ib)
+    # P_a P_b [r, t] = δ − â_r â_t − b̂_r b̂_t + c â_r b̂_t, and its transpose
+    X = (delta - ah[r] * ah[t] - bh[r] * bh[t] + c * ah[r] * bh[t]) * (ia * ib)
+    Xt = (delta - ah[r] * ah[t] - bh[r] * bh[t] + c * bh[r] * ah[t]) * (ia * ib)
+    return h * (saa * sab * A + sba * sbb * B - saa * sbb * X - sba * sab * Xt)
 
 
 @njit(cache=True)

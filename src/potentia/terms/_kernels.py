@@ -244,8 +244,16 @@ def axial_frame(xa, va, i, xb, vb, j, box):
     u = 0 for coincident points.
     """
     d0, d1, d2 = separation(xa, i, xb, j, box)
+    return axial_frame_of(d0, d1, d2, (va[i, 0] - vb[j, 0], va[i, 1] - vb[j, 1], va[i, 2] - vb[j, 2]))
+
+
+@njit(cache=True, inline="always")
+def axial_frame_of(d0, d1, d2, dv):
+    """(l, u, Δv) of :func:`axial_frame` from the separation d and the relative velocity Δv (a 3-tuple).
+
+    The one formula of the frame, for kernels that hold d themselves (the strand solver's lanes).
+    """
     l = math.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
-    dv = (va[i, 0] - vb[j, 0], va[i, 1] - vb[j, 1], va[i, 2] - vb[j, 2])
     if l <= COINCIDENT:
         return l, (0.0, 0.0, 0.0), dv
     return l, (d0 / l, d1 / l, d2 / l), dv
@@ -323,13 +331,21 @@ def axial_blocks_at(frame, kind, p0, p1, kd, definite, K, D, e):
     semi-definite. The other blocks of the element are ±K[e] (PAIR_SIGNS).
     Zero blocks for coincident points.
     """
+    coefficients = axial_block_coefficients(frame, kind, p0, p1, kd, definite)
+    for r in range(3):
+        for t in range(3):
+            K[e, r, t], D[e, r, t] = axial_block_entry(coefficients, frame[1], r, t)
+
+
+@njit(cache=True, inline="always")
+def axial_block_coefficients(frame, kind, p0, p1, kd, definite):
+    """(a, b, c, kd', u·Δv, P Δv) of :func:`axial_blocks_at`'s blocks: a = φ'', b = φ'/l, c = kd'/l, kd' = kd or 0.
+
+    All zero for coincident points (zero blocks). With ``definite`` a and b are clamped at 0 and c is 0.
+    """
     l, u, dv = frame
     if l <= COINCIDENT:
-        for r in range(3):
-            for t in range(3):
-                K[e, r, t] = 0.0
-                D[e, r, t] = 0.0
-        return
+        return 0.0, 0.0, 0.0, 0.0, 0.0, (0.0, 0.0, 0.0)
     udv = u[0] * dv[0] + u[1] * dv[1] + u[2] * dv[2]
     w = (dv[0] - udv * u[0], dv[1] - udv * u[1], dv[2] - udv * u[2])  # P Δv
     dphi, a, on = radial_profile(kind, l, p0, p1)
@@ -340,12 +356,19 @@ def axial_blocks_at(frame, kind, p0, p1, kd, definite, K, D, e):
         a = max(a, 0.0)
         b = max(b, 0.0)
         c = 0.0
-    for r in range(3):
-        for t in range(3):
-            uu = u[r] * u[t]
-            P = (1.0 if r == t else 0.0) - uu
-            K[e, r, t] = -(a * uu + b * P) - c * (udv * P + u[r] * w[t])
-            D[e, r, t] = -damping * uu
+    return a, b, c, damping, udv, w
+
+
+@njit(cache=True, inline="always")
+def axial_block_entry(coefficients, u, r, t):
+    """Entry (r, t) of K[e] = ∂f_k/∂p_k and of D[e] = ∂f_k/∂v_k (:func:`axial_blocks_at`), from its coefficients::
+
+    K_rt = −(a u_r u_t + b P_rt) − c ((u·Δv) P_rt + u_r (P Δv)_t),   D_rt = −kd' u_r u_t
+    """
+    a, b, c, damping, udv, w = coefficients
+    uu = u[r] * u[t]
+    P = (1.0 if r == t else 0.0) - uu
+    return -(a * uu + b * P) - c * (udv * P + u[r] * w[t]), -damping * uu
 
 
 @njit(cache=True, inline="always")

@@ -1,0 +1,195 @@
+"""The strand solver's springs and bends on every lane at once: structure of arrays, in vector instructions.
+
+A group of ``LANES`` strands (:mod:`potentia.integrators._strand_pass`) whose radial springs and bend
+triples join the same places along each strand, as in every generated groom, is *uniform*
+(:func:`potentia.integrators.strands.uniform_groups` finds such groups once, when the plan is made). For
+a uniform group the pass gathers positions and velocities lane by lane (structure of arrays)::
+
+    X[p, r, j] = x[a0_j + p, r],   V[p, r, j] = v[a0_j + p, r]      (strand of lane j starting at a0_j)
+
+and evaluates each element on all ``LANES`` strands in one loop over j, with no branch and unit stride, so
+that the compiler turns it into vector instructions. The formulas are the element kernels' own:
+``_kernels.axial_frame_of``, ``axial_force_at``, ``axial_block_coefficients`` and ``axial_block_entry`` for
+the springs (note §5), ``_bend_kernels.bend_frame_of``, ``bend_force_components``,
+``bend_gauss_newton_factors`` and ``bend_gauss_newton_entry`` for the bends (note §6, Gauss–Newton blocks:
+the strand solver's ``definite`` Jacobians). Only where the results go differs from the per-strand pass
+(``_strand_pass._elements``): each element's lanes land in a scratch ``S`` (rows × lanes), and from there,
+block by block, into the lanes of the bands and of the forces F[p, r, j], the same placement as
+``_band.add_block``'s (a block above the diagonal is its partner's transpose, not stored).
+
+Two rules keep the loops vector code (LLVM's loop vectoriser, through Numba): every array a lane loop
+indexes is a view whose index along the lanes comes straight from ``range`` (no negative-index wrapping),
+and a loop stores into one array only.
+"""
+
+from __future__ import annotations
+
+from numba import njit
+
+from ..terms import _bend_kernels as bend_kernels
+from ..terms import _kernels as kern
+from ._band import LANES
+
+#: Rows of the scratch S (flat, row m of lane j at m · LANES + j: stores at constant distances, which the
+#: vectoriser can see apart): the spring's force (3) and blocks of K and D (9 + 9), or the bend's forces f0, f2
+#: (3 + 3) and its Gauss–Newton factors (21). The parameters by lane come in a scratch of their own (3 rows).
+SCRATCH_ROWS = 30
+_K = 3
+_D = 12
+_FACTORS = 6
+_W = LANES
+
+
+@njit(cache=True, fastmath=kern.CONTRACT, error_model="numpy")
+def chain_lanes(g, q, P, state, pairs, bends, K, D, X, V, F, S, par, first):
+    """The springs and bends of uniform group g, on every lane: forces into F (P, 3, LANES), blocks into K, D.
+
+    ``K``, ``D`` (P, q + 1, 3, 3, LANES) are the group's bands (``_band``), X, V, F (P, 3, LANES) work arrays
+    (F is cleared here), S (SCRATCH_ROWS · LANES,) and ``par`` (3 · LANES,) scratch, ``first`` (LANES,) int work
+    space. Lanes past the group's strands repeat its last strand; their results are not used.
+    """
+    order, offsets, x, v = state.order, state.offsets, state.x, state.v
+    g0 = state.groups[g]
+    nl = state.groups[g + 1] - g0
+    for j in range(_W):
+        a0 = offsets[order[g0 + min(j, nl - 1)]]
+        for p in range(P):
+            for r in range(3):
+                X[p, r, j] = x[a0 + p, r]
+                V[p, r, j] = v[a0 + p, r]
+                F[p, r, j] = 0.0
+    s0 = order[g0]
+    a00 = offsets[s0]
+    # radial springs (note §5): lane 0's places, every lane's parameters
+    for j in range(_W):
+        first[j] = pairs.start[order[g0 + min(j, nl - 1)]]
+    for e in range(pairs.start[s0 + 1] - pairs.start[s0]):
+        k = pairs.k[pairs.start[s0] + e] - a00
+        l = pairs.l[pairs.start[s0] + e] - a00
+        _gather(par, first, e, pairs.p0, pairs.p1, pairs.damping)
+        _spring(X[k], X[l], V[k], V[l], par, S)
+        _add_rows(F[k], S[: 3 * _W], -1.0)  # f_k = −F, f_l = +F
+        _add_rows(F[l], S[: 3 * _W], 1.0)
+        for L, row in ((K, _K), (D, _D)):  # the pair's blocks ±B (PAIR_SIGNS), where add_block puts them
+            B = S[row * _W : (row + 9) * _W]
+            _add_block(L, q, k, k, B, 1.0)
+            _add_block(L, q, l, l, B, 1.0)
+            _add_block(L, q, k, l, B, -1.0)
+            _add_block(L, q, l, k, B, -1.0)
+    # bend triples (note §6), Gauss–Newton blocks
+    for j in range(_W):
+        first[j] = bends.start[order[g0 + min(j, nl - 1)]]
+    sa, sb = bend_kernels.BEND_SA, bend_kernels.BEND_SB
+    for e in range(bends.start[s0 + 1] - bends.start[s0]):
+        i0 = bends.i0[bends.start[s0] + e] - a00
+        i1 = bends.i1[bends.start[s0] + e] - a00
+        i2 = bends.i2[bends.start[s0] + e] - a00
+        _gather(par, first, e, bends.stiffness, bends.cos0, bends.sin0)
+        _bend(X[i0], X[i1], X[i2], par, S)
+        _add_rows(F[i0], S[: 3 * _W], 1.0)  # f0, f2, and f1 = −f0 − f2
+        _add_rows(F[i2], S[3 * _W : 6 * _W], 1.0)
+        _add_rows(F[i1], S[: 3 * _W], -1.0)
+        _add_rows(F[i1], S[3 * _W : 6 * _W], -1.0)
+        tri = (i0, i1, i2)
+        for al in range(3):
+            for be in range(3):
+                r, c = tri[al], tri[be]
+                if r >= c:
+                    block = K[r, c - r + q].reshape(9 * _W)  # contiguous: (3, 3, LANES)
+                    _add_bend_block(block, S[_FACTORS * _W :], sa[al], sb[al], sa[be], sb[be])
+
+
+@njit(cache=True, inline="always")
+def _gather(par, first, e, a, b, c):
+    """par's rows: element first[j] + e of the parameters a, b, c, lane by lane."""
+    for j in range(_W):
+        par[j] = a[first[j] + e]
+        par[_W + j] = b[first[j] + e]
+        par[2 * _W + j] = c[first[j] + e]
+
+
+@njit(cache=True, fastmath=kern.CONTRACT, error_model="numpy")
+def _spring(xk, xl, vk, vl, par, S):
+    """S's rows: the force F (f_k = −F) and the blocks B of K and D of one spring on every lane.
+
+    xk, xl, vk, vl (3, LANES) are its ends' positions and velocities; ``par`` its ks, L and kd by lane.
+    """
+    for j in range(_W):
+        frame = kern.axial_frame_of(xk[0, j] - xl[0, j], xk[1, j] - xl[1, j], xk[2, j] - xl[2, j],
+                                    (vk[0, j] - vl[0, j], vk[1, j] - vl[1, j], vk[2, j] - vl[2, j]))  # fmt: skip
+        ks, rest, kd = par[j], par[_W + j], par[2 * _W + j]
+        F0, F1, F2 = kern.axial_force_at(frame, kern.SPRING, ks, rest, kd)
+        S[j] = F0
+        S[_W + j] = F1
+        S[2 * _W + j] = F2
+        coefficients = kern.axial_block_coefficients(frame, kern.SPRING, ks, rest, kd, True)
+        for r in range(3):
+            for t in range(3):
+                Kv, Dv = kern.axial_block_entry(coefficients, frame[1], r, t)
+                S[(_K + 3 * r + t) * _W + j] = Kv
+                S[(_D + 3 * r + t) * _W + j] = Dv
+
+
+@njit(cache=True, fastmath=kern.CONTRACT, error_model="numpy")
+def _bend(x0, x1, x2, par, S):
+    """S's rows: the forces f0, f2 and the Gauss–Newton factors of one bend triple on every lane.
+
+    x0, x1, x2 (3, LANES) are its points; ``par`` its k, cos θ0 and sin θ0 by lane.
+    """
+    for j in range(_W):
+        frame = bend_kernels.bend_frame_of(x1[0, j] - x0[0, j], x1[1, j] - x0[1, j], x1[2, j] - x0[2, j],
+                                           x2[0, j] - x1[0, j], x2[1, j] - x1[1, j], x2[2, j] - x1[2, j])  # fmt: skip
+        k, cos0, sin0 = par[j], par[_W + j], par[2 * _W + j]
+        for r in range(3):
+            f0, f2 = bend_kernels.bend_force_components(frame, k, cos0, sin0, r)
+            S[r * _W + j] = f0
+            S[(3 + r) * _W + j] = f2
+        bent, h, hw, ia, ib, c, ah, bh, ga, gb, n = bend_kernels.bend_gauss_newton_factors(frame, k, cos0, sin0)
+        o = _FACTORS * _W + j
+        S[o] = bent
+        S[o + _W] = h
+        S[o + 2 * _W] = hw
+        S[o + 3 * _W] = ia
+        S[o + 4 * _W] = ib
+        S[o + 5 * _W] = c
+        for r in range(3):
+            S[o + (6 + r) * _W] = ah[r]
+            S[o + (9 + r) * _W] = bh[r]
+            S[o + (12 + r) * _W] = ga[r]
+            S[o + (15 + r) * _W] = gb[r]
+            S[o + (18 + r) * _W] = n[r]
+
+
+@njit(cache=True, fastmath=kern.CONTRACT, error_model="numpy")
+def _add_bend_block(out, Sf, saa, sba, sab, sbb):
+    """out (3 · 3 · LANES,) += the block K[α, β] of a bend triple on every lane, from its factors Sf (rows by lane);
+    saa, sba, sab, sbb are s_aα, s_bα, s_aβ, s_bβ."""
+    for j in range(_W):
+        factors = (Sf[j], Sf[_W + j], Sf[2 * _W + j], Sf[3 * _W + j], Sf[4 * _W + j], Sf[5 * _W + j],
+                   (Sf[6 * _W + j], Sf[7 * _W + j], Sf[8 * _W + j]), (Sf[9 * _W + j], Sf[10 * _W + j], Sf[11 * _W + j]),
+                   (Sf[12 * _W + j], Sf[13 * _W + j], Sf[14 * _W + j]),
+                   (Sf[15 * _W + j], Sf[16 * _W + j], Sf[17 * _W + j]),
+                   (Sf[18 * _W + j], Sf[19 * _W + j], Sf[20 * _W + j]))  # fmt: skip
+        for r in range(3):
+            for t in range(3):
+                out[(3 * r + t) * _W + j] += bend_kernels.bend_gauss_newton_entry(factors, saa, sba, sab, sbb, r, t)
+
+
+@njit(cache=True, fastmath=kern.CONTRACT, error_model="numpy")
+def _add_rows(out, rows, sign):
+    """out (m, LANES) += sign · rows (m · LANES,)."""
+    for i in range(out.shape[0]):
+        o = out[i]
+        a = rows[i * _W : (i + 1) * _W]
+        for j in range(_W):
+            o[j] += sign * a[j]
+
+
+@njit(cache=True, fastmath=kern.CONTRACT, error_model="numpy")
+def _add_block(L, q, r, c, B, sign):
+    """A[r, c] += sign · B on every lane (B (9 · LANES,) by rows) where r >= c, as ``_band.add_block`` places it."""
+    if r < c:
+        return
+    block = L[r, c - r + q].reshape(9 * _W)
+    for i in range(9 * _W):
+        block[i] += sign * B[i]
