@@ -99,6 +99,27 @@ def chain_lanes(g, q, P, state, pairs, bends, K, D, X, V, F, S, par, first):
                     _add_bend_block(block, S[_FACTORS * _W :], sa[al], sb[al], sa[be], sb[be])
 
 
+@njit(cache=True)
+def same_places(offsets, order, groups, starts, idx, ok):
+    """ok[g] = False where a strand of group g has not the elements of the group's first at the same places.
+
+    Strand s's elements are idx[starts[s] : starts[s + 1]], particles counted from offsets[s]: the same places
+    are as many elements, idx[starts[s] + e] − offsets[s] equal to the first strand's, for every e.
+    """
+    for g in range(groups.shape[0] - 1):
+        lead = order[groups[g]]
+        n = starts[lead + 1] - starts[lead]
+        for place in range(groups[g] + 1, groups[g + 1]):
+            s = order[place]
+            if not ok[g] or starts[s + 1] - starts[s] != n:
+                ok[g] = False
+                break
+            for e in range(n):
+                if idx[starts[s] + e] - offsets[s] != idx[starts[lead] + e] - offsets[lead]:
+                    ok[g] = False
+                    break
+
+
 @njit(cache=True, inline="always")
 def _gather(par, first, e, a, b, c):
     """par's rows: element first[j] + e of the parameters a, b, c, lane by lane."""

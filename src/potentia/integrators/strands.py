@@ -70,6 +70,7 @@ from ..terms.elements import (
     TwistQuads,
 )
 from ._band import LANES
+from ._strand_lanes import same_places
 from ._strand_pass import (
     BendArgs,
     BlockArgs,
@@ -168,30 +169,20 @@ def uniform_groups(offsets: np.ndarray, order: np.ndarray, groups: np.ndarray, f
     (the pairs' profiles, or None)). A group is uniform when every strand of it has its first's length, as
     many elements of each family, each joining the same particles counted from the strand's first, and
     every pair a spring (``_kernels.SPRING``): the pass then runs those elements on every lane at once
-    (:mod:`._strand_lanes`).
+    (:mod:`._strand_lanes`). Compiled, in place: no array the size of the elements is made.
     """
-    G = len(groups) - 1
-    lengths = np.diff(offsets)
-    group = np.repeat(np.arange(G), np.diff(groups))  # the group of each place in ``order``
-    lead = order[groups[:-1]][group]  # each place's group's first strand
-    ok = lengths[order] == lengths[lead]
+    lengths = np.diff(offsets)[order]
+    lead = np.repeat(lengths[groups[:-1]], np.diff(groups))  # each place's group's first strand's length
+    ok = np.logical_and.reduceat(lengths == lead, groups[:-1]) if len(groups) > 1 else np.zeros(0, dtype=bool)
     for starts, indices, kinds in families:
-        counts = np.diff(starts)
-        ok &= counts[order] == counts[lead]
-        n = np.where(ok, counts[order], 0)
-        total = int(n.sum())
-        within = np.arange(total) - np.repeat(np.cumsum(n) - n, n)
-        mine = np.repeat(starts[order], n) + within
-        theirs = np.repeat(starts[lead], n) + within
-        same = np.ones(total, dtype=bool)
-        shift_mine, shift_theirs = np.repeat(offsets[order], n), np.repeat(offsets[lead], n)
         for idx in indices:
-            same &= idx[mine] - shift_mine == idx[theirs] - shift_theirs
-        if kinds is not None:
-            same &= kinds[mine] == kern.SPRING
-        place = np.repeat(np.arange(len(order)), n)
-        ok[np.unique(place[~same])] = False
-    return np.logical_and.reduceat(ok, groups[:-1]) if G > 0 else np.zeros(0, dtype=bool)
+            same_places(offsets, order, groups, starts, idx, ok)
+        if kinds is not None and np.any(kinds != kern.SPRING):
+            strands = np.searchsorted(starts, np.flatnonzero(kinds != kern.SPRING), side="right") - 1
+            place = np.empty(len(order), dtype=np.int64)
+            place[order] = np.arange(len(order))
+            ok[np.searchsorted(groups, place[strands], side="right") - 1] = False
+    return ok
 
 
 def _strand_of(offsets: np.ndarray, particles: np.ndarray) -> np.ndarray:
