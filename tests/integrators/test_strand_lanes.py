@@ -160,3 +160,29 @@ def test_strand_groups_sort_by_length_and_fill_the_lanes():
     assert sorted(order.tolist()) == list(range(len(lengths)))
     assert (np.diff(lengths[order]) >= 0).all()  # by length
     assert (np.diff(groups)[:-1] == _band.LANES).all() and 0 < groups[-1] - groups[-2] <= _band.LANES
+
+
+def test_elastic_rods_on_the_lanes_give_the_per_strand_answer(monkeypatch):
+    """ElasticRod's bends and twists on every lane at once against strand by strand (human hair, 130 strands).
+
+    Human hair's stretch springs are stiff (about 660 N/m for these segments): a segment length that rounds one
+    ulp (3.5e-18 m) the other way moves its force by about 2e-15 N against forces up to 3e-3 N, so the two
+    evaluation orders agree to about 1e-12 of the largest force, not to 1e-16, and the steps to what that gives.
+    """
+    from potentia.scenes import generators
+
+    def groom():
+        s = generators.hair(strands=130, points=12, curl=0.01, material=pt.StrandMaterial()).system()
+        s.add(pt.Gravity())
+        s.v = 0.3 * np.random.default_rng(4).standard_normal(s.x.shape) * ~s.fixed[:, None]
+        return s
+
+    a, b = groom(), groom()
+    sa = run(a, 30)
+    assert sa.integrator._plan.uniform.all()
+    monkeypatch.setattr(strand_module, "uniform_groups", lambda offsets, order, groups, families: np.zeros(
+        len(groups) - 1, dtype=bool))  # fmt: skip
+    run(b, 30)
+    assert np.abs(a.x - groom().x).max() > 1e-3  # the strands moved
+    assert relative(a.x, b.x) <= 1e-10  # seen: 1.8e-11
+    assert relative(a.v, b.v) <= 1e-9  # seen: 1.1e-10

@@ -28,11 +28,13 @@ from numba import njit
 
 from ..terms import _bend_kernels as bend_kernels
 from ..terms import _kernels as kern
+from ..terms import _twist_kernels as twist_kernels
 from ._band import LANES
 
 #: Rows of the scratch S (flat, row m of lane j at m · LANES + j: stores at constant distances, which the
-#: vectoriser can see apart): the spring's force (3) and blocks of K and D (9 + 9), or the bend's forces f0, f2
-#: (3 + 3) and its Gauss–Newton factors (21). The parameters by lane come in a scratch of their own (3 rows).
+#: vectoriser can see apart): the spring's force (3) and blocks of K and D (9 + 9), the bend's forces f0, f2
+#: (3 + 3) and its Gauss–Newton factors (21), or the twist's forces (12), stiffness and gradients (1 + 12). The
+#: parameters by lane come in a scratch of their own (3 rows).
 SCRATCH_ROWS = 30
 _K = 3
 _D = 12
@@ -41,8 +43,9 @@ _W = LANES
 
 
 @njit(cache=True, fastmath=kern.CONTRACT, error_model="numpy")
-def chain_lanes(g, q, P, state, pairs, bends, K, D, X, V, F, S, par, first):
-    """The springs and bends of uniform group g, on every lane: forces into F (P, 3, LANES), blocks into K, D.
+def chain_lanes(g, q, P, state, pairs, bends, twists, K, D, X, V, F, S, par, first):
+    """The springs, bends and twists of uniform group g, on every lane: forces into F (P, 3, LANES), blocks into
+    K, D.
 
     ``K``, ``D`` (P, q + 1, 3, 3, LANES) are the group's bands (``_band``), X, V, F (P, 3, LANES) work arrays
     (F is cleared here), S (SCRATCH_ROWS · LANES,) and ``par`` (3 · LANES,) scratch, ``first`` (LANES,) int work
@@ -97,6 +100,22 @@ def chain_lanes(g, q, P, state, pairs, bends, K, D, X, V, F, S, par, first):
                 if r >= c:
                     block = K[r, c - r + q].reshape(9 * _W)  # contiguous: (3, 3, LANES)
                     _add_bend_block(block, S[_FACTORS * _W :], sa[al], sb[al], sa[be], sb[be])
+    # twist quadruples (ElasticRod), Gauss–Newton blocks
+    for j in range(_W):
+        first[j] = twists.start[order[g0 + min(j, nl - 1)]]
+    for e in range(twists.start[s0 + 1] - twists.start[s0]):
+        at = twists.start[s0] + e
+        quad = (twists.i0[at] - a00, twists.i1[at] - a00, twists.i2[at] - a00, twists.i3[at] - a00)
+        _gather(par, first, e, twists.stiffness, twists.cos0, twists.sin0)
+        _twist(X[quad[0]], X[quad[1]], X[quad[2]], X[quad[3]], par, S)
+        for al in range(4):
+            _add_rows(F[quad[al]], S[3 * al * _W : 3 * (al + 1) * _W], 1.0)
+        for al in range(4):
+            for be in range(al + 1):
+                r, c = quad[al], quad[be]
+                if r >= c:
+                    block = K[r, c - r + q].reshape(9 * _W)
+                    _add_twist_block(block, S, al, be)
 
 
 @njit(cache=True)
@@ -179,6 +198,47 @@ def _bend(x0, x1, x2, par, S):
             S[o + (12 + r) * _W] = ga[r]
             S[o + (15 + r) * _W] = gb[r]
             S[o + (18 + r) * _W] = n[r]
+
+
+@njit(cache=True, fastmath=kern.CONTRACT, error_model="numpy")
+def _twist(x0, x1, x2, x3, par, S):
+    """S's rows: the forces f_α (4 × 3), the stiffness and the gradients ∂r/∂p_α (4 × 3) of one twist quadruple
+    on every lane (rows 0–11, 12, 13–24).
+
+    x0 … x3 (3, LANES) are its points; ``par`` its K, cos ψ0 and sin ψ0 by lane. A degenerate quadruple (or
+    K = 0) has no force and zero blocks: its stiffness row is 0, and its gradient is taken at unit lengths so
+    that it stays finite.
+    """
+    for j in range(_W):
+        e0 = (x1[0, j] - x0[0, j], x1[1, j] - x0[1, j], x1[2, j] - x0[2, j])
+        e1 = (x2[0, j] - x1[0, j], x2[1, j] - x1[1, j], x2[2, j] - x1[2, j])
+        e2 = (x3[0, j] - x2[0, j], x3[1, j] - x2[1, j], x3[2, j] - x2[2, j])
+        frame = twist_kernels.twist_frame_of(e0, e1, e2)
+        K = par[j]
+        if frame[0] == 0.0:
+            K = 0.0
+            frame = (1.0, 1.0, 1.0, frame[3], frame[4], frame[5])
+        gradient = twist_kernels.twist_gradient(frame, par[_W + j], par[2 * _W + j])
+        w = twist_kernels.twist_force_weight(gradient[0], K)
+        n = (gradient[1], gradient[2], gradient[3], gradient[4])
+        S[12 * _W + j] = K
+        for a in range(4):
+            for r in range(3):
+                S[(3 * a + r) * _W + j] = w * n[a][r]
+                S[(13 + 3 * a + r) * _W + j] = n[a][r]
+
+
+@njit(cache=True, fastmath=kern.CONTRACT, error_model="numpy")
+def _add_twist_block(out, S, al, be):
+    """out (3 · 3 · LANES,) += the block (α, β) of a twist quadruple's Gauss–Newton Jacobian on every lane."""
+    a, b = (13 + 3 * al) * _W, (13 + 3 * be) * _W
+    for j in range(_W):
+        K = S[12 * _W + j]
+        na = (S[a + j], S[a + _W + j], S[a + 2 * _W + j])
+        nb = (S[b + j], S[b + _W + j], S[b + 2 * _W + j])
+        for r in range(3):
+            for t in range(3):
+                out[(3 * r + t) * _W + j] += twist_kernels.twist_gauss_newton_entry(K, na, nb, r, t)
 
 
 @njit(cache=True, fastmath=kern.CONTRACT, error_model="numpy")

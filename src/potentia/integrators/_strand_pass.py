@@ -315,7 +315,7 @@ def _group(g, blk, h, definite, q, state, pairs, bends, twists, colliders, field
             u[r, j] = vflat[3 * a0 + r]
     if lanes:
         F = work.F[blk]
-        chain_lanes(g, q, P, state, pairs, bends, K, D, work.X[blk], work.V[blk], F, work.S[blk], work.par[blk],
+        chain_lanes(g, q, P, state, pairs, bends, twists, K, D, work.X[blk], work.V[blk], F, work.S[blk], work.par[blk],
                     first)  # fmt: skip
         for j in range(nl):
             a0 = offsets[state.order[g0 + j]]
@@ -404,7 +404,8 @@ def _constrain(s, h, q, P, state, f, K, y):
 @njit(cache=True, fastmath=kern.CONTRACT)
 def _elements(s, blk, definite, q, state, pairs, bends, twists, colliders, fields, extra, work, out, K, D, chain):
     """Strand s's forces into out.f, and its blocks of K and D into its lanes ``K``, ``D`` of the bands (zero on
-    entry); its radial pairs and bend triples only if ``chain`` (else :func:`_strand_lanes.chain_lanes` takes them)."""
+    entry); its radial pairs, bend triples and twist quadruples only if ``chain`` (else
+    :func:`._strand_lanes.chain_lanes` takes them)."""
     x, v, offsets, box = state.x, state.v, state.offsets, state.box
     f = out.f
     tK, tD, t9, t16 = work.tK, work.tD, work.t9, work.t16
@@ -462,7 +463,7 @@ def _elements(s, blk, definite, q, state, pairs, bends, twists, colliders, field
     # twist quadruples (ElasticRod)
     ti0, ti1, ti2, ti3, tks, tcos0, tsin0 = twists.i0, twists.i1, twists.i2, twists.i3, twists.stiffness, \
         twists.cos0, twists.sin0  # fmt: skip
-    for e in range(twists.start[s], twists.start[s + 1]):
+    for e in range(twists.start[s], twists.start[s + 1] if chain else twists.start[s]):
         frame = twist_kernels.twist_frame(x, ti0[e], ti1[e], ti2[e], ti3[e], box)
         if frame[0] == 0.0 or tks[e] == 0.0:
             continue  # no force, zero blocks

@@ -165,7 +165,7 @@ def strand_groups(offsets: np.ndarray, lanes: int) -> tuple[np.ndarray, np.ndarr
 def uniform_groups(offsets: np.ndarray, order: np.ndarray, groups: np.ndarray, families: list) -> np.ndarray:
     """(G,) bool: whether each group's strands have one length and elements at the same places along each.
 
-    ``families`` holds, for the springs and the bends, (starts (S + 1,), index arrays in strand order, kinds
+    ``families`` holds, for the springs, bends and twists, (starts (S + 1,), index arrays in strand order, kinds
     (the pairs' profiles, or None)). A group is uniform when every strand of it has its first's length, as
     many elements of each family, each joining the same particles counted from the strand's first, and
     every pair a spring (``_kernels.SPRING``): the pass then runs those elements on every lane at once
@@ -390,7 +390,7 @@ class StrandPlan:
         self.blocks = np.unique(np.concatenate([[0], cut, [G]])).astype(np.int64)
         B = len(self.blocks) - 1
         chain = []
-        for family, kind in ((self._pairs, RadialPairs), (self._bends, BendTriples)):
+        for family, kind in ((self._pairs, RadialPairs), (self._bends, BendTriples), (self._twists, TwistQuads)):
             if family is not None:
                 indices = family.arrays([_indices(r) for _, r in records[kind]])
                 chain.append((family.starts, indices, family.kinds))

@@ -75,9 +75,15 @@ def _cross(a, b):
 @njit(cache=True, inline="always")
 def twist_frame(x, p0, p1, p2, p3, box):
     """(l0, l1, l2, t0, t1, t2) of the quadruple's segments e_k = p_{k+1} − p_k; all zero if one is degenerate."""
-    l0, t0 = _unit(separation(x, p1, x, p0, box))
-    l1, t1 = _unit(separation(x, p2, x, p1, box))
-    l2, t2 = _unit(separation(x, p3, x, p2, box))
+    return twist_frame_of(separation(x, p1, x, p0, box), separation(x, p2, x, p1, box), separation(x, p3, x, p2, box))
+
+
+@njit(cache=True, inline="always")
+def twist_frame_of(e0, e1, e2):
+    """:func:`twist_frame` from the segments e0, e1, e2 (3-tuples): its one formula, for kernels that hold them."""
+    l0, t0 = _unit(e0)
+    l1, t1 = _unit(e1)
+    l2, t2 = _unit(e2)
     if l0 == 0.0 or l1 == 0.0 or l2 == 0.0:
         return 0.0, 0.0, 0.0, _ZERO3, _ZERO3, _ZERO3
     return l0, l1, l2, t0, t1, t2
@@ -139,12 +145,18 @@ def twist_gradient(frame, c, s):
 def twist_forces_from(gradient, p0, p1, p2, p3, K, f):
     """Add f_α = −K r ∂r/∂p_α into f, from the quadruple's :func:`twist_gradient`."""
     r, n0, n1, n2, n3 = gradient
-    w = -K * r
+    w = twist_force_weight(r, K)
     for a in range(3):
         f[p0, a] += w * n0[a]
         f[p1, a] += w * n1[a]
         f[p2, a] += w * n2[a]
         f[p3, a] += w * n3[a]
+
+
+@njit(cache=True, inline="always")
+def twist_force_weight(r, K):
+    """w = −K r, with f_α = w ∂r/∂p_α (:func:`twist_forces_from`)."""
+    return -K * r
 
 
 @njit(cache=True, inline="always")
@@ -162,7 +174,13 @@ def twist_gauss_newton_block(gradient, K, a, b, B):
     na, nb = n[a], n[b]
     for i in range(3):
         for j in range(3):
-            B[i, j] = -K * na[i] * nb[j]
+            B[i, j] = twist_gauss_newton_entry(K, na, nb, i, j)
+
+
+@njit(cache=True, inline="always")
+def twist_gauss_newton_entry(K, na, nb, i, j):
+    """Entry (i, j) of −K ∇_a r ∇_b rᵀ (:func:`twist_gauss_newton_block`), from na = ∇_a r and nb = ∇_b r."""
+    return -K * na[i] * nb[j]
 
 
 @njit(cache=True, fastmath=CONTRACT)
