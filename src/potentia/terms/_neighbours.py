@@ -516,6 +516,11 @@ class VerletList:
         """Number of pairs in the list."""
         return int(self.start[-1])
 
+    @property
+    def partners(self) -> np.ndarray:
+        """``nbr`` as unsigned 32-bit integers (a view): indices the kernels need not test for a negative wrap."""
+        return self.nbr.view(np.uint32)
+
     def update(self, x: np.ndarray) -> bool:
         """Make ``xs`` hold x in sorted order and the list valid for x; True if ``xs`` held x already.
 

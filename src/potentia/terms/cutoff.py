@@ -321,7 +321,7 @@ class CutoffPair(Term):
                 if energy:
                     self._energy = float(np.sum(self.phi(l))) - self.energy_shift * len(l)
         compiled_energy = energy and self.kind == pk.LENNARD_JONES
-        pk.pair_forces(lst.xs, lst.nbr, lst.start, lst.plain, lst.slab_lo, lst.grid.next_slab, lst.box, lst.inv_box,
+        pk.pair_forces(lst.xs, lst.partners, lst.start, lst.slab_lo, lst.grid.next_slab, lst.box, lst.inv_box,
                        self.cutoff**2, self.kind, self._eps4, self._sigma2, shift, dphi, compiled_energy, self._fs,
                        self._slab_energy)  # fmt: skip
         if compiled_energy:
@@ -332,7 +332,7 @@ class CutoffPair(Term):
         """The forces (n, 3) of the profile φ′ given per entry of the list (``dphi``), by the term's kernel."""
         fs, f = np.empty((lst.xs.shape[0], 3)), np.zeros((lst.xs.shape[0], 3))
         energy = np.zeros(lst.slab_lo.shape[0] - 1)
-        pk.pair_forces(lst.xs, lst.nbr, lst.start, lst.plain, lst.slab_lo, lst.grid.next_slab, lst.box, lst.inv_box,
+        pk.pair_forces(lst.xs, lst.partners, lst.start, lst.slab_lo, lst.grid.next_slab, lst.box, lst.inv_box,
                        self.cutoff**2, pk.PER_ENTRY, 0.0, 0.0, 0.0, dphi, False, fs, energy)  # fmt: skip
         pk.scatter_add(fs, lst.order, f)
         return f
