@@ -147,7 +147,7 @@ def _candidate(d0, d1, d2, k, j, reach2, has_ex, order, ex_start, ex_list, nbr, 
     if has_ex and inside and excluded(order[k], order[j], ex_start, ex_list):
         inside = False
     if at < end:
-        nbr[at] = j
+        nbr[np.uint64(at)] = j
     return 1 if inside else 0
 
 
@@ -157,7 +157,7 @@ def _scan(xb, k, lo, hi, seg_t, g, reach2, has_ex, order, ex_start, ex_list, nbr
     y0, y1, y2 = xb[k, 0], xb[k, 1], xb[k, 2]
     t0, t1, t2 = seg_t[g, 0], seg_t[g, 1], seg_t[g, 2]
     found = 0
-    for j in range(lo, hi):
+    for j in range(np.uint64(lo), np.uint64(hi)):  # unsigned indices: no test for a negative one in the loop
         d0 = (y0 - xb[j, 0]) - t0
         d1 = (y1 - xb[j, 1]) - t1
         d2 = (y2 - xb[j, 2]) - t2
