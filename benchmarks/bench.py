@@ -312,6 +312,9 @@ def lj_targets(r: dict) -> str:
         got = r[key]
         verdict = "met" if got >= goal else f"short by {100 * (1 - got / goal):.0f} %"
         lines.append(f"  {key} >= {goal}: {got:.2f}, {verdict}")
+    for key in ("ratio_1_thread_to_yardstick", "ratio_2_threads_to_yardstick"):
+        if key in r:
+            lines.append(f"  {key} (today's kernels, commit {r['yardstick']['commit']}): {r[key]:.2f}")
     share = r.get("potentia_1_thread", {}).get("build_share")
     if share is not None:
         verdict = "met" if share <= LJ_BUILD_SHARE else "not met"
@@ -332,7 +335,8 @@ def main(argv=None) -> int:
     ap.add_argument("--repeats", type=int, default=5)
     ap.add_argument("--out", type=Path, default=HERE / "results.json")
     ap.add_argument("--yardstick", default=strand_bench.yardstick_tree.BASELINE,
-                    help="commit whose strand solver runs beside this tree's (issue 24's yardstick), or none")  # fmt: skip
+                    help="commit whose strand solver and LennardJones run beside this tree's (issue 24's yardstick), "
+                         "or none")  # fmt: skip
     args = ap.parse_args(argv)
     if any(c in args.cases for c in ("hair-16", "hair-100k", "hair-scene")):
         why = strand_bench.use_yardstick(args.yardstick)
@@ -374,7 +378,7 @@ def main(argv=None) -> int:
         elif case == "sweep":
             results[case] = sweep_bench.case_sweep()
         elif case == "lj-32k":  # the lj scene's atoms, side by side with LAMMPS; and 10⁶ atoms' memory
-            results[case] = {"lj": lj_bench.speed(20, 100, 5, 20), "memory": lj_bench.memory(63, 3)}
+            results[case] = {"lj": lj_bench.speed(20, 100, 5, 20, args.yardstick), "memory": lj_bench.memory(63, 3)}
         elif case == "strand-kernels":  # what bounds hair-16: its pieces timed alone, per particle
             results[case] = strand_kernels_bench.profile(10_000, 16)
         elif case == "gradients":  # issue 25: the adjoint against the forward run, and Newton's cost per iteration

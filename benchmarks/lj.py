@@ -2,6 +2,7 @@
 
     .venv/bin/python benchmarks/lj.py                                  # 32,000 atoms; memory at 10⁶ atoms
     .venv/bin/python benchmarks/lj.py --steps 100 --rounds 3 --memory-cells 0   # no memory case
+    .venv/bin/python benchmarks/lj.py --yardstick none                 # without today's kernels beside
 
 LAMMPS's "in.lj" benchmark in reduced units (ε = σ = m = 1): 32,000 atoms on an fcc lattice
 at ρ* = 0.8442 (20³ unit cells) with velocities at T* = 1.44, ``pair_style lj/cut 2.5``
@@ -21,8 +22,14 @@ LAMMPS comes from PyPI (``pip install lammps mpich``, the ``bench`` extra); its 
 with RTLD_GLOBAL. Without LAMMPS the potentia figures are measured alone on their own fcc
 lattice, and the reason is reported.
 
-Targets: one thread at least 0.67 of LAMMPS's steps per second, two threads at least 1.5x one,
-builds at most 20 % of the step, at most 1 KiB per atom at 10⁶ atoms.
+**The yardstick.** The same atoms are also stepped by ``LennardJones`` of the yardstick commit
+(``yardstick_tree.BASELINE``: the kernels before issue 24's), in a child process that imports
+potentia from that commit's ``src`` (:mod:`yardstick_tree`) and steps on command, so that its
+rounds alternate with the others in the same run; ``ratio_1_thread_to_yardstick`` is this tree's
+steps per second over its own.
+
+Targets (issue 24): one thread at least 1.2x LAMMPS's steps per second on one core, two threads
+at least 1.8x one, builds at most 15 % of the step; at most 1 KiB per atom at 10⁶ atoms.
 """
 
 from __future__ import annotations
@@ -40,6 +47,9 @@ import time
 from pathlib import Path
 
 import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+import yardstick_tree  # noqa: E402
 
 DENSITY = 0.8442
 TEMPERATURE = 1.44
@@ -165,6 +175,70 @@ def potentia_run(sim, lj, steps: int, threads: int) -> dict:
     return {"wall_s": wall, "steps": steps, "builds": lj.builds - b0, "build_s": lj.build_seconds - s0}
 
 
+class Yardstick:
+    """The yardstick commit's ``LennardJones`` on the same atoms, in a child process that steps on command.
+
+    The child (``--yardstick-child``) imports potentia from ``src`` (:func:`yardstick_tree.environment`),
+    builds the system from the atoms written to a temporary ``.npz`` file, takes ``warmup`` steps
+    (compilation, or its Numba cache), and then answers each line ``steps threads`` on its stdin
+    with one JSON line of :func:`potentia_run`, continuing its own trajectory.
+    """
+
+    def __init__(self, src: Path, x: np.ndarray, v: np.ndarray, box: np.ndarray, warmup: int) -> None:
+        self.atoms = Path(tempfile.mkdtemp()) / "atoms.npz"
+        np.savez(self.atoms, x=x, v=v, box=box)
+        self.errors = self.atoms.with_name("stderr.txt").open("w+")  # a file, not a pipe that could fill and block
+        cmd = [sys.executable, str(Path(__file__).resolve()), "--yardstick-child", str(self.atoms), "--warmup",
+               str(warmup)]  # fmt: skip
+        self.proc = subprocess.Popen(cmd, stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=self.errors, text=True,
+                                     env=yardstick_tree.environment(src))  # fmt: skip
+        self.info = self._read()
+
+    def _read(self) -> dict:
+        line = self.proc.stdout.readline()
+        if not line:
+            self.errors.seek(0)
+            raise RuntimeError(f"the yardstick's child exited: {self.errors.read().strip()[-400:]}")
+        return json.loads(line)
+
+    def run(self, steps: int, threads: int) -> dict:
+        self.proc.stdin.write(f"{steps} {threads}\n")
+        self.proc.stdin.flush()
+        return self._read()
+
+    def close(self) -> None:
+        if self.proc.poll() is None:
+            self.proc.stdin.close()
+            self.proc.wait(timeout=60)
+        self.errors.close()
+        for path in (self.atoms, self.atoms.with_name("stderr.txt")):
+            path.unlink(missing_ok=True)
+        self.atoms.parent.rmdir()
+
+
+def yardstick_child(atoms: str, warmup: int) -> None:
+    """In this process (potentia from the yardstick's ``src``): step the atoms on command (see :class:`Yardstick`)."""
+    import potentia as pt
+
+    data = np.load(atoms)
+    s, lj, sim = potentia_system(data["x"], data["v"], data["box"])
+    sim.step(warmup)
+    print(json.dumps({"potentia_src": str(Path(pt.__file__).resolve().parent.parent)}), flush=True)
+    for line in sys.stdin:
+        steps, threads = (int(w) for w in line.split())
+        print(json.dumps(potentia_run(sim, lj, steps, threads)), flush=True)
+
+
+def yardstick_src(rev: str | None) -> tuple[Path | None, str | None]:
+    """(the ``src`` of commit ``rev``, None), or (None, why not); ``rev`` None or "none": no yardstick."""
+    if rev is None or rev == "none":
+        return None, "not asked for"
+    try:
+        return yardstick_tree.tree(rev), None
+    except (RuntimeError, OSError, subprocess.CalledProcessError) as e:
+        return None, str(e)
+
+
 def summary(runs: list[dict]) -> dict:
     rates = [r["steps"] / r["wall_s"] for r in runs]
     out = {"steps_per_s": float(np.median(rates)), "best_steps_per_s": float(max(rates)), "rounds": len(runs),
@@ -185,7 +259,8 @@ def summary(runs: list[dict]) -> dict:
     return out
 
 
-def speed(cells: int, steps: int, rounds: int, warmup: int) -> dict:
+def speed(cells: int, steps: int, rounds: int, warmup: int, yardstick: str | None = yardstick_tree.BASELINE) -> dict:
+    """Steps per second of LAMMPS, this tree (1 and 2 threads) and the ``yardstick`` commit, rounds alternating."""
     import numba
 
     threads = numba.get_num_threads()
@@ -213,16 +288,33 @@ def speed(cells: int, steps: int, rounds: int, warmup: int) -> dict:
             "force_max_abs_over_max": float(np.abs(f - f_lammps).max() / np.abs(f_lammps).max()),
         }
         del check, f, f_lammps
-    runs: dict[str, list] = {"lammps": [], "potentia_1_thread": [], "potentia_2_threads": []}
+    yard = None
+    src, why = yardstick_src(yardstick)
+    if src is not None:
+        try:
+            yard = Yardstick(src, x, v, box, warmup)
+            result["yardstick"] = {"commit": yardstick, **yard.info}
+        except (RuntimeError, OSError, ValueError) as exc:
+            why = str(exc)
+    if yard is None:
+        result["yardstick_error"] = why
+    runs: dict[str, list] = {"lammps": [], "potentia_1_thread": [], "potentia_2_threads": [],
+                             "yardstick_1_thread": [], "yardstick_2_threads": []}  # fmt: skip
     try:
         for _ in range(rounds):
             if lmp is not None:
                 runs["lammps"].append(lmp.run(steps))
             runs["potentia_1_thread"].append(potentia_run(sim, lj, steps, 1))
+            if yard is not None:
+                runs["yardstick_1_thread"].append(yard.run(steps, 1))
             if threads >= 2:
                 runs["potentia_2_threads"].append(potentia_run(sim, lj, steps, 2))
+                if yard is not None:
+                    runs["yardstick_2_threads"].append(yard.run(steps, 2))
     finally:
         numba.set_num_threads(threads)
+        if yard is not None:
+            yard.close()
     result["numba_threading_layer"] = numba.threading_layer()
     for key, rs in runs.items():
         if rs:
@@ -232,6 +324,10 @@ def speed(cells: int, steps: int, rounds: int, warmup: int) -> dict:
         result["ratio_1_thread_to_lammps"] = one / result["lammps"]["steps_per_s"]
         result["ratio_1_thread_to_lammps_best"] = (result["potentia_1_thread"]["best_steps_per_s"]
                                                    / result["lammps"]["best_steps_per_s"])  # fmt: skip
+    for k in ("1_thread", "2_threads"):
+        if f"yardstick_{k}" in result and f"potentia_{k}" in result:
+            result[f"ratio_{k}_to_yardstick"] = (result[f"potentia_{k}"]["steps_per_s"]
+                                                 / result[f"yardstick_{k}"]["steps_per_s"])  # fmt: skip
     if "potentia_2_threads" in result:
         result["speedup_2_threads"] = result["potentia_2_threads"]["steps_per_s"] / one
         result["speedup_2_threads_best"] = (result["potentia_2_threads"]["best_steps_per_s"]
@@ -315,12 +411,18 @@ def main(argv=None) -> int:
     ap.add_argument("--warmup", type=int, default=20)
     ap.add_argument("--memory-cells", type=int, default=63, help="63: 1,000,188 atoms; 0: skip")
     ap.add_argument("--memory-steps", type=int, default=3)
+    ap.add_argument("--yardstick", default=yardstick_tree.BASELINE,
+                    help="commit whose LennardJones steps the same atoms beside this tree's (issue 24), or none")  # fmt: skip
     ap.add_argument("--memory-child", type=int, default=0, help=argparse.SUPPRESS)
+    ap.add_argument("--yardstick-child", default=None, help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
     if args.memory_child:
         print(json.dumps(memory_child(args.memory_child, args.memory_steps)))
         return 0
-    result = {"lj": speed(args.cells, args.steps, args.rounds, args.warmup)}
+    if args.yardstick_child:
+        yardstick_child(args.yardstick_child, args.warmup)
+        return 0
+    result = {"lj": speed(args.cells, args.steps, args.rounds, args.warmup, args.yardstick)}
     if args.memory_cells:
         result["memory"] = memory(args.memory_cells, args.memory_steps)
     result["cpus"] = os.cpu_count()
