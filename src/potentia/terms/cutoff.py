@@ -3,9 +3,10 @@
 Molecular dynamics' pair terms. The pairs are found by cell-list Verlet neighbour lists
 (:mod:`potentia.terms._neighbours`, walked by the kernels of :mod:`potentia.terms._pair_kernels`),
 rebuilt only when a particle has moved more than half the skin, and measured by minimum image when
-the system has a periodic box (``ParticleSystem(..., box=...)``). The profile φ(l) is lifted to forces
-and Jacobian blocks by the kernels every radial term shares (``_kernels.axial_force_at`` and
-``axial_blocks_at``, note §4), as :class:`~potentia.RadialPair` lifts it.
+the system has a periodic box (``ParticleSystem(..., box=...)``). The profile φ(l) is lifted to Jacobian
+blocks by the kernel every radial term shares (``_kernels.axial_blocks_at``, note §4), as
+:class:`~potentia.RadialPair` lifts it, and to forces by that lifting's f = −φ′(l) u in a vectorised loop
+of its own (``_pair_kernels.pair_forces``).
 
 :class:`LennardJones` is the compiled fast path; :class:`CutoffPair` takes any φ, φ′, φ″
 written in NumPy.
@@ -380,7 +381,7 @@ class CutoffPair(Term):
 class LennardJones(CutoffPair):
     """The Lennard-Jones potential, cut off at rc: U = Σ_{l < rc} 4ε[(σ/l)¹² − (σ/l)⁶] (− U(rc) if shift).
 
-    The compiled fast path of :class:`CutoffPair` (profile ``_pair_kernels.lj_profile``)::
+    The compiled fast path of :class:`CutoffPair` (profile ``_pair_kernels.lj_squared``, in r² = l²)::
 
         φ′(l) = −(24ε/l) [2 (σ/l)¹² − (σ/l)⁶],   φ″(l) = (24ε/l²) [26 (σ/l)¹² − 7 (σ/l)⁶]
 
