@@ -141,7 +141,9 @@ def excluded(i, j, ex_start, ex_list):
 def _candidate(d0, d1, d2, k, j, reach2, has_ex, order, ex_start, ex_list, nbr, at, end):
     """Write j at nbr[at] (if there is room) and return 1 if |d|² < reach2 and (k, j) is not excluded, else 0.
 
-    j is written whether kept or not, so that the scan has no branch on the distance.
+    j is written whether kept or not, so that the scan has no branch on the distance. The
+    test for exclusions branches on it: callers give ``has_ex`` as a constant of their loop
+    (as :func:`_scan` does), so that the loop without exclusions has no branch at all.
     """
     inside = d0 * d0 + d1 * d1 + d2 * d2 < reach2
     if has_ex and inside and excluded(order[k], order[j], ex_start, ex_list):
@@ -152,8 +154,8 @@ def _candidate(d0, d1, d2, k, j, reach2, has_ex, order, ex_start, ex_list, nbr, 
 
 
 @njit(cache=True, inline="always")
-def _scan(xb, k, lo, hi, seg_t, g, reach2, has_ex, order, ex_start, ex_list, nbr, pos, end):
-    """Append to nbr[pos:end] the j in [lo, hi) with |(x_k − x_j) − t|² < reach2 (t = seg_t[g]); return how many."""
+def _scan_run(xb, k, lo, hi, seg_t, g, reach2, has_ex, order, ex_start, ex_list, nbr, pos, end):
+    """:func:`_scan`'s loop, with ``has_ex`` a literal of the caller's (no branch per candidate without exclusions)."""
     y0, y1, y2 = xb[k, 0], xb[k, 1], xb[k, 2]
     t0, t1, t2 = seg_t[g, 0], seg_t[g, 1], seg_t[g, 2]
     found = 0
@@ -163,6 +165,18 @@ def _scan(xb, k, lo, hi, seg_t, g, reach2, has_ex, order, ex_start, ex_list, nbr
         d2 = (y2 - xb[j, 2]) - t2
         found += _candidate(d0, d1, d2, k, j, reach2, has_ex, order, ex_start, ex_list, nbr, pos + found, end)
     return found
+
+
+@njit(cache=True, inline="always")
+def _scan(xb, k, lo, hi, seg_t, g, reach2, has_ex, order, ex_start, ex_list, nbr, pos, end):
+    """Append to nbr[pos:end] the j in [lo, hi) with |(x_k − x_j) − t|² < reach2 (t = seg_t[g]); return how many.
+
+    Without exclusions the distance test is the only one per candidate, and no branch: a
+    mispredicted branch on it (a quarter of the candidates are kept) cost more than the test.
+    """
+    if has_ex:
+        return _scan_run(xb, k, lo, hi, seg_t, g, reach2, True, order, ex_start, ex_list, nbr, pos, end)
+    return _scan_run(xb, k, lo, hi, seg_t, g, reach2, False, order, ex_start, ex_list, nbr, pos, end)
 
 
 @njit(cache=True, parallel=True)
