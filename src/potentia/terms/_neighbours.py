@@ -324,13 +324,14 @@ def compact(nbr, base, slab_lo, count, start):
     """Move each slab's region of nbr down to follow the previous one: start[k] = first partner of k (CSR)."""
     at = 0
     for s in range(slab_lo.shape[0] - 1):
-        src = base[s]
+        size = 0  # the slab's partners, one run from base[s] on
         for k in range(slab_lo[s], slab_lo[s + 1]):
-            start[k] = at
-            for e in range(count[k]):  # at <= src: a forward copy never overwrites what it has still to read
-                nbr[at + e] = nbr[src + e]
-            at += count[k]
-            src += count[k]
+            start[k] = at + size
+            size += count[k]
+        to, src = np.uint64(at), np.uint64(base[s])  # unsigned: no test for a negative index per entry
+        for e in range(np.uint64(size)):  # to <= src: a forward copy never overwrites what it has still to read
+            nbr[to + e] = nbr[src + e]
+        at += size
     start[start.shape[0] - 1] = at
 
 
@@ -556,7 +557,9 @@ class VerletList:
         """Sort the particles into cells and search the stencil of each (the module's docstring)."""
         t0 = time.perf_counter()
         n = self.n
-        g = Grid(x, self.box if self.periodic else None, self.reach)
+        g = self.grid  # a periodic box's grid depends on the box alone: made once
+        if g is None or not self.periodic:
+            g = Grid(x, self.box if self.periodic else None, self.reach)
         cells = np.empty(n, dtype=np.int64)
         cell_of(x, g.lo, g.inv_h, g.nc, g.axes, self.box, self.periodic, cells)
         order = np.empty(n, dtype=np.int64)
