@@ -154,29 +154,36 @@ def _candidate(d0, d1, d2, k, j, reach2, has_ex, order, ex_start, ex_list, nbr, 
 
 
 @njit(cache=True, inline="always")
-def _scan_run(xb, k, lo, hi, seg_t, g, reach2, has_ex, order, ex_start, ex_list, nbr, pos, end):
-    """:func:`_scan`'s loop, with ``has_ex`` a literal of the caller's (no branch per candidate without exclusions)."""
+def _scan_run(xb, k, lo, hi, seg_t, g, reach2, has_ex, shifted, order, ex_start, ex_list, nbr, pos, end):
+    """:func:`_scan`'s loop, with ``has_ex`` and ``shifted`` literals of the caller's (no branch per candidate)."""
     y0, y1, y2 = xb[k, 0], xb[k, 1], xb[k, 2]
     t0, t1, t2 = seg_t[g, 0], seg_t[g, 1], seg_t[g, 2]
     found = 0
     for j in range(np.uint64(lo), np.uint64(hi)):  # unsigned indices: no test for a negative one in the loop
-        d0 = (y0 - xb[j, 0]) - t0
-        d1 = (y1 - xb[j, 1]) - t1
-        d2 = (y2 - xb[j, 2]) - t2
+        d0 = y0 - xb[j, 0]
+        d1 = y1 - xb[j, 1]
+        d2 = y2 - xb[j, 2]
+        if shifted:  # (x − t with t = 0 is x, bit for bit: the segments without an image skip it)
+            d0, d1, d2 = d0 - t0, d1 - t1, d2 - t2
         found += _candidate(d0, d1, d2, k, j, reach2, has_ex, order, ex_start, ex_list, nbr, pos + found, end)
     return found
 
 
 @njit(cache=True, inline="always")
-def _scan(xb, k, lo, hi, seg_t, g, reach2, has_ex, order, ex_start, ex_list, nbr, pos, end):
+def _scan(xb, k, lo, hi, seg_t, g, reach2, has_ex, shifted, order, ex_start, ex_list, nbr, pos, end):
     """Append to nbr[pos:end] the j in [lo, hi) with |(x_k − x_j) − t|² < reach2 (t = seg_t[g]); return how many.
 
-    Without exclusions the distance test is the only one per candidate, and no branch: a
-    mispredicted branch on it (a quarter of the candidates are kept) cost more than the test.
+    ``shifted``: whether t may be non-zero (the segments with an image). Without exclusions
+    the distance test is the only one per candidate, and no branch: a mispredicted branch on
+    it (a quarter of the candidates are kept) cost more than the test.
     """
     if has_ex:
-        return _scan_run(xb, k, lo, hi, seg_t, g, reach2, True, order, ex_start, ex_list, nbr, pos, end)
-    return _scan_run(xb, k, lo, hi, seg_t, g, reach2, False, order, ex_start, ex_list, nbr, pos, end)
+        if shifted:
+            return _scan_run(xb, k, lo, hi, seg_t, g, reach2, True, True, order, ex_start, ex_list, nbr, pos, end)
+        return _scan_run(xb, k, lo, hi, seg_t, g, reach2, True, False, order, ex_start, ex_list, nbr, pos, end)
+    if shifted:
+        return _scan_run(xb, k, lo, hi, seg_t, g, reach2, False, True, order, ex_start, ex_list, nbr, pos, end)
+    return _scan_run(xb, k, lo, hi, seg_t, g, reach2, False, False, order, ex_start, ex_list, nbr, pos, end)
 
 
 @njit(cache=True, parallel=True)
@@ -267,11 +274,11 @@ def search_rows(xb, cell_start, nc, axes, rows, slab_cells, slab_of_layer, next_
                 found = 0
                 for g in range(m):
                     found += _scan(xb, k, k + 1 if seg_lo[g] < 0 else seg_lo[g], seg_hi[g], seg_t, g, reach2, has_ex,
-                                   order, ex_start, ex_list, nbr, pos + found, end)  # fmt: skip
+                                   False, order, ex_start, ex_list, nbr, pos + found, end)  # fmt: skip
                 plain[k] = found
                 for g in range(mi, 2 * R):
-                    found += _scan(xb, k, seg_lo[g], seg_hi[g], seg_t, g, reach2, has_ex, order, ex_start, ex_list,
-                                   nbr, pos + found, end)  # fmt: skip
+                    found += _scan(xb, k, seg_lo[g], seg_hi[g], seg_t, g, reach2, has_ex, True, order, ex_start,
+                                   ex_list, nbr, pos + found, end)  # fmt: skip
                 count[k] = found
                 pos += found
         needed[s] = pos - base[s]
