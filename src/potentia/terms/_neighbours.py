@@ -141,28 +141,49 @@ def excluded(i, j, ex_start, ex_list):
 def _candidate(d0, d1, d2, k, j, reach2, has_ex, order, ex_start, ex_list, nbr, at, end):
     """Write j at nbr[at] (if there is room) and return 1 if |d|² < reach2 and (k, j) is not excluded, else 0.
 
-    j is written whether kept or not, so that the scan has no branch on the distance.
+    j is written whether kept or not, so that the scan has no branch on the distance. The
+    test for exclusions branches on it: callers give ``has_ex`` as a constant of their loop
+    (as :func:`_scan` does), so that the loop without exclusions has no branch at all.
     """
     inside = d0 * d0 + d1 * d1 + d2 * d2 < reach2
     if has_ex and inside and excluded(order[k], order[j], ex_start, ex_list):
         inside = False
     if at < end:
-        nbr[at] = j
+        nbr[np.uint64(at)] = j
     return 1 if inside else 0
 
 
 @njit(cache=True, inline="always")
-def _scan(xb, k, lo, hi, seg_t, g, reach2, has_ex, order, ex_start, ex_list, nbr, pos, end):
-    """Append to nbr[pos:end] the j in [lo, hi) with |(x_k − x_j) − t|² < reach2 (t = seg_t[g]); return how many."""
+def _scan_run(xb, k, lo, hi, seg_t, g, reach2, has_ex, shifted, order, ex_start, ex_list, nbr, pos, end):
+    """:func:`_scan`'s loop, with ``has_ex`` and ``shifted`` literals of the caller's (no branch per candidate)."""
     y0, y1, y2 = xb[k, 0], xb[k, 1], xb[k, 2]
     t0, t1, t2 = seg_t[g, 0], seg_t[g, 1], seg_t[g, 2]
     found = 0
-    for j in range(lo, hi):
-        d0 = (y0 - xb[j, 0]) - t0
-        d1 = (y1 - xb[j, 1]) - t1
-        d2 = (y2 - xb[j, 2]) - t2
+    for j in range(np.uint64(lo), np.uint64(hi)):  # unsigned indices: no test for a negative one in the loop
+        d0 = y0 - xb[j, 0]
+        d1 = y1 - xb[j, 1]
+        d2 = y2 - xb[j, 2]
+        if shifted:  # (x − t with t = 0 is x, bit for bit: the segments without an image skip it)
+            d0, d1, d2 = d0 - t0, d1 - t1, d2 - t2
         found += _candidate(d0, d1, d2, k, j, reach2, has_ex, order, ex_start, ex_list, nbr, pos + found, end)
     return found
+
+
+@njit(cache=True, inline="always")
+def _scan(xb, k, lo, hi, seg_t, g, reach2, has_ex, shifted, order, ex_start, ex_list, nbr, pos, end):
+    """Append to nbr[pos:end] the j in [lo, hi) with |(x_k − x_j) − t|² < reach2 (t = seg_t[g]); return how many.
+
+    ``shifted``: whether t may be non-zero (the segments with an image). Without exclusions
+    the distance test is the only one per candidate, and no branch: a mispredicted branch on
+    it (a quarter of the candidates are kept) cost more than the test.
+    """
+    if has_ex:
+        if shifted:
+            return _scan_run(xb, k, lo, hi, seg_t, g, reach2, True, True, order, ex_start, ex_list, nbr, pos, end)
+        return _scan_run(xb, k, lo, hi, seg_t, g, reach2, True, False, order, ex_start, ex_list, nbr, pos, end)
+    if shifted:
+        return _scan_run(xb, k, lo, hi, seg_t, g, reach2, False, True, order, ex_start, ex_list, nbr, pos, end)
+    return _scan_run(xb, k, lo, hi, seg_t, g, reach2, False, False, order, ex_start, ex_list, nbr, pos, end)
 
 
 @njit(cache=True, parallel=True)
@@ -253,11 +274,11 @@ def search_rows(xb, cell_start, nc, axes, rows, slab_cells, slab_of_layer, next_
                 found = 0
                 for g in range(m):
                     found += _scan(xb, k, k + 1 if seg_lo[g] < 0 else seg_lo[g], seg_hi[g], seg_t, g, reach2, has_ex,
-                                   order, ex_start, ex_list, nbr, pos + found, end)  # fmt: skip
+                                   False, order, ex_start, ex_list, nbr, pos + found, end)  # fmt: skip
                 plain[k] = found
                 for g in range(mi, 2 * R):
-                    found += _scan(xb, k, seg_lo[g], seg_hi[g], seg_t, g, reach2, has_ex, order, ex_start, ex_list,
-                                   nbr, pos + found, end)  # fmt: skip
+                    found += _scan(xb, k, seg_lo[g], seg_hi[g], seg_t, g, reach2, has_ex, True, order, ex_start,
+                                   ex_list, nbr, pos + found, end)  # fmt: skip
                 count[k] = found
                 pos += found
         needed[s] = pos - base[s]
@@ -310,13 +331,14 @@ def compact(nbr, base, slab_lo, count, start):
     """Move each slab's region of nbr down to follow the previous one: start[k] = first partner of k (CSR)."""
     at = 0
     for s in range(slab_lo.shape[0] - 1):
-        src = base[s]
+        size = 0  # the slab's partners, one run from base[s] on
         for k in range(slab_lo[s], slab_lo[s + 1]):
-            start[k] = at
-            for e in range(count[k]):  # at <= src: a forward copy never overwrites what it has still to read
-                nbr[at + e] = nbr[src + e]
-            at += count[k]
-            src += count[k]
+            start[k] = at + size
+            size += count[k]
+        to, src = np.uint64(at), np.uint64(base[s])  # unsigned: no test for a negative index per entry
+        for e in range(np.uint64(size)):  # to <= src: a forward copy never overwrites what it has still to read
+            nbr[to + e] = nbr[src + e]
+        at += size
     start[start.shape[0] - 1] = at
 
 
@@ -516,6 +538,11 @@ class VerletList:
         """Number of pairs in the list."""
         return int(self.start[-1])
 
+    @property
+    def partners(self) -> np.ndarray:
+        """``nbr`` as unsigned 32-bit integers (a view): indices the kernels need not test for a negative wrap."""
+        return self.nbr.view(np.uint32)
+
     def update(self, x: np.ndarray) -> bool:
         """Make ``xs`` hold x in sorted order and the list valid for x; True if ``xs`` held x already.
 
@@ -537,7 +564,9 @@ class VerletList:
         """Sort the particles into cells and search the stencil of each (the module's docstring)."""
         t0 = time.perf_counter()
         n = self.n
-        g = Grid(x, self.box if self.periodic else None, self.reach)
+        g = self.grid  # a periodic box's grid depends on the box alone: made once
+        if g is None or not self.periodic:
+            g = Grid(x, self.box if self.periodic else None, self.reach)
         cells = np.empty(n, dtype=np.int64)
         cell_of(x, g.lo, g.inv_h, g.nc, g.axes, self.box, self.periodic, cells)
         order = np.empty(n, dtype=np.int64)
