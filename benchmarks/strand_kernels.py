@@ -4,8 +4,11 @@
 
 Each piece is the element or band kernel the strand pass calls, looped over a
 hair system's elements in a small compiled function (so the data a piece
-touches is the pass's own), and timed as the minimum of several runs; the
-last line is the whole pass on one thread and on every thread. Figures are
+touches is the pass's own), and timed as the minimum of several runs: the
+element kernels strand by strand (a group that is not uniform), and the band
+kernels on ``_band.LANES`` strands at once. The last lines are the whole pass
+with every strand's elements taken one by one, then with uniform groups on the
+lanes (``_strand_lanes``), on one thread and on every thread. Figures are
 nanoseconds per particle, to compare with the whole step's.
 """
 
@@ -20,6 +23,7 @@ from numba import njit
 
 import potentia as pt
 from potentia.integrators import _band
+from potentia.integrators import strands as strand_module
 from potentia.integrators.strands import StrandPlan
 from potentia.scenes import generators
 from potentia.terms import _bend_kernels as bk
@@ -55,21 +59,22 @@ def _add_blocks(L, t9, m, P):
 
 
 @njit
-def _factor_and_solve(A, L, y, inv, strands, P):
-    for _ in range(strands):
+def _factor_and_solve(A, L, y, inv, work, first, groups, P):
+    for _ in range(groups):
         for p in range(P):
             for t in range(3):
                 for a in range(3):
                     for b in range(3):
-                        L[p, t, a, b] = A[p, t, a, b]
-        _band.cholesky(L, 2, P, inv)
+                        for j in range(_band.LANES):
+                            L[p, t, a, b, j] = A[p, t, a, b, j]
+        _band.cholesky(L, 2, P, inv, work, first)
         _band.cholesky_solve(L, 2, P, inv, y)
 
 
 @njit
-def _symv(L, x, y, strands, P):
-    for s in range(strands):
-        _band.symv(L, 2, P, x, 3 * P * s, y)
+def _symv(L, x, y, groups, P):
+    for _ in range(groups):
+        _band.symv(L, 2, P, x, y)
 
 
 def best(fn, repeats=7) -> float:
@@ -92,13 +97,15 @@ def profile(S: int, P: int) -> dict:
     x, v, n = s.x, s.v, s.n
     f = np.zeros_like(x)
     tK, tD, t9 = np.zeros((64, 3, 3)), np.zeros((64, 3, 3)), np.zeros((64, 3, 3, 3, 3))
-    A = np.zeros((P, 3, 3, 3))
+    W = _band.LANES
+    A = np.zeros((P, 3, 3, 3, W))
     rng = np.random.default_rng(0)
-    for p in range(P):  # a definite band: the diagonal blocks dominate
-        A[p, 2] = 10.0 * np.eye(3)
-        A[p, :2] = 0.1 * rng.standard_normal((2, 3, 3))
-    L, y, inv = A.copy(), np.ones(3 * P), np.zeros(3 * P)
-    vflat = v.reshape(-1)
+    for p in range(P):  # definite bands: the diagonal blocks dominate
+        A[p, 2] = 10.0 * np.eye(3)[:, :, None]
+        A[p, :2] = 0.1 * rng.standard_normal((2, 3, 3, W))
+    L, y, inv, u = A.copy(), np.ones((3 * P, W)), np.zeros((3 * P, W)), np.ones((3 * P, W))
+    work, first, groups = np.zeros((9, W)), np.zeros(W, dtype=np.int64), -(-S // W)
+    Ls = np.zeros((P, 3, 3, 3))  # one strand's band, for add_block
     threads = numba.get_num_threads()
     numba.set_num_threads(1)
     rows = {
@@ -108,14 +115,23 @@ def profile(S: int, P: int) -> dict:
         "bend: frame, force and Gauss-Newton blocks": best(
             lambda: _bends(x, *bends._i, bends.stiffness, bends._cos0, bends._sin0, f, t9)
         ),
-        "9 add_block per bend triple": best(lambda: _add_blocks(L, t9, bends.size, P)),
-        "block Cholesky and solve (q = 2)": best(lambda: _factor_and_solve(A, L, y, inv, S, P)),
-        "K v0 (symv)": best(lambda: _symv(A, vflat, y, S, P)),
+        "9 add_block per bend triple": best(lambda: _add_blocks(Ls, t9, bends.size, P)),
+        f"block Cholesky and solve, {W} lanes (q = 2)": best(
+            lambda: _factor_and_solve(A, L, y, inv, work, first, groups, P)
+        ),
+        f"K v0 (symv), {W} lanes": best(lambda: _symv(A, u, y, groups, P)),
     }
+    uniform = strand_module.uniform_groups
+    strand_module.uniform_groups = lambda offsets, order, groups, families: np.zeros(len(groups) - 1, dtype=bool)
+    try:
+        apart = StrandPlan(s, True)  # no uniform group: every strand's elements one by one
+    finally:
+        strand_module.uniform_groups = uniform
+    rows["the whole pass, strand by strand, 1 thread"] = best(lambda: apart.step(s, 1 / 240))
     plan = StrandPlan(s, True)
-    rows["the whole pass, 1 thread"] = best(lambda: plan.step(s, 1 / 240))
+    rows["the whole pass, on lanes, 1 thread"] = best(lambda: plan.step(s, 1 / 240))
     numba.set_num_threads(threads)
-    rows[f"the whole pass, {threads} threads"] = best(lambda: plan.step(s, 1 / 240))
+    rows[f"the whole pass, on lanes, {threads} threads"] = best(lambda: plan.step(s, 1 / 240))
     return {"strands": S, "points": P, "particles": n, "ns_per_particle": {k: t / n * 1e9 for k, t in rows.items()}}
 
 

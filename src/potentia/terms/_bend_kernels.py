@@ -283,11 +283,15 @@ def bend_blocks_gauss_newton_at(frame, k, cos0, sin0, K, e):
     """
     factors = bend_gauss_newton_factors(frame, k, cos0, sin0)
     sa, sb = BEND_SA, BEND_SB
+    bent = factors[0] != 0.0  # one form for the whole triple: the branch taken once, not per entry
     for al in range(3):
         for be in range(3):
             for r in range(3):
                 for t in range(3):
-                    K[e, al, be, r, t] = bend_gauss_newton_entry(factors, sa[al], sb[al], sa[be], sb[be], r, t)
+                    if bent:
+                        K[e, al, be, r, t] = _bent_entry(factors, sa[al], sb[al], sa[be], sb[be], r, t)
+                    else:
+                        K[e, al, be, r, t] = _straight_entry(factors, sa[al], sb[al], sa[be], sb[be], r, t)
 
 
 @njit(cache=True, inline="always")
@@ -325,13 +329,26 @@ def bend_gauss_newton_entry(factors, saa, sba, sab, sbb, r, t):
     G_α = s_aα P_a/|a| − s_bα P_b/|b| (∂C/∂p_α of C = â − b̂), that is
     s_aα s_aβ A + s_bα s_bβ B − s_aα s_bβ X − s_bα s_aβ Xᵀ with A = P_a/|a|², B = P_b/|b|², X = P_a P_b/(|a||b|).
     """
-    bent, h, hw, ia, ib, c, ah, bh, ga, gb, n = factors
-    if bent != 0.0:
-        gr = saa * ga[r] + sba * gb[r]
-        gt = sab * ga[t] + sbb * gb[t]
-        xr = (sba * ib - saa * ia) * n[r]
-        xt = (sbb * ib - sab * ia) * n[t]
-        return h * gr * gt + hw * xr * xt
+    if factors[0] != 0.0:
+        return _bent_entry(factors, saa, sba, sab, sbb, r, t)
+    return _straight_entry(factors, saa, sba, sab, sbb, r, t)
+
+
+@njit(cache=True, inline="always")
+def _bent_entry(factors, saa, sba, sab, sbb, r, t):
+    """h (∇_α c)_r (∇_β c)_t + hw (∇_α ξ)_r (∇_β ξ)_t (:func:`bend_gauss_newton_entry`, bent)."""
+    _, h, hw, ia, ib, _, _, _, ga, gb, n = factors
+    gr = saa * ga[r] + sba * gb[r]
+    gt = sab * ga[t] + sbb * gb[t]
+    xr = (sba * ib - saa * ia) * n[r]
+    xt = (sbb * ib - sab * ia) * n[t]
+    return h * gr * gt + hw * xr * xt
+
+
+@njit(cache=True, inline="always")
+def _straight_entry(factors, saa, sba, sab, sbb, r, t):
+    """h (G_αᵀ G_β)_rt (:func:`bend_gauss_newton_entry`, straight)."""
+    _, h, _, ia, ib, c, ah, bh, _, _, _ = factors
     delta = 1.0 if r == t else 0.0
     A = (delta - ah[r] * ah[t]) * (ia * ia)
     B = (delta - bh[r] * bh[t]) * (ib * ib)
