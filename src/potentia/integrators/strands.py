@@ -7,24 +7,35 @@ particle) joins particles of one strand. The implicit system
 is then block diagonal, one block per strand, and each block is a band of
 3x3 particle blocks, of half-bandwidth q particles for elements that span q
 particles (q = 2 with bend triples, 3 with the twist quadruples of ``ElasticRod``; ``_band.py``). This module solves it
-strand by strand:
+in groups of ``_band.LANES`` strands side by side, one strand per lane of the
+work arrays (structure of arrays):
 
-* one compiled pass per strand evaluates the terms' elements, as each term
-  describes them through :meth:`~potentia.Term.elements` (the records of
+* strands are sorted by length and cut into groups of ``LANES``
+  (:func:`strand_groups`); a group's bands have the length of its longest
+  strand, and the rows past a shorter strand hold A = I, b = 0;
+* each strand's terms' elements are evaluated as each term describes them
+  through :meth:`~potentia.Term.elements` (the records of
   :mod:`potentia.terms.elements`: radial pairs, bend triples, sphere and plane
   contacts, drag, constant forces, twist quadruples), with the element kernels the general path
   uses (``terms/_kernels.py``: ``axial_frame``, ``axial_force_at``,
   ``axial_blocks_at``, ``bend_frame``, ``bend_forces_at``, ``bend_blocks*_at``,
   ``plane_penalty``, ``plane_element_blocks``, ``drag_at``), each element's
-  geometry computed once for its forces and its blocks, and adds them straight
-  into the strand's band (``_band.add_block``), with the right-hand side;
-* it factors the band (``_band.cholesky``) and solves it, still in cache;
-* strands are cut into one block per thread, with no element shared between
-  blocks, so the threads never write the same particle, and each strand is
-  computed serially: the same bits on every run and on any number of threads.
+  geometry computed once for its forces and its blocks, and added straight
+  into the strand's lane of the band (``_band.add_block``), with the right-hand side;
+* in a *uniform* group, whose strands have one length and their springs, bends
+  and twists at the same places (:func:`uniform_groups`: every generated
+  groom), those elements are evaluated on every lane at once instead, in
+  vector instructions, through the same kernels' pure pieces
+  (:mod:`potentia.integrators._strand_lanes`);
+* the bands of the whole group are factored (``_band.cholesky``) and solved
+  on every lane at once, still in cache;
+* groups are cut into one block per thread, with no element shared between
+  blocks, so the threads never write the same particle, and a strand's
+  arithmetic is the same whichever group, lane or thread takes it: the same
+  bits on every run and on any number of threads.
 
 No sparse matrix is formed, and a step allocates nothing proportional to the
-scene: the band of one strand per thread is kept between steps. The plan asks
+scene: the bands of one group per thread are kept between steps. The plan asks
 every term for its elements on every step, so a parameter changed between
 steps (a plane's stiffness) is seen at once, as on the general path; the
 arrays are the terms' own where one term holds a family's elements in strand
