@@ -336,9 +336,12 @@ def _group(g, blk, h, definite, q, state, pairs, bends, twists, colliders, field
             s = state.order[g0 + j]
             Pj = offsets[s + 1] - offsets[s]
             _constrain(s, h, q, Pj, state, f, K[..., j], y[:, j])
-        for p in range(Pj, P):  # past the strand: A = I, b = 0
+        for p in range(Pj, P):  # past the strand (or a lane without one, which the lanes filled): A = I, b = 0
+            for t in range(q + 1):
+                for a in range(3):
+                    for b in range(3):
+                        K[p, t, a, b, j] = 1.0 if t == q and a == b else 0.0
             for a in range(3):
-                K[p, q, a, a, j] = 1.0
                 y[3 * p + a, j] = 0.0
     cholesky(K, q, P, inv, sw, first)
     cholesky_solve(K, q, P, inv, y)
