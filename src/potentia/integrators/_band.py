@@ -29,8 +29,8 @@ from numba import njit
 
 from ..terms._kernels import CONTRACT
 
-#: Matrices side by side: 8 float64 lanes fill an AVX-512 register (two AVX2 ones). A compile-time constant, so
-#: that every lane loop has a known trip count and compiles to whole vector instructions, with no remainder loop.
+#: Matrices side by side: eight AVX-512 registers of 8 float64 lanes. A compile-time constant, so that every lane
+#: loop has a known trip count; LLVM vectorises loops of 32 or more (8 it unrolls into scalar code instead).
 LANES = 64
 
 

@@ -64,8 +64,7 @@ def chain_lanes(g, q, P, state, pairs, bends, twists, K, D, X, V, F, S, par, fir
     s0 = order[g0]
     a00 = offsets[s0]
     # radial springs (note §5): lane 0's places, every lane's parameters
-    for j in range(_W):
-        first[j] = pairs.start[order[g0 + min(j, nl - 1)]]
+    _lane_starts(first, pairs.start, order, g0, nl)
     for e in range(pairs.start[s0 + 1] - pairs.start[s0]):
         k = pairs.k[pairs.start[s0] + e] - a00
         l = pairs.l[pairs.start[s0] + e] - a00
@@ -80,8 +79,7 @@ def chain_lanes(g, q, P, state, pairs, bends, twists, K, D, X, V, F, S, par, fir
             _add_block(L, q, k, l, B, -1.0)
             _add_block(L, q, l, k, B, -1.0)
     # bend triples (note §6), Gauss–Newton blocks
-    for j in range(_W):
-        first[j] = bends.start[order[g0 + min(j, nl - 1)]]
+    _lane_starts(first, bends.start, order, g0, nl)
     sa, sb = bend_kernels.BEND_SA, bend_kernels.BEND_SB
     for e in range(bends.start[s0 + 1] - bends.start[s0]):
         i0 = bends.i0[bends.start[s0] + e] - a00
@@ -101,8 +99,7 @@ def chain_lanes(g, q, P, state, pairs, bends, twists, K, D, X, V, F, S, par, fir
                     block = K[r, c - r + q].reshape(9 * _W)  # contiguous: (3, 3, LANES)
                     _add_bend_block(block, S[_FACTORS * _W :], sa[al], sb[al], sa[be], sb[be])
     # twist quadruples (ElasticRod), Gauss–Newton blocks
-    for j in range(_W):
-        first[j] = twists.start[order[g0 + min(j, nl - 1)]]
+    _lane_starts(first, twists.start, order, g0, nl)
     for e in range(twists.start[s0 + 1] - twists.start[s0]):
         at = twists.start[s0] + e
         quad = (twists.i0[at] - a00, twists.i1[at] - a00, twists.i2[at] - a00, twists.i3[at] - a00)
@@ -137,6 +134,13 @@ def same_places(offsets, order, groups, starts, idx, ok):
                 if idx[starts[s] + e] - offsets[s] != idx[starts[lead] + e] - offsets[lead]:
                     ok[g] = False
                     break
+
+
+@njit(cache=True, inline="always")
+def _lane_starts(first, start, order, g0, nl):
+    """first[j] = start[s_j], the first element of lane j's strand (the group's last for a lane without one)."""
+    for j in range(_W):
+        first[j] = start[order[g0 + min(j, nl - 1)]]
 
 
 @njit(cache=True, inline="always")

@@ -1,15 +1,15 @@
 """The compiled pass of the strand solver (:mod:`potentia.integrators.strands`): one step of every strand.
 
 The pass takes its arguments as the records below, one per concern (NamedTuples
-of arrays reach Numba as typed tuples). It takes the strands in groups of one
-length, up to ``_band.lanes_for`` of them, one strand per lane of the bands
-(structure of arrays): it evaluates each strand's elements with the element
-kernels of :mod:`potentia.terms._kernels`, adds their blocks into the strand's
-band (``_band.add_block``), forms the strand's matrix A and right-hand side
-b there (``_band.symv``) and copies them into the strand's lane; then it factors
-and solves the bands of the whole group at once (``_band.cholesky``,
-``_band.cholesky_solve``), whose inner loops run over the lanes in vector
-instructions; one thread block of groups at a time.
+of arrays reach Numba as typed tuples). It takes the strands in groups of
+``_band.LANES``, sorted by length, one strand per lane of the bands (structure
+of arrays), one thread block of groups at a time. Each strand's elements are
+evaluated with the element kernels of :mod:`potentia.terms._kernels` and added
+into its lane of the bands (``_band.add_block``), except that in a uniform group
+the springs, bends and twists run on every lane at once
+(:mod:`._strand_lanes`); forming A and b (``_band.symv``) and factoring and
+solving the bands (``_band.cholesky``, ``_band.cholesky_solve``) run on every
+lane at once, in vector instructions.
 """
 
 from __future__ import annotations
@@ -305,7 +305,7 @@ def _group(g, blk, h, definite, q, state, pairs, bends, twists, colliders, field
         for r in range(3 * p, 3 * p + 3):
             for j in range(LANES):
                 u[r, j] = 0.0
-    lanes = state.uniform[g] and state.box[1, 0] == 0.0  # springs and bends on every lane at once
+    lanes = state.uniform[g]  # springs, bends and twists on every lane at once
     for j in range(nl):
         s = state.order[g0 + j]
         a0 = offsets[s]
@@ -463,27 +463,27 @@ def _elements(s, blk, definite, q, state, pairs, bends, twists, colliders, field
             for al in range(3):
                 for be in range(3):
                     add_block(K, q, tri[al], tri[be], t9[blk, al, be], 1.0)
-    # twist quadruples (ElasticRod)
-    ti0, ti1, ti2, ti3, tks, tcos0, tsin0 = twists.i0, twists.i1, twists.i2, twists.i3, twists.stiffness, \
-        twists.cos0, twists.sin0  # fmt: skip
-    for e in range(twists.start[s], twists.start[s + 1] if chain else twists.start[s]):
-        frame = twist_kernels.twist_frame(x, ti0[e], ti1[e], ti2[e], ti3[e], box)
-        if frame[0] == 0.0 or tks[e] == 0.0:
-            continue  # no force, zero blocks
-        quad = (ti0[e] - a0, ti1[e] - a0, ti2[e] - a0, ti3[e] - a0)
-        if definite:  # the gradient once, for the forces and the Gauss–Newton blocks on and below the diagonal
-            gradient = twist_kernels.twist_gradient(frame, tcos0[e], tsin0[e])
-            twist_kernels.twist_forces_from(gradient, ti0[e], ti1[e], ti2[e], ti3[e], tks[e], f)
+        # twist quadruples (ElasticRod)
+        ti0, ti1, ti2, ti3, tks, tcos0, tsin0 = twists.i0, twists.i1, twists.i2, twists.i3, twists.stiffness, \
+            twists.cos0, twists.sin0  # fmt: skip
+        for e in range(twists.start[s], twists.start[s + 1]):
+            frame = twist_kernels.twist_frame(x, ti0[e], ti1[e], ti2[e], ti3[e], box)
+            if frame[0] == 0.0 or tks[e] == 0.0:
+                continue  # no force, zero blocks
+            quad = (ti0[e] - a0, ti1[e] - a0, ti2[e] - a0, ti3[e] - a0)
+            if definite:  # the gradient once, for the forces and the Gauss–Newton blocks on and below the diagonal
+                gradient = twist_kernels.twist_gradient(frame, tcos0[e], tsin0[e])
+                twist_kernels.twist_forces_from(gradient, ti0[e], ti1[e], ti2[e], ti3[e], tks[e], f)
+                for al in range(4):
+                    for be in range(al + 1):
+                        twist_kernels.twist_gauss_newton_block(gradient, tks[e], al, be, tK[blk])
+                        add_block(K, q, quad[al], quad[be], tK[blk], 1.0)
+                continue
+            twist_kernels.twist_forces_at(frame, ti0[e], ti1[e], ti2[e], ti3[e], tks[e], tcos0[e], tsin0[e], f)
+            twist_kernels.twist_blocks_at(frame, tks[e], tcos0[e], tsin0[e], definite, t16, blk)
             for al in range(4):
                 for be in range(al + 1):
-                    twist_kernels.twist_gauss_newton_block(gradient, tks[e], al, be, tK[blk])
-                    add_block(K, q, quad[al], quad[be], tK[blk], 1.0)
-            continue
-        twist_kernels.twist_forces_at(frame, ti0[e], ti1[e], ti2[e], ti3[e], tks[e], tcos0[e], tsin0[e], f)
-        twist_kernels.twist_blocks_at(frame, tks[e], tcos0[e], tsin0[e], definite, t16, blk)
-        for al in range(4):
-            for be in range(al + 1):
-                add_block(K, q, quad[al], quad[be], t16[blk, al, be], 1.0)
+                    add_block(K, q, quad[al], quad[be], t16[blk, al, be], 1.0)
     # sphere colliders: the CONTACT profile against the centre
     centers, vc, radii, sks, skd = colliders.centers, colliders.velocities, colliders.radii, colliders.sphere_ks, \
         colliders.sphere_kd  # fmt: skip

@@ -166,7 +166,7 @@ def strand_groups(offsets: np.ndarray, lanes: int) -> tuple[np.ndarray, np.ndarr
 
     Group g holds the strands order[groups[g]] … order[groups[g + 1] − 1], which the pass solves side by side,
     one per lane, each padded to the group's longest (the last of the group, by the sort); strands of equal length
-    keep their order. Sorted by length, a group's strands are of one length but where lengths change.
+    keep their order. Sorted by length, a group's strands are of one length except where lengths change.
     """
     lengths = np.diff(offsets)
     order = np.argsort(lengths, kind="stable").astype(np.int64)
@@ -400,12 +400,12 @@ class StrandPlan:
         cut = np.searchsorted(reach, n * np.arange(1, B) / B, side="left")
         self.blocks = np.unique(np.concatenate([[0], cut, [G]])).astype(np.int64)
         B = len(self.blocks) - 1
-        chain = []
-        for family, kind in ((self._pairs, RadialPairs), (self._bends, BendTriples), (self._twists, TwistQuads)):
-            if family is not None:
-                indices = family.arrays([_indices(r) for _, r in records[kind]])
-                chain.append((family.starts, indices, family.kinds))
-        self.uniform = uniform_groups(self.offsets, self.order, self.groups, chain) if definite else np.zeros(G, bool)
+        self.uniform = np.zeros(G, dtype=bool)
+        if definite and system.box is None:  # the lanes take the definite blocks, with no minimum image
+            chain = [(family.starts, family.arrays([_indices(r) for _, r in records[kind]]), family.kinds)
+                     for family, kind in ((self._pairs, RadialPairs), (self._bends, BendTriples),
+                                          (self._twists, TwistQuads)) if family is not None]  # fmt: skip
+            self.uniform = uniform_groups(self.offsets, self.order, self.groups, chain)
         self._work = work_arrays(B, P, self.q)
         n = system.n
         self._out = Output(np.zeros((n, 3)), np.zeros((n, 3)), np.zeros((n, 3)), np.full(B, -1, dtype=np.int64))
