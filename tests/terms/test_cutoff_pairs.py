@@ -133,6 +133,7 @@ def test_a_pair_across_the_boundary_is_the_pair_moved_inside():
 
 def test_the_lists_hold_exactly_the_pairs_within_cutoff_plus_skin():
     rng = np.random.default_rng(3)
+    searches = set()
     for trial in range(12):
         n = int(rng.integers(2, 700))
         if trial % 3 == 0:
@@ -147,6 +148,24 @@ def test_the_lists_hold_exactly_the_pairs_within_cutoff_plus_skin():
         assert len(pairs) == len(set(pairs))
         assert set(pairs) == brute_pairs(s.x, s.box, RC + 0.3), f"trial {trial}"
         assert U == pytest.approx(brute_energy(s.x, s.box), rel=1e-12, abs=1e-12)
+        searches.add(lj._list.grid.by_rows)
+    assert searches == {True, False}  # both searches ran: by rows, and cell by cell in the small boxes
+
+
+@pytest.mark.parametrize("periodic", [False, True])
+def test_a_list_that_outgrows_its_first_estimate_is_searched_again_whole(periodic):
+    # a dense drop in a wide box: the first build expects the box's mean density, some thirty times too few
+    rng = np.random.default_rng(11)
+    x = rng.uniform(0.0, 3.2, (300, 3)) + 1.0
+    x = np.concatenate([x, rng.uniform(0.0, 16.0, (40, 3))])
+    box = np.full(3, 16.0) if periodic else None
+    s = pt.ParticleSystem(x, box=box)
+    lj = s.add(LennardJones(cutoff=RC, skin=0.3))
+    U = s.potential_energy()
+    pairs = listed(lj)
+    assert len(pairs) == len(set(pairs))
+    assert set(pairs) == brute_pairs(s.x, s.box, RC + 0.3)
+    assert U == pytest.approx(brute_energy(s.x, s.box), rel=1e-12)
 
 
 def test_excluded_pairs_do_not_interact():

@@ -14,14 +14,17 @@ the lists are :mod:`potentia.terms._pair_kernels`.
 build is stored once, in CSR form over the particles in *cell order* (``order[k]`` is
 the particle at sorted position k; the partners of k are the sorted positions
 ``nbr[start[k]:start[k + 1]]``, int32). A build (:class:`VerletList`) sorts the
-particles into cells of edge h ≥ r_s / 2 by a counting sort (:func:`cell_of`,
-:func:`sort_by_cell`), gathers their positions in that order, wrapped into the box as the
-system wraps them (``xb``, ``_kernels.wrap``), and searches for each particle the cells of a
-stencil: the offsets o with |o_a| ≤ ⌈r_s / h_a⌉ and Σ_a (max(|o_a| − 1, 0) h_a)² < r_s² (the
-cells' least distance). The stencil is searched by rows along the last axis, contiguous in
-the sort, each at one image t of the box, so that no candidate needs a rounding
-(:func:`search_rows`; :func:`search_cells` for boxes of so few cells that a row would
-meet a cell twice). O(n) time, O(n × partners) memory. It is rebuilt when some
+particles into cells by a counting sort (:func:`cell_of`, :func:`sort_by_cell`), gathers
+their positions in that order, wrapped into the box as the system wraps them (``xb``,
+``_kernels.wrap``), and searches for each particle the cells of a stencil: the offsets o
+with |o_a| ≤ ⌈r_s / h_a⌉ and Σ_a (max(|o_a| − 1, 0) h_a)² < r_s² (the cells' least
+distance). Cells are r_s / 2 along the slab axis and the rows' axis, and r_s across
+(``CELLS_PER_REACH``). The stencil is searched by rows along the last axis, contiguous in
+the sort, each at one image t of the box, so that no candidate needs a rounding. Each
+home cell copies its rows' particles side by side, and each of its particles tests them
+all in one loop without branches, on the SIMD lanes (:func:`search_rows`;
+:func:`search_cells` for boxes of so few cells that a row would meet a cell twice).
+O(n) time, O(n × partners) memory. It is rebuilt when some
 particle has moved more than skin / 2 since the build: two particles then approach by
 at most the skin, and no pair closer than rc can be missing.
 
@@ -154,36 +157,132 @@ def _candidate(d0, d1, d2, k, j, reach2, has_ex, order, ex_start, ex_list, nbr, 
 
 
 @njit(cache=True, inline="always")
-def _scan_run(xb, k, lo, hi, seg_t, g, reach2, has_ex, shifted, order, ex_start, ex_list, nbr, pos, end):
-    """:func:`_scan`'s loop, with ``has_ex`` and ``shifted`` literals of the caller's (no branch per candidate)."""
-    y0, y1, y2 = xb[k, 0], xb[k, 1], xb[k, 2]
-    t0, t1, t2 = seg_t[g, 0], seg_t[g, 1], seg_t[g, 2]
-    found = 0
+def _gather(xb, lo, hi, t0, t1, t2, near, nj, at):
+    """near[:, at + e] = x_j + t and nj[at + e] = j for the j = lo + e in [lo, hi); return at + hi − lo.
+
+    One range of a home cell's candidates, at one image t of the box, copied beside the
+    others (structure of arrays), so that each particle of the cell tests them all in one
+    loop (:func:`_inside`). x_j + 0 is x_j, bit for bit: the ranges without an image are
+    copied exactly.
+    """
+    e = np.uint64(at)
     for j in range(np.uint64(lo), np.uint64(hi)):  # unsigned indices: no test for a negative one in the loop
-        d0 = y0 - xb[j, 0]
-        d1 = y1 - xb[j, 1]
-        d2 = y2 - xb[j, 2]
-        if shifted:  # (x − t with t = 0 is x, bit for bit: the segments without an image skip it)
-            d0, d1, d2 = d0 - t0, d1 - t1, d2 - t2
-        found += _candidate(d0, d1, d2, k, j, reach2, has_ex, order, ex_start, ex_list, nbr, pos + found, end)
-    return found
+        near[0, e] = xb[j, 0] + t0
+        near[1, e] = xb[j, 1] + t1
+        near[2, e] = xb[j, 2] + t2
+        nj[e] = j
+        e += np.uint64(1)
+    return at + hi - lo
 
 
 @njit(cache=True, inline="always")
-def _scan(xb, k, lo, hi, seg_t, g, reach2, has_ex, shifted, order, ex_start, ex_list, nbr, pos, end):
-    """Append to nbr[pos:end] the j in [lo, hi) with |(x_k − x_j) − t|² < reach2 (t = seg_t[g]); return how many.
+def _inside(near, y0, y1, y2, lo, hi, reach2, inside):
+    """inside[t] = 1 if |y − near[:, t]|² < reach2, else 0, for t in [lo, hi).
 
-    ``shifted``: whether t may be non-zero (the segments with an image). Without exclusions
-    the distance test is the only one per candidate, and no branch: a mispredicted branch on
-    it (a quarter of the candidates are kept) cost more than the test.
+    No branch: the loop runs on the SIMD lanes (a branch on the distance, mispredicted for
+    the quarter of candidates kept, costs more than the test itself).
     """
-    if has_ex:
-        if shifted:
-            return _scan_run(xb, k, lo, hi, seg_t, g, reach2, True, True, order, ex_start, ex_list, nbr, pos, end)
-        return _scan_run(xb, k, lo, hi, seg_t, g, reach2, True, False, order, ex_start, ex_list, nbr, pos, end)
-    if shifted:
-        return _scan_run(xb, k, lo, hi, seg_t, g, reach2, False, True, order, ex_start, ex_list, nbr, pos, end)
-    return _scan_run(xb, k, lo, hi, seg_t, g, reach2, False, False, order, ex_start, ex_list, nbr, pos, end)
+    for t in range(np.uint64(lo), np.uint64(hi)):
+        d0 = y0 - near[0, t]
+        d1 = y1 - near[1, t]
+        d2 = y2 - near[2, t]
+        inside[t] = np.uint64(1) if d0 * d0 + d1 * d1 + d2 * d2 < reach2 else np.uint64(0)
+
+
+@njit(cache=True, inline="always")
+def _keep(nj, inside, lo, hi, nbr, at):
+    """Append the nj[t] with inside[t] = 1, t in [lo, hi), at nbr[at:]; return the new end.
+
+    Every nj[t] is written, and the end moves past the ones inside: no branch, but room
+    for hi − lo entries is needed (the caller checks).
+    """
+    p = np.uint64(at)
+    for t in range(np.uint64(lo), np.uint64(hi)):
+        nbr[p] = nj[t]
+        p += inside[t]
+    return np.int64(p)
+
+
+@njit(cache=True, inline="always")
+def _column_rows(c0, c1, s, rows, nc, L0, L1, periodic, slab_of_layer, next_slab, row_first, row_w, row_t):
+    """The rows that column (c0, c1) of slab s searches, besides its own; return (how many, the own row's width).
+
+    Row r is kept when its column (with the image t0, t1 where it wraps round the box)
+    follows the home column in slab s, or lies in ``next_slab[s]``: row_first[r] is its
+    first cell, row_w[r] its width w, row_t[r] = (t0, t1).
+    """
+    n0, n1, n2 = nc[0], nc[1], nc[2]
+    home = c0 * n1 + c1
+    kept = 0
+    own_w = 0
+    for r in range(rows.shape[0]):
+        q0, q1 = c0 + rows[r, 0], c1 + rows[r, 1]
+        t0 = 0.0
+        t1 = 0.0
+        if q0 < 0 or q0 >= n0:
+            if not periodic:
+                continue
+            t0 = -L0 if q0 < 0 else L0
+            q0 = q0 + n0 if q0 < 0 else q0 - n0
+        if q1 < 0 or q1 >= n1:
+            if not periodic:
+                continue
+            t1 = -L1 if q1 < 0 else L1
+            q1 = q1 + n1 if q1 < 0 else q1 - n1
+        row = q0 * n1 + q1
+        if row == home:  # (only at offset (0, 0): 2 w + 1 <= n along periodic axes)
+            own_w = rows[r, 2]
+            continue
+        sq = slab_of_layer[q0]
+        if (sq == s and row < home) or (sq != s and sq != next_slab[s]):
+            continue
+        row_first[kept], row_w[kept] = row * n2, rows[r, 2]
+        row_t[kept, 0], row_t[kept, 1] = t0, t1
+        kept += 1
+    return kept, own_w
+
+
+@njit(cache=True, inline="always")
+def _cell_ranges(first, c2, n2, own_w, kept, row_first, row_w, row_t, cell_start, periodic, axes, L2, seg_lo, seg_hi,
+                 seg_t):  # fmt: skip
+    """The ranges of particles that home cell c = first + c2 searches; return (m, mi).
+
+    Ranges [0, m) have no image (t = 0): the first is the cell's own row from its first
+    particle on; ranges [mi, len) have one, seg_t[g] (along the system's axes). A row of
+    width w is the cells c2 − w … c2 + w of its column, split where it wraps round the
+    box along the rows' axis: the cells past the end are one box below (t_2 = −L_2), those
+    before the start one box above (+L_2). Of the own row, the part above is left out:
+    those cells precede c, and the pairs are found from them.
+    """
+    a0, a1, a2 = axes[0], axes[1], axes[2]
+    seg_lo[0], seg_hi[0] = cell_start[first + c2], cell_start[first + min(c2 + own_w, n2 - 1) + 1]
+    seg_t[0, 0], seg_t[0, 1], seg_t[0, 2] = 0.0, 0.0, 0.0
+    m = 1
+    mi = seg_lo.shape[0]
+    if periodic and c2 - own_w < 0:  # cells n2 + c2 − w … n2 − 1 of the own column, one box below
+        mi -= 1
+        seg_lo[mi], seg_hi[mi] = cell_start[first + n2 + c2 - own_w], cell_start[first + n2]
+        seg_t[mi, a0], seg_t[mi, a1], seg_t[mi, a2] = 0.0, 0.0, -L2
+    for r in range(kept):
+        rf, t0, t1 = row_first[r], row_t[r, 0], row_t[r, 1]
+        lo2, hi2 = c2 - row_w[r], c2 + row_w[r]
+        if t0 == 0.0 and t1 == 0.0:
+            g = m
+            m += 1
+        else:
+            mi -= 1
+            g = mi
+        seg_lo[g], seg_hi[g] = cell_start[rf + max(lo2, 0)], cell_start[rf + min(hi2, n2 - 1) + 1]
+        seg_t[g, a0], seg_t[g, a1], seg_t[g, a2] = t0, t1, 0.0
+        if periodic and lo2 < 0:  # cells n2 + lo2 … n2 − 1, one box below
+            mi -= 1
+            seg_lo[mi], seg_hi[mi] = cell_start[rf + n2 + lo2], cell_start[rf + n2]
+            seg_t[mi, a0], seg_t[mi, a1], seg_t[mi, a2] = t0, t1, -L2
+        if periodic and hi2 >= n2:  # cells 0 … hi2 − n2, one box above
+            mi -= 1
+            seg_lo[mi], seg_hi[mi] = cell_start[rf], cell_start[rf + hi2 - n2 + 1]
+            seg_t[mi, a0], seg_t[mi, a1], seg_t[mi, a2] = t0, t1, L2
+    return m, mi
 
 
 @njit(cache=True, parallel=True)
@@ -196,92 +295,86 @@ def search_rows(xb, cell_start, nc, axes, rows, slab_cells, slab_of_layer, next_
     two ranges of particles, each at one image t of the box (t_a = ±L_a where the row
     wraps round axis a, else 0). The rows kept for home cell c of slab s are those in s
     whose cells follow c in the sort (from c itself: only the particles after k), and
-    those in ``next_slab[s]``. A partner j of sorted particle k (positions ``xb``,
-    wrapped into the box) is kept when |d|² < ``reach2`` = (rc + skin)², with
-    d = (x_k − x_j) − t, and the pair is not excluded. The partners found without an
-    image (t = 0) come first: plain[k] of them, then the others. count[k] is the number
-    of partners of k, needed[s] that of slab s; a slab whose partners exceed cap[s] stops
-    writing but keeps counting (the caller grows the regions and searches again). Needs
-    2 w + 1 <= n_a along every periodic axis (no cell met twice): see :func:`search_cells`.
-    Cell coordinates are along the permuted ``axes``, positions and t along the system's.
+    those in ``next_slab[s]``; which rows those are is found once per column (c0, c1)
+    (:func:`_column_rows`), the ranges once per cell (:func:`_cell_ranges`).
+
+    The ranges of a home cell are copied together, each x_j moved by its t
+    (:func:`_gather`), and each particle k of the cell tests all those after itself in one
+    loop without branches (:func:`_inside`, :func:`_keep`): j is kept when
+    |d|² < ``reach2`` = (rc + skin)², with d = x_k − (x_j + t) (positions ``xb``, wrapped
+    into the box), and the pair is not excluded. The partners found without an image
+    (t = 0) come first: plain[k] of them, then the others. count[k] is the number of
+    partners of k; needed[s] is the room slab s needs, its partners and the candidates of
+    the last particle written (each is written before the test keeps it or not). A slab
+    that needs more than cap[s] stops writing but keeps counting: the caller grows the
+    regions and searches again. Needs 2 w + 1 <= n_a along every periodic axis (no cell
+    met twice): see :func:`search_cells`. Cell coordinates are along the permuted
+    ``axes``, positions and t along the system's.
     """
     S = slab_cells.shape[0] - 1
     R = rows.shape[0]
-    n0, n1, n2 = nc[0], nc[1], nc[2]
-    a0, a1, a2 = axes[0], axes[1], axes[2]
-    L0, L1, L2 = box[a0], box[a1], box[a2]
+    n1, n2 = nc[1], nc[2]
+    L0, L1, L2 = box[axes[0]], box[axes[1]], box[axes[2]]
     has_ex = ex_list.shape[0] > 0
     for s in prange(S):
-        seg_lo = np.empty(2 * R, dtype=np.int64)  # first partner; −1: the home cell, from k + 1
-        seg_hi = np.empty(2 * R, dtype=np.int64)
-        seg_t = np.empty((2 * R, 3))
+        row_first = np.empty(R, dtype=np.int64)
+        row_w = np.empty(R, dtype=np.int64)
+        row_t = np.empty((R, 2))
+        seg_lo = np.empty(2 * R + 1, dtype=np.int64)
+        seg_hi = np.empty(2 * R + 1, dtype=np.int64)
+        seg_t = np.empty((2 * R + 1, 3))
+        near = np.empty((3, 256))  # a home cell's candidates, grown as needed
+        nj = np.empty(256, dtype=np.int32)
+        inside = np.empty(256, dtype=np.uint64)
         pos = base[s]
         end = base[s] + cap[s]
-        for c in range(slab_cells[s], slab_cells[s + 1]):
-            c0, c1, c2 = c // (n1 * n2), (c // n2) % n1, c % n2
-            home = c0 * n1 + c1
-            m = 0  # segments without an image fill from the front, those with one from the back
-            mi = 2 * R
-            for r in range(R):
-                q0, q1, w = c0 + rows[r, 0], c1 + rows[r, 1], rows[r, 2]
-                t0 = 0.0
-                t1 = 0.0
-                if q0 < 0 or q0 >= n0:
-                    if not periodic:
-                        continue
-                    t0 = -L0 if q0 < 0 else L0
-                    q0 = q0 + n0 if q0 < 0 else q0 - n0
-                if q1 < 0 or q1 >= n1:
-                    if not periodic:
-                        continue
-                    t1 = -L1 if q1 < 0 else L1
-                    q1 = q1 + n1 if q1 < 0 else q1 - n1
-                row = q0 * n1 + q1
-                sq = slab_of_layer[q0]
-                if sq == s:
-                    if row < home:
-                        continue
-                    own = row == home
-                elif sq == next_slab[s]:
-                    own = False
-                else:
+        top = pos  # the most room the writes have needed
+        for home in range(slab_cells[s] // n2, slab_cells[s + 1] // n2):  # the columns (c0, c1) of the slab
+            kept, own_w = _column_rows(home // n1, home % n1, s, rows, nc, L0, L1, periodic, slab_of_layer,
+                                       next_slab, row_first, row_w, row_t)  # fmt: skip
+            first = home * n2
+            for c2 in range(n2):
+                k0, k1 = cell_start[first + c2], cell_start[first + c2 + 1]
+                if k0 == k1:
                     continue
-                first = row * n2
-                lo2, hi2 = c2 - w, c2 + w
-                a_lo = c2 if own else max(lo2, 0)
-                a_hi = min(hi2, n2 - 1)
-                if a_lo <= a_hi:  # the cells of the row inside [0, n2)
-                    if t0 == 0.0 and t1 == 0.0:
-                        g = m
-                        m += 1
-                    else:
-                        mi -= 1
-                        g = mi
-                    seg_lo[g] = -1 if own else cell_start[first + a_lo]
-                    seg_hi[g] = cell_start[first + a_hi + 1]
-                    seg_t[g, a0], seg_t[g, a1], seg_t[g, a2] = t0, t1, 0.0
-                if periodic and lo2 < 0:  # cells n2 + lo2 … n2 − 1, one box below (they follow c on its own row too)
-                    mi -= 1
-                    seg_lo[mi] = cell_start[first + n2 + lo2]
-                    seg_hi[mi] = cell_start[first + n2]
-                    seg_t[mi, a0], seg_t[mi, a1], seg_t[mi, a2] = t0, t1, -L2
-                if periodic and hi2 >= n2 and not own:  # cells 0 … hi2 − n2, one box above
-                    mi -= 1
-                    seg_lo[mi] = cell_start[first]
-                    seg_hi[mi] = cell_start[first + hi2 - n2 + 1]
-                    seg_t[mi, a0], seg_t[mi, a1], seg_t[mi, a2] = t0, t1, L2
-            for k in range(cell_start[c], cell_start[c + 1]):
-                found = 0
+                m, mi = _cell_ranges(first, c2, n2, own_w, kept, row_first, row_w, row_t, cell_start, periodic, axes,
+                                     L2, seg_lo, seg_hi, seg_t)  # fmt: skip
+                size = 0
                 for g in range(m):
-                    found += _scan(xb, k, k + 1 if seg_lo[g] < 0 else seg_lo[g], seg_hi[g], seg_t, g, reach2, has_ex,
-                                   False, order, ex_start, ex_list, nbr, pos + found, end)  # fmt: skip
-                plain[k] = found
-                for g in range(mi, 2 * R):
-                    found += _scan(xb, k, seg_lo[g], seg_hi[g], seg_t, g, reach2, has_ex, True, order, ex_start,
-                                   ex_list, nbr, pos + found, end)  # fmt: skip
-                count[k] = found
-                pos += found
-        needed[s] = pos - base[s]
+                    size += seg_hi[g] - seg_lo[g]
+                for g in range(mi, seg_lo.shape[0]):
+                    size += seg_hi[g] - seg_lo[g]
+                if size > nj.shape[0]:
+                    grown = max(size, 2 * nj.shape[0])
+                    near = np.empty((3, grown))
+                    nj = np.empty(grown, dtype=np.int32)
+                    inside = np.empty(grown, dtype=np.uint64)
+                P = 0  # candidates [0, P) without an image (the home cell's own first), [P, C) with one
+                for g in range(m):
+                    P = _gather(xb, seg_lo[g], seg_hi[g], 0.0, 0.0, 0.0, near, nj, P)
+                C = P
+                for g in range(mi, seg_lo.shape[0]):
+                    C = _gather(xb, seg_lo[g], seg_hi[g], seg_t[g, 0], seg_t[g, 1], seg_t[g, 2], near, nj, C)
+                for k in range(k0, k1):
+                    after = k - k0 + 1  # candidate k − k0 is k itself: its partners in the cell follow it
+                    _inside(near, xb[k, 0], xb[k, 1], xb[k, 2], after, C, reach2, inside)
+                    if has_ex:
+                        for t in range(after, C):
+                            if inside[t] and excluded(order[k], order[nj[t]], ex_start, ex_list):
+                                inside[t] = 0
+                    room = pos + C - after  # every candidate is written, and the end moves past those kept
+                    top = max(top, room)
+                    if room <= end:
+                        at = _keep(nj, inside, after, P, nbr, pos)
+                        plain[k] = at - pos
+                        found = _keep(nj, inside, P, C, nbr, at) - pos
+                    else:  # no room: count only
+                        found = 0
+                        for t in range(after, C):
+                            found += inside[t]
+                    count[k] = found
+                    pos += found
+        needed[s] = max(pos, top) - base[s]
 
 
 @njit(cache=True, parallel=True)
@@ -388,8 +481,10 @@ def differing_wrapped(x, order, xs, box, inv_box, periodic, tolerance):
 
 
 # -- the list -----------------------------------------------------------------------------
-#: Cells have an edge of at least (rc + skin) / CELLS_PER_REACH (a stencil of ±CELLS_PER_REACH cells).
-CELLS_PER_REACH = 2
+#: Cells along the (slab, middle, rows') axes have an edge of at least r_s / CELLS_PER_REACH[t]. Fine cells along
+#: the rows make each row as long as its partners reach and no longer; coarse ones across make fewer rows, each
+#: copied once per home cell (:func:`search_rows`); fine layers along the slab axis share work evenly among slabs.
+CELLS_PER_REACH = (2, 1, 2)
 #: At most CELL_LIMIT_PER_PARTICLE n + 64 cells (a sparse gas gets larger cells, not a huge grid).
 CELL_LIMIT_PER_PARTICLE = 2
 #: Relative margin on the cell edge and the stencil, so that rounding never loses a partner.
@@ -417,32 +512,22 @@ class Grid:
     def __init__(self, x: np.ndarray, box: np.ndarray | None, reach: float) -> None:
         n = x.shape[0]
         limit = CELL_LIMIT_PER_PARTICLE * n + 64
-        h0 = reach / CELLS_PER_REACH * (1.0 + MARGIN)
         if box is not None:
-            lo = np.zeros(3)
-            while True:
-                nc = np.maximum(1, np.floor(box / h0)).astype(np.int64)
-                if nc.prod() <= limit:
-                    break
-                h0 *= 1.25
-            h = box / nc
+            lo, extent = np.zeros(3), box
         else:
             finite = x[np.isfinite(x).all(axis=1)]
             lo = finite.min(axis=0) if len(finite) else np.zeros(3)
             extent = finite.max(axis=0) - lo if len(finite) else np.zeros(3)
-            while True:
-                nc = (np.floor(extent / h0) + 1).astype(np.int64)
-                if nc.prod() <= limit:
-                    break
-                h0 *= 1.25
-            h = np.full(3, h0)
-        # ⌈reach / h⌉ cells reach every partner; h > reach / 2 (1 + MARGIN) keeps this at 2 through rounding
-        reaches = np.maximum(1, np.ceil(reach / h * (1.0 + 0.1 * MARGIN))).astype(np.int64)
-        a = int(np.argmax(nc // reaches))
-        axes = np.array([a] + [d for d in range(3) if d != a], dtype=np.int64)
+        h0 = reach * (1.0 + MARGIN)
+        while True:  # cells as small as CELLS_PER_REACH asks, unless there would be too many
+            axes, nc, h = self._cells(extent, box is not None, h0)
+            if nc.prod() <= limit:
+                break
+            h0 *= 1.25
         self.axes = axes
-        self.lo, self.inv_h, self.nc = lo[axes].copy(), 1.0 / h[axes], nc[axes].copy()
-        h, reaches = h[axes], reaches[axes]
+        self.lo, self.inv_h, self.nc = lo[axes].copy(), 1.0 / h, nc
+        # ⌈r_s / h⌉ cells reach every partner; h >= r_s / f (1 + MARGIN) keeps this at most f through rounding
+        reaches = np.maximum(1, np.ceil(reach / h * (1.0 + 0.1 * MARGIN))).astype(np.int64)
         few = (2 * reaches + 1 > self.nc) if box is not None else np.zeros(3, dtype=bool)
         self.by_rows = not few.any()
         ranges = []
@@ -476,6 +561,25 @@ class Grid:
         first_layer = np.searchsorted(self.slab_of_layer, np.arange(S + 1))
         self.slab_cells = (first_layer * self.nc[1] * self.nc[2]).astype(np.int64)
         self.next_slab = np.array(nxt, dtype=np.int64)
+
+    @staticmethod
+    def _cells(extent: np.ndarray, periodic: bool, h0: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(axes, cell counts, cell edges) for cells of edge at least h0 / CELLS_PER_REACH along the permuted axes.
+
+        The slab axis is the one of most cells of edge h0. A periodic box's edge is cut
+        into whole cells; open space is covered from its corner.
+        """
+        if periodic:
+            coarse = np.maximum(1, np.floor(extent / h0))
+        else:
+            coarse = np.floor(extent / h0) + 1
+        a = int(np.argmax(coarse))
+        axes = np.array([a] + [d for d in range(3) if d != a], dtype=np.int64)
+        h = h0 / np.array(CELLS_PER_REACH, dtype=np.float64)
+        if periodic:
+            nc = np.maximum(1, np.floor(extent[axes] / h)).astype(np.int64)
+            return axes, nc, extent[axes] / nc
+        return axes, (np.floor(extent[axes] / h) + 1).astype(np.int64), h
 
     @property
     def cells(self) -> int:
