@@ -97,10 +97,10 @@ def wrap(y, L):
     return y, s
 
 
-@njit(cache=True)
+@njit(cache=True, parallel=True)
 def wrap_positions(x, box, images):
     """Wrap every coordinate of x (n, 3) into [0, L) of the box (3,), in place (:func:`wrap`), adding s to images."""
-    for i in range(x.shape[0]):
+    for i in prange(x.shape[0]):
         for r in range(3):
             y, s = wrap(x[i, r], box[r])
             x[i, r] = y

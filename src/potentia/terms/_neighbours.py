@@ -578,6 +578,10 @@ class Grid:
         h = h0 / np.array(CELLS_PER_REACH, dtype=np.float64)
         if periodic:
             nc = np.maximum(1, np.floor(extent[axes] / h)).astype(np.int64)
+            # a row needs 2 ⌈r_s / h⌉ + 1 cells round the box: halve cells of edge r_s where they are too few
+            thin = (nc < 3) & (h >= h0)
+            h[thin] /= 2
+            nc = np.maximum(1, np.floor(extent[axes] / h)).astype(np.int64)
             return axes, nc, extent[axes] / nc
         return axes, (np.floor(extent[axes] / h) + 1).astype(np.int64), h
 
