@@ -312,6 +312,9 @@ def lj_targets(r: dict) -> str:
         got = r[key]
         verdict = "met" if got >= goal else f"short by {100 * (1 - got / goal):.0f} %"
         lines.append(f"  {key} >= {goal}: {got:.2f}, {verdict}")
+    if "speedup_2_threads_by_round" in r:
+        rounds = ", ".join(f"{q:.2f}" for q in r["speedup_2_threads_by_round"])
+        lines.append(f"  speedup_2_threads round by round: {rounds} (median {r['speedup_2_threads_paired']:.2f})")
     for key in ("ratio_1_thread_to_yardstick", "ratio_2_threads_to_yardstick"):
         if key in r:
             lines.append(f"  {key} (today's kernels, commit {r['yardstick']['commit']}): {r[key]:.2f}")

@@ -242,7 +242,7 @@ def yardstick_src(rev: str | None) -> tuple[Path | None, str | None]:
 def summary(runs: list[dict]) -> dict:
     rates = [r["steps"] / r["wall_s"] for r in runs]
     out = {"steps_per_s": float(np.median(rates)), "best_steps_per_s": float(max(rates)), "rounds": len(runs),
-           "steps_per_round": runs[0]["steps"]}  # fmt: skip
+           "steps_per_round": runs[0]["steps"], "steps_per_s_by_round": [float(r) for r in rates]}  # fmt: skip
     if "build_s" in runs[0]:
         out["build_share"] = float(np.median([r["build_s"] / r["wall_s"] for r in runs]))
         out["builds_per_step"] = float(sum(r["builds"] for r in runs) / sum(r["steps"] for r in runs))
@@ -332,6 +332,11 @@ def speed(cells: int, steps: int, rounds: int, warmup: int, yardstick: str | Non
         result["speedup_2_threads"] = result["potentia_2_threads"]["steps_per_s"] / one
         result["speedup_2_threads_best"] = (result["potentia_2_threads"]["best_steps_per_s"]
                                             / result["potentia_1_thread"]["best_steps_per_s"])  # fmt: skip
+        # each round's two runs are seconds apart: their ratio is less exposed to the machine's slower drifts
+        pairs = zip(result["potentia_2_threads"]["steps_per_s_by_round"],
+                    result["potentia_1_thread"]["steps_per_s_by_round"], strict=True)  # fmt: skip
+        result["speedup_2_threads_by_round"] = [two / one_ for two, one_ in pairs]
+        result["speedup_2_threads_paired"] = float(np.median(result["speedup_2_threads_by_round"]))
     result["kernels"] = kernels(s, lj, rounds=max(5, rounds), threads=threads)
     T = float(np.einsum("ij,ij->", s.v, s.v) / (3 * (s.n - 1)))
     result["temperature_at_end"] = T

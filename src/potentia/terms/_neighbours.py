@@ -40,7 +40,7 @@ r_s thick, so that a pair joins particles of one slab or of two adjacent ones. A
 kept by the particle of the slab that the other's follows (``next_slab``), or, within one
 slab, by the one earlier in the sort. Slab s then writes only into itself and
 ``next_slab[s]``, which is what lets the pair kernels add forces in parallel and
-deterministically. S depends on the geometry only: a multiple of 4 from 8 on, so that two
+deterministically. S depends on the geometry only: a multiple of 4 from 4 on, so that two
 or four threads share each colour of slabs evenly, and even in a periodic box (a ring).
 The search runs over all slabs in parallel, each filling its own region of the buffer,
 which is then compacted in slab order.
@@ -545,13 +545,7 @@ class Grid:
         widths = np.zeros(len(heads), dtype=np.int64)
         np.maximum.at(widths, inverse.ravel(), np.abs(o[:, 2]))
         self.rows = np.ascontiguousarray(np.column_stack([heads, widths]), dtype=np.int64)
-        s0 = max(1, int(self.nc[0] // reaches[0]))  # slabs at least (rc + skin) thick, at most
-        if s0 >= 8:  # a multiple of 4: an even number of slabs of each colour, to share between threads
-            S = s0 - s0 % 4
-        elif box is not None:  # a ring of slabs: even, so that the two colours alternate round it
-            S = s0 - s0 % 2 if s0 >= 4 else min(s0, 2)
-        else:
-            S = s0
+        S = self._slab_count(int(self.nc[0] // reaches[0]), box is not None)
         if box is not None and S >= 3:
             nxt = [(s + 1) % S for s in range(S)]
         else:
@@ -561,6 +555,16 @@ class Grid:
         first_layer = np.searchsorted(self.slab_of_layer, np.arange(S + 1))
         self.slab_cells = (first_layer * self.nc[1] * self.nc[2]).astype(np.int64)
         self.next_slab = np.array(nxt, dtype=np.int64)
+
+    @staticmethod
+    def _slab_count(s0: int, periodic: bool) -> int:
+        """The number of slabs, from s0, the most that are each at least r_s thick (see the module's docstring)."""
+        s0 = max(1, s0)
+        if s0 >= 4:  # a multiple of 4: an even number of slabs of each colour, shared evenly by two or four threads
+            return s0 - s0 % 4
+        if periodic:  # a ring of slabs: even, so that the two colours alternate round it
+            return min(s0, 2)
+        return s0
 
     @staticmethod
     def _cells(extent: np.ndarray, periodic: bool, h0: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
