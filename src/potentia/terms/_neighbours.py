@@ -144,9 +144,10 @@ def excluded(i, j, ex_start, ex_list):
 def _candidate(d0, d1, d2, k, j, reach2, has_ex, order, ex_start, ex_list, nbr, at, end):
     """Write j at nbr[at] (if there is room) and return 1 if |d|² < reach2 and (k, j) is not excluded, else 0.
 
-    j is written whether kept or not, so that the scan has no branch on the distance. The
-    test for exclusions branches on it: callers give ``has_ex`` as a constant of their loop
-    (as :func:`_scan` does), so that the loop without exclusions has no branch at all.
+    j is written whether kept or not, so that the scan has no branch on the distance; the
+    test for exclusions branches on it. The cell-by-cell search (:func:`search_cells`) walks
+    its candidates with it; :func:`search_rows` tests a home cell's candidates together
+    (:func:`_inside`, :func:`_keep`).
     """
     inside = d0 * d0 + d1 * d1 + d2 * d2 < reach2
     if has_ex and inside and excluded(order[k], order[j], ex_start, ex_list):
