@@ -315,6 +315,10 @@ def lj_targets(r: dict) -> str:
     if "speedup_2_threads_by_round" in r:
         rounds = ", ".join(f"{q:.2f}" for q in r["speedup_2_threads_by_round"])
         lines.append(f"  speedup_2_threads round by round: {rounds} (median {r['speedup_2_threads_paired']:.2f})")
+    if "interleaved" in r:
+        q = r["interleaved"]
+        lines.append(f"  speedup_2_threads in {q['pairs']} pairs of {q['steps_per_run']}-step runs back to back: "
+                     f"{q['speedup_2_threads']:.2f} (quartiles {q['quartiles'][0]:.2f}, {q['quartiles'][1]:.2f})")  # fmt: skip
     for key in ("ratio_1_thread_to_yardstick", "ratio_2_threads_to_yardstick"):
         if key in r:
             lines.append(f"  {key} (today's kernels, commit {r['yardstick']['commit']}): {r[key]:.2f}")

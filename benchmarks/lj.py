@@ -12,7 +12,9 @@ velocities, taken from it after ``velocity``) with ``LennardJones(cutoff=2.5, sk
 periodic box and ``Simulator(s, 0.005, "verlet")``. Rounds alternate LAMMPS, potentia on one
 Numba thread and potentia on two, each ``--steps`` steps continuing its own trajectory, after a
 warm-up (compilation, LAMMPS's setup); steps per second are the medians over the rounds (the
-best are given too: the machine is shared). The share of neighbour builds is the time in
+best are given too: the machine is shared). The 2-thread speedup is the ratio of those medians,
+and is also given round by round, and from 20 pairs of 10-step runs on 1 and 2 threads back
+to back (``interleaved``), whose ratios the machine's drifts move least. The share of neighbour builds is the time in
 ``LennardJones`` builds over the wall time of the timed steps. The memory per atom is the peak
 resident set of a fresh process that builds and steps ``--memory-cells``³ × 4 atoms (63³ × 4 =
 1,000,188) a few steps, over the atom count, in KiB.
@@ -337,10 +339,32 @@ def speed(cells: int, steps: int, rounds: int, warmup: int, yardstick: str | Non
                     result["potentia_1_thread"]["steps_per_s_by_round"], strict=True)  # fmt: skip
         result["speedup_2_threads_by_round"] = [two / one_ for two, one_ in pairs]
         result["speedup_2_threads_paired"] = float(np.median(result["speedup_2_threads_by_round"]))
+    if threads >= 2:
+        result["interleaved"] = interleaved(sim, lj, pairs=20, steps=10)
     result["kernels"] = kernels(s, lj, rounds=max(5, rounds), threads=threads)
     T = float(np.einsum("ij,ij->", s.v, s.v) / (3 * (s.n - 1)))
     result["temperature_at_end"] = T
     return result
+
+
+def interleaved(sim, lj, pairs: int, steps: int) -> dict:
+    """The 2-thread speedup from ``pairs`` pairs of short runs (``steps`` steps on 1 thread, then on 2), back to back.
+
+    Each pair's two runs are a fraction of a second apart, so that the machine's slower
+    drifts in speed (it is shared) cancel in their ratio; the median of the ratios.
+    """
+    import numba
+
+    threads = numba.get_num_threads()
+    ratios = []
+    try:
+        for _ in range(pairs):
+            one, two = potentia_run(sim, lj, steps, 1), potentia_run(sim, lj, steps, 2)
+            ratios.append(one["wall_s"] / two["wall_s"])
+    finally:
+        numba.set_num_threads(threads)
+    return {"pairs": pairs, "steps_per_run": steps, "speedup_2_threads": float(np.median(ratios)),
+            "quartiles": [float(q) for q in np.percentile(ratios, [25, 75])]}  # fmt: skip
 
 
 def kernels(s, lj, rounds: int, threads: int) -> dict:
