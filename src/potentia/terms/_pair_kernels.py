@@ -32,7 +32,7 @@ import numpy as np
 from numba import njit, prange
 
 from . import _kernels as kern
-from ._neighbours import image_separation
+from ._neighbour_search import image_separation
 
 #: Where the kernels take φ′ and φ″ from: per-entry arrays (a profile written in NumPy) ...
 PER_ENTRY = 0
