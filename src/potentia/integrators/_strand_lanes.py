@@ -1,7 +1,7 @@
-"""The strand solver's springs and bends on every lane at once: structure of arrays, in vector instructions.
+"""The strand solver's springs, bends and twists on every lane at once: structure of arrays, in vector instructions.
 
-A group of ``LANES`` strands (:mod:`potentia.integrators._strand_pass`) whose radial springs and bend
-triples join the same places along each strand, as in every generated groom, is *uniform*
+A group of ``LANES`` strands (:mod:`potentia.integrators._strand_pass`) whose radial springs, bend
+triples and twist quadruples join the same places along each strand, as in every generated groom, is *uniform*
 (:func:`potentia.integrators.strands.uniform_groups` finds such groups once, when the plan is made). For
 a uniform group the pass gathers positions and velocities lane by lane (structure of arrays)::
 
@@ -12,10 +12,12 @@ that the compiler turns it into vector instructions. The formulas are the elemen
 ``_kernels.axial_frame_of``, ``axial_force_at``, ``axial_block_coefficients`` and ``axial_block_entry`` for
 the springs (note §5), ``_bend_kernels.bend_frame_of``, ``bend_force_components``,
 ``bend_gauss_newton_factors`` and ``bend_gauss_newton_entry`` for the bends (note §6, Gauss–Newton blocks:
-the strand solver's ``definite`` Jacobians). Only where the results go differs from the per-strand pass
-(``_strand_pass._elements``): each element's lanes land in a scratch ``S`` (rows × lanes), and from there,
-block by block, into the lanes of the bands and of the forces F[p, r, j], the same placement as
-``_band.add_block``'s (a block above the diagonal is its partner's transpose, not stored).
+the strand solver's ``definite`` Jacobians), ``_twist_kernels.twist_frame_of``, ``twist_gradient``,
+``twist_force_weight`` and ``twist_gauss_newton_entry`` for the twists (``ElasticRod``). Only where the
+results go differs from the per-strand pass (``_strand_pass._elements``): each element's lanes land in a
+scratch ``S`` (rows × lanes), and from there, block by block, into the lanes of the bands and of the forces
+F[p, r, j], the same placement as ``_band.add_block``'s (a block above the diagonal is its partner's
+transpose, not stored).
 
 Two rules keep the loops vector code (LLVM's loop vectoriser, through Numba): every array a lane loop
 indexes is a view whose index along the lanes comes straight from ``range`` (no negative-index wrapping),

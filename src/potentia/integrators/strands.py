@@ -394,10 +394,9 @@ class StrandPlan:
         self.order, self.groups = strand_groups(self.offsets, LANES)
         G = len(self.groups) - 1
         padded = np.diff(self.offsets)[self.order][self.groups[1:] - 1]  # each group's longest strand: its P
-        reach = np.concatenate([[0], np.cumsum(padded)])
-        n = int(reach[-1])
+        upto = np.concatenate([[0], np.cumsum(padded)])  # the padded rows of the groups before each
         B = max(1, min(numba.config.NUMBA_NUM_THREADS, G))
-        cut = np.searchsorted(reach, n * np.arange(1, B) / B, side="left")
+        cut = np.searchsorted(upto, upto[-1] * np.arange(1, B) / B, side="left")
         self.blocks = np.unique(np.concatenate([[0], cut, [G]])).astype(np.int64)
         B = len(self.blocks) - 1
         self.uniform = np.zeros(G, dtype=bool)
@@ -407,7 +406,6 @@ class StrandPlan:
                                           (self._twists, TwistQuads)) if family is not None]  # fmt: skip
             self.uniform = uniform_groups(self.offsets, self.order, self.groups, chain)
         self._work = work_arrays(B, P, self.q)
-        n = system.n
         self._out = Output(np.zeros((n, 3)), np.zeros((n, 3)), np.zeros((n, 3)), np.full(B, -1, dtype=np.int64))
         self.fext = np.zeros((n, 3)) if self.others else _EMPTY_V
         self._box = kern.image_box(system.box)

@@ -307,10 +307,10 @@ def bend_gauss_newton_factors(frame, k, cos0, sin0):
     if la == 0.0:
         return 0.0, 0.0, 0.0, 1.0, 1.0, c, ah, bh, zero, zero, zero
     sn = bend_sine(ah, bh) if sin0 != 0.0 else 0.0
-    ga = (bend_gradient(la, lb, c, ah, bh, 0)[0], bend_gradient(la, lb, c, ah, bh, 1)[0],
-          bend_gradient(la, lb, c, ah, bh, 2)[0])  # fmt: skip
-    gb = (bend_gradient(la, lb, c, ah, bh, 0)[1], bend_gradient(la, lb, c, ah, bh, 1)[1],
-          bend_gradient(la, lb, c, ah, bh, 2)[1])  # fmt: skip
+    # bend_gradient inlined component by component (bend_gradients is not inlined, and the lanes' loops call this)
+    g0, g1, g2 = bend_gradient(la, lb, c, ah, bh, 0), bend_gradient(la, lb, c, ah, bh, 1), \
+        bend_gradient(la, lb, c, ah, bh, 2)  # fmt: skip
+    ga, gb = (g0[0], g1[0], g2[0]), (g0[1], g1[1], g2[1])
     if sn > SINE_MIN:
         # in the bend's plane −(k/2) ∇θ ∇θᵀ, ∇θ = −∇c / s; out of it −(k/2) w ∇ξ ∇ξᵀ, with
         # w = sin(θ − θ0)/sin θ = cos θ0 − sin θ0 · c/s clipped to [0, 1], ∇ξ = (n/|a|, −n/|a| − n/|b|, n/|b|)

@@ -273,8 +273,8 @@ def search_rows(xb, cell_start, nc, axes, rows, slab_cells, slab_of_layer, next_
     (:func:`_column_rows`), the ranges once per cell (:func:`_cell_ranges`).
 
     The ranges of a home cell are copied together, each x_j moved by its t
-    (:func:`_gather`), and each particle k of the cell tests all those after itself in one
-    loop without branches (:func:`_inside`, :func:`_keep`): j is kept when
+    (:func:`_gather`), and each particle k of the cell tests all those after itself in two
+    loops without branches (:func:`_inside`, :func:`_keep`): j is kept when
     |d|² < ``reach2`` = (rc + skin)², with d = x_k − (x_j + t) (positions ``xb``, wrapped
     into the box), and the pair is not excluded. The partners found without an image
     (t = 0) come first: plain[k] of them, then the others. count[k] is the number of

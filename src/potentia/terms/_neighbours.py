@@ -22,7 +22,7 @@ distance). Cells are r_s / 2 along the slab axis and the rows' axis, and r_s acr
 (``CELLS_PER_REACH``). The stencil is searched by rows along the last axis, contiguous in
 the sort, each at one image t of the box, so that no candidate needs a rounding. Each
 home cell copies its rows' particles side by side, and each of its particles tests them
-all in one loop without branches, on the SIMD lanes; boxes of so few cells that a row
+all in loops without branches, on the SIMD lanes; boxes of so few cells that a row
 would meet a cell twice are searched cell by cell. Those kernels are
 :mod:`potentia.terms._neighbour_search`. O(n) time, O(n × partners) memory. The list is
 rebuilt when some particle has moved more than skin / 2 since the build: two particles
@@ -116,7 +116,7 @@ def differing_wrapped(x, order, xs, box, inv_box, periodic, tolerance):
 # -- the list -----------------------------------------------------------------------------
 #: Cells along the (slab, middle, rows') axes have an edge of at least r_s / CELLS_PER_REACH[t]. Fine cells along
 #: the rows make each row as long as its partners reach and no longer; coarse ones across make fewer rows, each
-#: copied once per home cell (:func:`search_rows`); fine layers along the slab axis share work evenly among slabs.
+#: copied once per home cell (:func:`search_rows`); fine layers along the slab axis let the slabs be cut more evenly.
 CELLS_PER_REACH = (2, 1, 2)
 #: At most CELL_LIMIT_PER_PARTICLE n + 64 cells (a sparse gas gets larger cells, not a huge grid).
 CELL_LIMIT_PER_PARTICLE = 2
