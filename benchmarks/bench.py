@@ -319,6 +319,12 @@ def lj_targets(r: dict) -> str:
         q = r["interleaved"]
         lines.append(f"  speedup_2_threads in {q['pairs']} pairs of {q['steps_per_run']}-step runs back to back: "
                      f"{q['speedup_2_threads']:.2f} (quartiles {q['quartiles'][0]:.2f}, {q['quartiles'][1]:.2f})")  # fmt: skip
+        if "machine_speedup" in q:
+            scales = f"{q['where_machine_scales']:.2f}" if "where_machine_scales" in q else "none"
+            lines.append(f"  the machine's own 2-thread speedup at those moments (a probe of perfectly parallel "
+                         f"arithmetic): {q['machine_speedup']:.2f}; lj-32k over it: {q['relative_to_machine']:.2f}; "
+                         f"lj-32k in the {q['pairs_where_machine_scales']} pairs where the machine gave two whole "
+                         f"cores (probe >= 1.8): {scales}")  # fmt: skip
     for key in ("ratio_1_thread_to_yardstick", "ratio_2_threads_to_yardstick"):
         if key in r:
             lines.append(f"  {key} (today's kernels, commit {r['yardstick']['commit']}): {r[key]:.2f}")

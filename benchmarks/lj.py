@@ -51,6 +51,7 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
+import machine  # noqa: E402
 import yardstick_tree  # noqa: E402
 
 DENSITY = 0.8442
@@ -351,20 +352,39 @@ def interleaved(sim, lj, pairs: int, steps: int) -> dict:
     """The 2-thread speedup from ``pairs`` pairs of short runs (``steps`` steps on 1 thread, then on 2), back to back.
 
     Each pair's two runs are a fraction of a second apart, so that the machine's slower
-    drifts in speed (it is shared) cancel in their ratio; the median of the ratios.
+    drifts in speed (it is shared) cancel in their ratio; the median of the ratios. Each pair
+    is bracketed by two probes of what the machine gives a second thread at that moment
+    (:mod:`machine`): ``machine_speedup`` is the median of the probes' mean speedups,
+    ``relative_to_machine`` the median of each pair's speedup over its probes', and
+    ``where_machine_scales`` the median speedup of the pairs whose two probes both reached
+    ``machine.TWO_CORES`` (the machine gave two whole cores then), with their count.
     """
     import numba
 
     threads = numba.get_num_threads()
-    ratios = []
+    machine.warm()
+    ratios, probes = [], []
     try:
         for _ in range(pairs):
+            before = machine.speedup()
             one, two = potentia_run(sim, lj, steps, 1), potentia_run(sim, lj, steps, 2)
+            after = machine.speedup()
             ratios.append(one["wall_s"] / two["wall_s"])
+            probes.append((before, after))
     finally:
         numba.set_num_threads(threads)
-    return {"pairs": pairs, "steps_per_run": steps, "speedup_2_threads": float(np.median(ratios)),
-            "quartiles": [float(q) for q in np.percentile(ratios, [25, 75])]}  # fmt: skip
+    ratios, probes = np.array(ratios), np.array(probes)
+    whole = (probes >= machine.TWO_CORES).all(axis=1)
+    out = {"pairs": pairs, "steps_per_run": steps, "speedup_2_threads": float(np.median(ratios)),
+           "quartiles": [float(q) for q in np.percentile(ratios, [25, 75])],
+           "speedups_by_pair": [round(float(r), 3) for r in ratios],
+           "machine_speedups_by_pair": [[round(float(q), 3) for q in p] for p in probes],
+           "machine_speedup": float(np.median(probes.mean(axis=1))),
+           "relative_to_machine": float(np.median(ratios / probes.mean(axis=1))),
+           "pairs_where_machine_scales": int(whole.sum())}  # fmt: skip
+    if whole.any():
+        out["where_machine_scales"] = float(np.median(ratios[whole]))
+    return out
 
 
 def kernels(s, lj, rounds: int, threads: int) -> dict:
