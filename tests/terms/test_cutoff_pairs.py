@@ -348,6 +348,26 @@ def test_wrapping_into_the_box_triggers_no_rebuild():
     assert lj.builds == builds
 
 
+@pytest.mark.parametrize("where", ["first", "last"])
+def test_a_move_of_any_one_particle_is_seen_and_its_forces_evaluated_anew(where):
+    """The cached forces are kept only for the same state: the first particles of the list's order are
+    compared one by one (``nb.FIRST_LOOK``), the rest in parallel, and a move of one particle anywhere
+    in that order, first or last, gives the forces of a term that never saw the old state."""
+    s, lj = liquid(4)
+    s.forces()
+    k = lj._list.order[0 if where == "first" else -1]
+    assert lj._list.order.shape[0] > nb.FIRST_LOOK
+    x = s.x.copy()
+    x[k, 1] += 0.01  # within the skin: the same list, new forces
+    builds = lj.builds
+    f = s.forces(x=x)
+    assert lj.builds == builds
+    fresh, _ = liquid(4)
+    expected = fresh.forces(x=x)
+    np.testing.assert_allclose(f, expected, rtol=0, atol=1e-12 * np.abs(expected).max())
+    assert np.abs(f[k] - s.forces()[k]).max() > 1e-6  # and the move changed the particle's force
+
+
 def test_the_same_bits_on_one_thread_and_on_two():
     if numba.config.NUMBA_NUM_THREADS < 2:
         pytest.skip("one thread only")

@@ -91,6 +91,19 @@ def gather_moved(x, order, xb, xs, box, inv_box, periodic, limit2):
     return moved
 
 
+@njit(cache=True, inline="always")
+def _differs(y, ys, L, inv_L, periodic, tolerance):
+    """Whether a coordinate y differs from ys other than by a wrap: not equal, nor (in a box) ys + w L, w ≠ 0."""
+    d = y - ys
+    if d == 0.0:
+        return False
+    if periodic:
+        w = np.rint(d * inv_L)
+        if w != 0.0 and abs(d - L * w) <= tolerance:
+            return False
+    return True
+
+
 @njit(cache=True, parallel=True)
 def differing_wrapped(x, order, xs, box, inv_box, periodic, tolerance):
     """How many coordinates of x[order[k]] differ from xs[k], other than by a wrap into the box.
@@ -102,15 +115,35 @@ def differing_wrapped(x, order, xs, box, inv_box, periodic, tolerance):
     for k in prange(order.shape[0]):
         i = order[k]
         for r in range(3):
-            d = x[i, r] - xs[k, r]
-            if d == 0.0:
-                continue
-            if periodic:
-                w = np.rint(d * inv_box[r])
-                if w != 0.0 and abs(d - box[r] * w) <= tolerance:
-                    continue
-            bad += 1
+            bad += _differs(x[i, r], xs[k, r], box[r], inv_box[r], periodic, tolerance)
     return bad
+
+
+#: Particles :func:`same_wrapped` compares one by one before it compares them all in parallel.
+FIRST_LOOK = 64
+
+
+@njit(cache=True)
+def _first_differ(x, order, xs, box, inv_box, periodic, tolerance, m):
+    """Whether any coordinate of the first m particles in sorted order differs (:func:`differing_wrapped`)."""
+    for k in range(m):
+        i = order[k]
+        for r in range(3):
+            if _differs(x[i, r], xs[k, r], box[r], inv_box[r], periodic, tolerance):
+                return True
+    return False
+
+
+def same_wrapped(x, order, xs, box, inv_box, periodic, tolerance) -> bool:
+    """Whether x[order[k]] is xs[k] for every k, but for wraps (:func:`differing_wrapped` == 0).
+
+    The first ``FIRST_LOOK`` particles are compared first, and their first difference ends
+    the comparison: after a step every particle has moved, and a new state is told from the
+    last one without a pass over all of them.
+    """
+    if _first_differ(x, order, xs, box, inv_box, periodic, tolerance, min(FIRST_LOOK, order.shape[0])):
+        return False
+    return differing_wrapped(x, order, xs, box, inv_box, periodic, tolerance) == 0
 
 
 # -- the list -----------------------------------------------------------------------------
@@ -298,7 +331,7 @@ class VerletList:
         if self.order is None:
             self.build(x)
             return False
-        if differing_wrapped(x, self.order, self.xs, self.box, self.inv_box, self.periodic, self.tolerance) == 0:
+        if same_wrapped(x, self.order, self.xs, self.box, self.inv_box, self.periodic, self.tolerance):
             return True
         limit = 0.5 * self.skin
         if gather_moved(x, self.order, self.xb, self.xs, self.box, self.inv_box, self.periodic, limit * limit):
