@@ -315,6 +315,9 @@ def lj_targets(r: dict) -> str:
     if "speedup_2_threads_by_round" in r:
         rounds = ", ".join(f"{q:.2f}" for q in r["speedup_2_threads_by_round"])
         lines.append(f"  speedup_2_threads round by round: {rounds} (median {r['speedup_2_threads_paired']:.2f})")
+    if r.get("machine_speedup_by_round"):
+        probes = ", ".join(f"{q:.2f}" for q in r["machine_speedup_by_round"])
+        lines.append(f"  the machine's own 2-thread speedup beside each round (benchmarks/machine.py): {probes}")
     if "interleaved" in r:
         q = r["interleaved"]
         lines.append(f"  speedup_2_threads in {q['pairs']} pairs of {q['steps_per_run']}-step runs back to back: "
@@ -324,7 +327,8 @@ def lj_targets(r: dict) -> str:
             lines.append(f"  the machine's own 2-thread speedup at those moments (a probe of perfectly parallel "
                          f"arithmetic): {q['machine_speedup']:.2f}; lj-32k over it: {q['relative_to_machine']:.2f}; "
                          f"lj-32k in the {q['pairs_where_machine_scales']} pairs where the machine gave two whole "
-                         f"cores (probe >= 1.8): {scales}")  # fmt: skip
+                         f"cores (probe >= 1.8): {scales}; the latency-bound probe's speedup: "
+                         f"{q['machine_speedup_latency_bound']:.2f}")  # fmt: skip
     for key in ("ratio_1_thread_to_yardstick", "ratio_2_threads_to_yardstick"):
         if key in r:
             lines.append(f"  {key} (today's kernels, commit {r['yardstick']['commit']}): {r[key]:.2f}")

@@ -14,7 +14,10 @@ Numba thread and potentia on two, each ``--steps`` steps continuing its own traj
 warm-up (compilation, LAMMPS's setup); steps per second are the medians over the rounds (the
 best are given too: the machine is shared). The 2-thread speedup is the ratio of those medians,
 and is also given round by round, and from 20 pairs of 10-step runs on 1 and 2 threads back
-to back (``interleaved``), whose ratios the machine's drifts move least. The share of neighbour builds is the time in
+to back (``interleaved``), whose ratios the machine's drifts move least. Beside each round and
+each pair, a probe of perfectly parallel arithmetic (:mod:`machine`) measures the 2-thread speedup
+the machine itself gives at that moment, which on these shared machines falls to about 1.5 in some
+periods. The share of neighbour builds is the time in
 ``LennardJones`` builds over the wall time of the timed steps. The memory per atom is the peak
 resident set of a fresh process that builds and steps ``--memory-cells``³ × 4 atoms (63³ × 4 =
 1,000,188) a few steps, over the atom count, in KiB.
@@ -303,15 +306,21 @@ def speed(cells: int, steps: int, rounds: int, warmup: int, yardstick: str | Non
         result["yardstick_error"] = why
     runs: dict[str, list] = {"lammps": [], "potentia_1_thread": [], "potentia_2_threads": [],
                              "yardstick_1_thread": [], "yardstick_2_threads": []}  # fmt: skip
+    probes: list[float] = []  # the machine's own 2-thread speedup, probed before and after each round's potentia runs
+    if threads >= 2:
+        machine.warm()
     try:
         for _ in range(rounds):
             if lmp is not None:
                 runs["lammps"].append(lmp.run(steps))
+            if threads >= 2:
+                probes.append(machine.speedup())
             runs["potentia_1_thread"].append(potentia_run(sim, lj, steps, 1))
             if yard is not None:
                 runs["yardstick_1_thread"].append(yard.run(steps, 1))
             if threads >= 2:
                 runs["potentia_2_threads"].append(potentia_run(sim, lj, steps, 2))
+                probes[-1] = 0.5 * (probes[-1] + machine.speedup())
                 if yard is not None:
                     runs["yardstick_2_threads"].append(yard.run(steps, 2))
     finally:
@@ -340,6 +349,7 @@ def speed(cells: int, steps: int, rounds: int, warmup: int, yardstick: str | Non
                     result["potentia_1_thread"]["steps_per_s_by_round"], strict=True)  # fmt: skip
         result["speedup_2_threads_by_round"] = [two / one_ for two, one_ in pairs]
         result["speedup_2_threads_paired"] = float(np.median(result["speedup_2_threads_by_round"]))
+        result["machine_speedup_by_round"] = [round(q, 3) for q in probes]
     if threads >= 2:
         result["interleaved"] = interleaved(sim, lj, pairs=20, steps=10)
     result["kernels"] = kernels(s, lj, rounds=max(5, rounds), threads=threads)
@@ -357,13 +367,14 @@ def interleaved(sim, lj, pairs: int, steps: int) -> dict:
     (:mod:`machine`): ``machine_speedup`` is the median of the probes' mean speedups,
     ``relative_to_machine`` the median of each pair's speedup over its probes', and
     ``where_machine_scales`` the median speedup of the pairs whose two probes both reached
-    ``machine.TWO_CORES`` (the machine gave two whole cores then), with their count.
+    ``machine.TWO_CORES`` (the machine gave two whole cores then), with their count;
+    ``machine_speedup_latency_bound`` is the median of the latency probe, taken after each pair.
     """
     import numba
 
     threads = numba.get_num_threads()
     machine.warm()
-    ratios, probes = [], []
+    ratios, probes, chains = [], [], []
     try:
         for _ in range(pairs):
             before = machine.speedup()
@@ -371,6 +382,7 @@ def interleaved(sim, lj, pairs: int, steps: int) -> dict:
             after = machine.speedup()
             ratios.append(one["wall_s"] / two["wall_s"])
             probes.append((before, after))
+            chains.append(machine.speedup(latency=True))
     finally:
         numba.set_num_threads(threads)
     ratios, probes = np.array(ratios), np.array(probes)
@@ -381,7 +393,8 @@ def interleaved(sim, lj, pairs: int, steps: int) -> dict:
            "machine_speedups_by_pair": [[round(float(q), 3) for q in p] for p in probes],
            "machine_speedup": float(np.median(probes.mean(axis=1))),
            "relative_to_machine": float(np.median(ratios / probes.mean(axis=1))),
-           "pairs_where_machine_scales": int(whole.sum())}  # fmt: skip
+           "pairs_where_machine_scales": int(whole.sum()),
+           "machine_speedup_latency_bound": float(np.median(chains))}  # fmt: skip
     if whole.any():
         out["where_machine_scales"] = float(np.median(ratios[whole]))
     return out

@@ -10,7 +10,11 @@ same moments, so that the code's scaling can be told from the machine's.
 The probe is two equal work items with nothing in common: each multiplies and adds (FMA) over
 its own 8 KiB array, which stays in the first-level cache, with no branch and no memory traffic.
 On one thread the two items run one after the other, on two threads one on each. The ratio of
-the two times is the most that any code can gain from the second thread at that moment.
+the two times is the most that vectorised code, which keeps the core's arithmetic units busy,
+can gain from the second thread at that moment. A second probe, two chains of square roots that
+each wait for the last, tells what code that mostly waits (branchy scalar code) can gain: in the
+periods when the FMA loops scale about 1.5x, the chains still scale about 2x, as they would if
+the two virtual cores then shared one physical core's units.
 
     .venv/bin/python benchmarks/machine.py            # ten probes, JSON on stdout
 """
@@ -18,6 +22,7 @@ the two times is the most that any code can gain from the second thread at that 
 from __future__ import annotations
 
 import json
+import math
 import time
 
 import numba
@@ -47,36 +52,64 @@ def _items(a, passes, out):
         out[t] = b.sum()
 
 
+@njit(cache=True, parallel=True)
+def _chains(a, steps, out):
+    """out[t] = y after ``steps`` steps of the chain y ← √(y + a_(i mod ITEM_SIZE)) from y = 1, for t = 0, 1.
+
+    Each step waits for the last (a square root's latency): the loop leaves the core's units
+    mostly idle, as branchy scalar code does, and a second thread on a shared core still has
+    room to run.
+    """
+    for t in prange(2):
+        y = 1.0
+        for i in range(steps):
+            y = math.sqrt(y + a[i % a.shape[0]])
+        out[t] = y
+
+
+#: Steps of each latency chain: about 10 ms on one thread for both.
+CHAIN_STEPS = 800_000
+
 _A = np.linspace(0.0, 1.0, ITEM_SIZE)
 _OUT = np.empty(2)
 
 
-def seconds(threads: int, passes: int = PASSES) -> float:
-    """Wall time (s) of the probe's two items on ``threads`` Numba threads (1 or 2)."""
+def seconds(threads: int, scale: float = 1.0, latency: bool = False) -> float:
+    """Wall time (s) of the probe's two items on ``threads`` Numba threads (1 or 2).
+
+    ``latency``: the two latency chains (:func:`_chains`) instead of the FMA loops; ``scale``
+    multiplies the work.
+    """
     numba.set_num_threads(threads)
     t = time.perf_counter()
-    _items(_A, passes, _OUT)
+    if latency:
+        _chains(_A, int(scale * CHAIN_STEPS), _OUT)
+    else:
+        _items(_A, int(scale * PASSES), _OUT)
     return time.perf_counter() - t
 
 
-def speedup(passes: int = PASSES) -> float:
+def speedup(scale: float = 1.0, latency: bool = False) -> float:
     """The probe's time on 1 thread over its time on 2, taken back to back: the machine's 2-thread speedup now.
 
-    The caller's Numba thread count is restored.
+    The FMA loops by default (what vectorised code can gain), the latency chains with
+    ``latency`` (what code that waits on each result can gain). The caller's Numba thread
+    count is restored.
     """
     threads = numba.get_num_threads()
     try:
-        one = seconds(1, passes)
-        two = seconds(2, passes)
+        one = seconds(1, scale, latency)
+        two = seconds(2, scale, latency)
     finally:
         numba.set_num_threads(threads)
     return one / two
 
 
 def warm() -> None:
-    """Compile the probe (or load it from Numba's cache) and run it once on each thread count."""
+    """Compile the probes (or load them from Numba's cache) and run each once on each thread count."""
     if numba.config.NUMBA_NUM_THREADS >= 2:
-        speedup(passes=10)
+        speedup(scale=1e-3)
+        speedup(scale=1e-3, latency=True)
 
 
 def main() -> int:
@@ -84,8 +117,13 @@ def main() -> int:
     if numba.config.NUMBA_NUM_THREADS < 2:
         print(json.dumps({"error": "one thread only"}))
         return 0
-    ratios = [speedup() for _ in range(10)]
-    print(json.dumps({"speedups_2_threads": [round(r, 3) for r in ratios], "median": float(np.median(ratios))}))
+    fma, chains = [], []
+    for _ in range(10):
+        fma.append(speedup())
+        chains.append(speedup(latency=True))
+    print(json.dumps({"fma_speedups_2_threads": [round(r, 3) for r in fma], "fma_median": float(np.median(fma)),
+                      "latency_speedups_2_threads": [round(r, 3) for r in chains],
+                      "latency_median": float(np.median(chains))}))  # fmt: skip
     return 0
 
 
