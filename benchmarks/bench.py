@@ -310,7 +310,7 @@ def lj_targets(r: dict) -> str:
             lines.append(f"  {key}: not measured ({r.get('lammps_error', 'one thread only')})")
             continue
         got = r[key]
-        verdict = "met" if got >= goal else f"short by {100 * (1 - got / goal):.0f} %"
+        verdict = "met" if got >= goal else f"short by {100 * (1 - got / goal):.1f} %"
         lines.append(f"  {key} >= {goal}: {got:.2f}, {verdict}")
     if "speedup_2_threads_by_round" in r:
         rounds = ", ".join(f"{q:.2f}" for q in r["speedup_2_threads_by_round"])

@@ -168,6 +168,8 @@ def test_elastic_rods_on_the_lanes_give_the_per_strand_answer(monkeypatch):
     Human hair's stretch springs are stiff (about 660 N/m for these segments): a segment length that rounds one
     ulp (3.5e-18 m) the other way moves its force by about 2e-15 N against forces up to 3e-3 N, so the two
     evaluation orders agree to about 1e-12 of the largest force, not to 1e-16, and the steps to what that gives.
+    The groom itself turns a start moved by one ulp into a larger difference over the same steps (after 100
+    steps: 4.2e-10 in x, against 1.6e-10 between the two orders): the orders differ by rounding alone.
     """
     from potentia.scenes import generators
 
@@ -186,3 +188,13 @@ def test_elastic_rods_on_the_lanes_give_the_per_strand_answer(monkeypatch):
     assert np.abs(a.x - groom().x).max() > 1e-3  # the strands moved
     assert relative(a.x, b.x) <= 1e-10  # seen: 1.8e-11
     assert relative(a.v, b.v) <= 1e-9  # seen: 1.1e-10
+    # the groom's own response to rounding: every free coordinate of the start moved by one ulp, on the lanes
+    monkeypatch.undo()
+    c = groom()
+    x = c.x.copy()
+    free = ~c.fixed
+    x[free] = np.nextafter(x[free], np.inf)
+    c.x = x
+    run(c, 30)
+    assert relative(a.x, b.x) <= 10.0 * relative(a.x, c.x)  # seen: 1.8e-11 against 1.1e-10
+    assert relative(a.v, b.v) <= 10.0 * relative(a.v, c.v)  # seen: 1.1e-10 against 3.5e-10
